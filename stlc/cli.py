@@ -1,0 +1,275 @@
+"""The ``stlc`` command line.
+
+Exit status: 0 when every checked spec holds, 1 when one is violated, 2 on any error (a bad spec, a
+bad trace, a missing backend). Errors are printed as diagnostics, never as tracebacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import math
+import sys
+from typing import Optional, Sequence
+
+EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
+
+# Sub-commands that live with the code they drive; imported only to register their parsers
+# (their heavy imports happen when they run).
+_EXTENSIONS = [
+    ("stlc.backend", "add_parser"),
+    ("stlc.loco.cli", "add_walk_parser"),
+    ("stlc.loco.cli", "add_sweep_parser"),
+    ("stlc.sim.cli", "add_parser"),
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own errors: same exit status as ours
+        self.print_usage(sys.stderr)
+        print(f"stlc: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_ERROR)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="stlc", description="Signal Temporal Logic specifications: check traces, compile "
+                                               "to robustness expressions, and plan with them.")
+    parser.add_argument("--version", action="version", version=f"stlc {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    check = sub.add_parser("check", help="monitor a recorded trace against a spec file")
+    check.add_argument("spec", help="the .stl file")
+    check.add_argument("trace", help="CSV with a 'time' column, or .npz with a 'time' array")
+    check.add_argument("--spec", dest="names", action="append", metavar="NAME",
+                       help="check only this spec (repeatable; default: every spec the file declares)")
+    check.add_argument("--param", action="append", default=[], metavar="K=V", help="override a param")
+    check.add_argument("--json", action="store_true", help="print a JSON report")
+    check.add_argument("--signal", action="store_true", help="with --json: add the robustness at every sample")
+    check.add_argument("--semantics", default="standard", help="standard (default) or logsumexp[:K]")
+    check.add_argument("--backend", default="numpy", help="evaluate through this backend (cross-check)")
+    check.add_argument("--online", action="store_true", help="stream the trace through the online monitor")
+    check.set_defaults(run=run_check)
+
+    comp = sub.add_parser("compile", help="print a spec's canonical core formula, signals, params and horizon")
+    comp.add_argument("spec", help="the .stl file")
+    comp.add_argument("--spec", dest="names", action="append", metavar="NAME")
+    comp.add_argument("--dt", type=float, required=True, help="sampling period in seconds")
+    comp.add_argument("--param", action="append", default=[], metavar="K=V")
+    comp.add_argument("--dump", choices=["ir", "core", "horizon"], help="print only one stage")
+    comp.add_argument("--backend", default=None, help="lower through this backend (see 'stlc backends')")
+    comp.add_argument("-o", "--output", help="with --backend: write the compiled artefact here")
+    comp.add_argument("--semantics", default="standard")
+    comp.add_argument("--samples", type=int, default=None, help="with --backend: number of samples N")
+    comp.set_defaults(run=run_compile)
+
+    fmt = sub.add_parser("fmt", help="print a spec file canonically")
+    fmt.add_argument("files", nargs="+")
+    fmt.add_argument("-i", "--in-place", action="store_true", help="rewrite the files")
+    fmt.add_argument("--check", action="store_true", help="exit 1 if a file is not canonically formatted")
+    fmt.set_defaults(run=run_fmt)
+
+    for module, attr in _EXTENSIONS:
+        if _module_exists(module):
+            getattr(importlib.import_module(module), attr)(sub)
+    return parser
+
+
+def _module_exists(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def parse_params(items: Sequence[str]) -> dict[str, float]:
+    from .diagnostics import Diagnostic, SpecError
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep or not key.strip():
+                raise ValueError
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise SpecError([Diagnostic("E240", f"--param expects NAME=NUMBER, got {item!r}")]) from None
+    return out
+
+
+def _semantics(text: str):
+    from .diagnostics import Diagnostic, SpecError
+    from .semantics import parse_semantics
+
+    try:
+        return parse_semantics(text)
+    except ValueError as exc:
+        raise SpecError([Diagnostic("E241", str(exc))]) from None
+
+
+def _json_number(x: float):
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return float(x)
+
+
+def run_check(args) -> int:
+    import numpy as np
+
+    from . import load
+    from .diagnostics import TraceError
+    from .monitor import culprit
+    from .trace import read_trace
+
+    doc = load(args.spec, parse_params(args.param))
+    semantics = _semantics(args.semantics)
+    names = args.names or doc.specs
+    for name in names:
+        doc.formula(name)  # unknown names fail before the trace is read
+    trace = read_trace(args.trace)
+    results = []
+    for name in names:
+        signals = {s: trace.signals[s] for s in trace.signals}
+        result = {"spec": name}
+        if args.online:
+            from .online import stream_signal
+
+            rho = stream_signal(doc, name, signals, trace.dt, semantics)
+            lowering = None
+        elif args.backend != "numpy":
+            arrays = doc.check_signals(name, signals, trace.dt)
+            rho = np.asarray(doc.robustness(name, arrays, trace.dt, semantics=semantics, backend=args.backend),
+                             dtype=float).reshape(-1)
+            lowering = None
+        else:
+            formula, rho, lowering = doc.evaluate(name, signals, trace.dt, semantics)
+        r0 = float(rho[0])
+        result.update(robustness=r0, satisfied=bool(r0 >= 0))
+        if lowering is not None and semantics.exact:
+            c = culprit(formula, 0, lowering)
+            if c is not None:
+                from .printer import print_formula
+
+                result["culprit"] = {"formula": print_formula(c.node, trace.dt),
+                                     "time": round(c.sample * trace.dt, 12), "file": c.node.span.file,
+                                     "robustness": _json_number(c.value),
+                                     "line": c.node.span.line, "column": c.node.span.column,
+                                     "text": c.describe(trace.dt)}
+        if args.signal:
+            result["signal"] = [_json_number(v) for v in rho]
+        results.append(result)
+
+    if args.json:
+        report = {"spec_file": args.spec, "trace": args.trace, "dt": trace.dt, "samples": trace.n,
+                  "semantics": str(semantics), "backend": "online" if args.online else args.backend,
+                  "results": [{**r, "robustness": _json_number(r["robustness"])} for r in results]}
+        print(json.dumps(report, indent=2))
+    else:
+        width = max(len(r["spec"]) for r in results)
+        for r in results:
+            verdict = "satisfied" if r["satisfied"] else "VIOLATED"
+            print(f"{r['spec']:<{width}}  robustness {r['robustness']:+.6g} at t = 0  {verdict}")
+            if "culprit" in r:
+                c = r["culprit"]
+                where = f"{c['file']}:{c['line']}:{c['column']}: " if c["line"] else ""
+                print(f"{'':<{width}}  decided by {where}{c['text']}")
+    return EXIT_OK if all(r["satisfied"] for r in results) else EXIT_VIOLATED
+
+
+def run_compile(args) -> int:
+    from . import load
+    from .printer import print_formula
+
+    doc = load(args.spec, parse_params(args.param))
+    names = args.names or doc.specs
+    if args.backend:
+        from .backend import compile_to_file
+
+        return compile_to_file(doc, names, args)
+    for name in names:
+        info = doc.info(name)
+        discrete = doc.discretised(name, args.dt)
+        hor = doc.horizon(name, args.dt)
+        if args.dump == "ir":
+            print(f"{name}: {discrete!r}")
+            continue
+        if args.dump == "core":
+            print(f"spec {name} = {print_formula(info.formula)}")
+            continue
+        if args.dump == "horizon":
+            print(f"{name}: {_seconds(info.horizon)} s, {_samples(hor)} samples")
+            continue
+        print(f"spec {name} = {print_formula(info.formula)}")
+        print(f"  signals: {', '.join(info.signals) or '(none)'}")
+        params = ", ".join(f"{p} = {doc.params[p]:g}" for p in info.params)
+        print(f"  params:  {params or '(none)'}")
+        if info.externs:
+            print(f"  externs: {', '.join(info.externs)}")
+        print(f"  horizon: {_seconds(info.horizon)} s = {_samples(hor)} samples at dt = {args.dt:g} s")
+        if info.history:
+            print(f"  history: {_seconds(info.history)} s (past operators look back this far)")
+    return EXIT_OK
+
+
+def _seconds(x: float) -> str:
+    return "inf" if math.isinf(x) else f"{x:g}"
+
+
+def _samples(x: float) -> str:
+    return "inf" if math.isinf(x) else str(int(x))
+
+
+def run_fmt(args) -> int:
+    from pathlib import Path
+
+    from .diagnostics import Diagnostic, SpecError
+    from .printer import format_source
+
+    status = EXIT_OK
+    for file in args.files:
+        try:
+            text = Path(file).read_text()
+        except OSError as exc:
+            raise SpecError([Diagnostic("E221", f"cannot read {file}: {exc.strerror}")]) from None
+        out = format_source(text, file)
+        if args.check:
+            if out != text:
+                print(f"{file}: not canonically formatted")
+                status = EXIT_VIOLATED
+        elif args.in_place:
+            if out != text:
+                Path(file).write_text(out)
+        else:
+            sys.stdout.write(out)
+    return status
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from .diagnostics import StlcError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return EXIT_ERROR
+    try:
+        return int(args.run(args) or 0)
+    except StlcError as exc:
+        print(exc.render(), file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("stlc: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

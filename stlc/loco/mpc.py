@@ -1,0 +1,360 @@
+"""The STL-MPC (Gu et al.): three walking steps of the enhanced LIPM, step durations as decision
+variables, cost = control effort - robustness of ``phi_loco``, constraint ``rho >= 0``.
+
+Decision variables (single shooting: the LIPM flow is exact, so the knot states are closed-form
+functions of the durations and the inputs and need not be variables)::
+
+    z = [T_1, T_2, T_3, u_{1,0..N-1}, u_{2,0..N-1}, u_{3,0..N-1}]      (3 + 6N numbers)
+
+``T_1`` is the time left in the current step (its bounds follow from the time already spent in
+it: T_1 in [max(T_min - t_step, dt_min), T_max - t_step]), T_2, T_3 in [T_min, T_max]; u_{j,k} is the
+swing-foot velocity, constant over the k-th of N equal knots of step j, |u| <= u_max per axis.
+Parameters (set per tick, the problem is built once): the reduced state
+x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy.
+
+Knot states: x_{j,k+1} = flow(x_{j,k}, u_{j,k}, T_j / N) and x_{j+1,0} = reset(x_{j,N})
+(:mod:`stlc.loco.lipm`, the same function the simulator integrates).
+
+Specification samples: one sample per knot, k = 0..N of each step (k = N and the next step's k = 0
+are the two sides of a touchdown), plus the state after the third touchdown: 3 (N + 1) + 1 samples.
+The signals of ``specs/loco/signals.stl`` are computed at each sample in world coordinates and the
+robustness of ``phi_loco`` is compiled from the ``.stl`` files with the casadi backend on this
+sample axis with dt = 1 (the knot grid is not uniform in time: the durations are variables).
+That is sound because ``phi_loco`` uses only unbounded ``always``/``eventually``, which depend on
+the order of the samples and not on their times. ``keyframe`` is 1 on the first sample after each
+predicted touchdown (the current state is excluded: the plan must recover a gait in the future).
+
+Constraints: rho(phi_loco) >= rho_min (rho_min = 0: correct by construction), footholds in the
+kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -side s_y in
+[-cross_max, width_max]), CoM within ``reach_mpc`` of the stance foot at every knot, and leg
+self-collision. Crossed-leg steps are allowed (``allow_cross``) with a conservative analytic
+stand-in for the learned collision network: the swing foot stays outside an ellipse around the
+stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot; this keeps it at least min(a, b) from the
+stance foot, which is more than the simulator's contact distance, and forces crossings to pass in
+front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
+
+Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2 - w_rho rho.
+
+Solver: IPOPT (exact Hessian, MUMPS), warm-started from the shifted previous primal-dual solution,
+``mu_init`` 1e-4; the NLP functions can be compiled to C (``codegen=True``). A solve that fails
+(IPOPT's status, or a non-finite value) is retried once with the robustness constraint released
+(rho_min = -inf, still maximising rho), then the shifted previous plan is used, then the ALIP step.
+Every outcome is counted in ``stats``; a command is never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .alip import AlipFootPlacement, FootCommand, clip_foothold
+from .lipm import Gait, casadi_ops, flow, orbital_energy, reset
+
+__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness"]
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    knots: int = 5                 # knots per step
+    steps: int = 3                 # walking steps in the horizon [P]
+    w_u: float = 0.02              # swing effort weight
+    w_T: float = 1.0               # duration regulariser weight [1/s^2]
+    w_rho: float = 1.0             # robustness weight
+    allow_cross: bool = True
+    keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
+    keepout_b: float = 0.12        # lateral semi-axis [m]
+    reach_mpc: float = 0.5         # CoM reach kept by the plan (the plant falls at gait.reach_max)
+    dt_min: float = 0.01           # shortest remaining step the plan may choose [s]
+    rho_min: float = 0.0           # the spec constraint: rho >= rho_min
+    semantics: str = "standard"    # or "lse:<k>"
+    codegen: bool = False          # compile the NLP's functions to C with the system compiler
+    max_iter: int = 40
+    tol: float = 1e-6
+    spec_name: str = "phi_loco"
+
+
+@dataclass
+class MpcPlan:
+    """One solution: durations (3,), footholds in world xy (3, 2), inputs (3, N, 2), knot CoM in
+    world (3 (N+1) + 1, 2), the robustness, and how it was obtained."""
+
+    durations: np.ndarray
+    footholds: np.ndarray
+    inputs: np.ndarray
+    com: np.ndarray
+    rho: float
+    status: str
+    z: np.ndarray = field(repr=False, default=None)
+    solve_time: float = 0.0
+    iterations: int = 0
+
+
+def spec_robustness(doc, spec_name: str, semantics: str) -> Callable:
+    """A builder signals -> casadi scalar rho at the first sample, from the compiled ``.stl`` files."""
+    import stlc
+
+    if semantics == "standard":
+        sem = stlc.Standard()
+    elif semantics.startswith("lse:"):
+        sem = stlc.LogSumExp(float(semantics.split(":", 1)[1]))
+    else:
+        raise ValueError(f"unknown semantics {semantics!r}: use 'standard' or 'lse:<k>'")
+
+    def build(signals: dict):
+        rho = doc.robustness(spec_name, signals, 1.0, semantics=sem, backend="casadi")
+        return rho[0]
+
+    return build
+
+
+class StlMpc:
+    """The STL-MPC controller: ``__call__(state) -> FootCommand`` on a reduced state
+    (:class:`stlc.loco.reduced_sim.ReducedState`)."""
+
+    name = "stl-mpc"
+
+    def __init__(self, gait: Gait | None = None, config: MpcConfig | None = None, *, doc=None,
+                 robustness: Callable | None = None, control_dt: float = 0.02):
+        """``robustness``: signals dict -> casadi scalar; by default compiled from ``doc`` (or from
+        ``specs/loco/loco.stl`` loaded with the gait's w)."""
+        self.gait = gait or Gait()
+        self.cfg = config or MpcConfig()
+        self.control_dt = control_dt
+        if robustness is None:
+            if doc is None:
+                from .reduced_sim import load_loco_spec
+
+                doc = load_loco_spec(self.gait)
+            robustness = spec_robustness(doc, self.cfg.spec_name, self.cfg.semantics)
+        self._build(robustness)
+        self.fallback = AlipFootPlacement(self.gait, control_dt)
+        self.reset()
+
+    # ------------------------------------------------------------------ problem construction
+    def _build(self, robustness: Callable) -> None:
+        import casadi as ca
+
+        g, c = self.gait, self.cfg
+        N, S = c.knots, c.steps
+        w = g.w
+        ops = casadi_ops()
+        nz = S + S * N * 2
+        z = ca.SX.sym("z", nz)
+        P = ca.SX.sym("P", 10)
+        x0, t_step0, side0, foot0 = P[0:6], P[6], P[7], P[8:10]
+        T = [z[j] for j in range(S)]
+        U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
+
+        sig = {n: [] for n in ("com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x",
+                               "swing_y", "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z")}
+
+        def sample(X, foot, side, ts, kf):
+            sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
+            sig["com_vx"].append(X[2]); sig["com_vy"].append(X[3])
+            sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])
+            sig["stance"].append(side)
+            sig["swing_x"].append(foot[0] + X[4]); sig["swing_y"].append(foot[1] + X[5])
+            sig["t_step"].append(ts); sig["keyframe"].append(float(kf))
+            sig["sigma_x"].append(orbital_energy(X[0], X[2], w)); sig["sigma_y"].append(orbital_energy(X[1], X[3], w))
+            sig["pelvis_z"].append(g.H + g.pelvis_offset)
+
+        g_list, lbg, ubg = [], [], []
+
+        def con(expr, lo, hi):
+            g_list.append(expr); lbg.append(lo); ubg.append(hi)
+
+        X = x0
+        foot = foot0
+        side = side0
+        effort = 0
+        footholds, coms = [], []
+        for j in range(S):
+            dtj = T[j] / N
+            t_base = t_step0 if j == 0 else 0
+            for k in range(N + 1):
+                sample(X, foot, side, t_base + k * dtj, kf=(k == 0 and j > 0))
+                coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
+                if k > 0 or j > 0:
+                    # CoM reach: the plant falls beyond gait.reach_max
+                    con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2)
+                if k == N:
+                    break
+                u = U[:, j * N + k]
+                effort += ca.sumsqr(u) * dtj
+                X = flow(X, u, w, dtj, ops=ops)
+                q = -side * X[5]      # lateral swing offset on the swing leg's own side
+                if c.allow_cross:
+                    con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf)
+                else:
+                    con(q, g.width_min, ca.inf)
+            # foothold: kinematic box
+            q = -side * X[5]
+            con(X[4], -g.step_max_x, g.step_max_x)
+            con(q, -g.cross_max if c.allow_cross else g.width_min, g.width_max)
+            footholds.append(ca.vertcat(foot[0] + X[4], foot[1] + X[5]))
+            foot = ca.vertcat(foot[0] + X[4], foot[1] + X[5])
+            X = reset(X, ops=ops)
+            side = -side
+        sample(X, foot, side, 0, kf=True)
+        coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
+
+        signals = {n: ca.vertcat(*v) for n, v in sig.items()}
+        rho = robustness(signals)
+        self._rho_index = len(g_list)
+        con(rho, c.rho_min, ca.inf)
+
+        dur = [t_step0 + T[0]] + T[1:]
+        J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) - c.w_rho * rho
+
+        nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
+        opts = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6,
+            "ipopt.tol": c.tol,
+            "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 3,
+            "ipopt.max_iter": c.max_iter,
+            "ipopt.hessian_approximation": "exact",
+        }
+        if c.codegen:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+        self.solver = ca.nlpsol("stl_mpc", "ipopt", nlp, opts)
+        self._lbg = np.array(lbg, dtype=float)
+        self._ubg = np.array(ubg, dtype=float)
+        self._nz, self._ng = nz, len(g_list)
+        self._N, self._S = N, S
+        self._plan_fn = ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho])
+        self._rho_fn = ca.Function("rho", [z, P], [rho])
+        self._signals_fn = ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])])
+        self.signal_names = tuple(sig)
+
+    # ------------------------------------------------------------------ runtime
+    def reset(self) -> None:
+        self.stats = {"ticks": 0, "solved": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
+                      "solve_times": [], "iterations": []}
+        self._z = None
+        self._lam_g = None
+        self._lam_x = None
+        self._last_plan: Optional[MpcPlan] = None
+        self._last_side = None
+        self._last_t = None
+
+    def _bounds(self, t_step: float):
+        g, c = self.gait, self.cfg
+        lbx = np.full(self._nz, -g.u_max)
+        ubx = np.full(self._nz, g.u_max)
+        hi1 = max(g.T_max - t_step, c.dt_min)
+        lbx[0] = min(max(g.T_min - t_step, c.dt_min), hi1)
+        ubx[0] = hi1
+        lbx[1:self._S] = g.T_min
+        ubx[1:self._S] = g.T_max
+        return lbx, ubx
+
+    def _initial_guess(self, state, lbx, ubx) -> np.ndarray:
+        g = self.gait
+        N, S = self._N, self._S
+        if self._z is None:
+            z = np.zeros(self._nz)
+            z[0] = g.T - state.t_step
+            z[1:S] = g.T
+        else:
+            z = self._z.copy()
+            if state.side != self._last_side:
+                # a touchdown since the last solve: shift one step (the new T_1 is the old T_2)
+                z[0:S - 1] = z[1:S].copy()
+                z[S:] = np.concatenate([z[S + 2 * N:], z[S + 2 * (S - 1) * N:]])
+                if self._lam_g is not None:
+                    self._lam_g = None
+                    self._lam_x = None
+            else:
+                z[0] = z[0] - (state.t - self._last_t)
+        return np.clip(z, lbx, ubx)
+
+    def solve(self, state) -> MpcPlan:
+        """Solve once for ``state`` (see the module docstring for the fall-back chain)."""
+        c = self.cfg
+        P = np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot])
+        lbx, ubx = self._bounds(state.t_step)
+        z0 = self._initial_guess(state, lbx, ubx)
+        t0 = time.perf_counter()
+        status, sol = None, None
+        for attempt, rho_lo in (("solved", c.rho_min), ("relaxed", -np.inf)):
+            lbg = self._lbg.copy()
+            lbg[self._rho_index] = rho_lo
+            args = dict(x0=z0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=self._ubg)
+            if self._lam_g is not None:
+                args["lam_g0"] = self._lam_g
+                args["lam_x0"] = self._lam_x
+            try:
+                out = self.solver(**args)
+            except RuntimeError:  # casadi raises on evaluation errors (e.g. NaN in a function)
+                continue
+            st = self.solver.stats()
+            zs = np.asarray(out["x"]).ravel()
+            ok = st.get("success", False) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
+            if ok and np.all(np.isfinite(zs)):
+                status, sol = attempt, (zs, out, st)
+                break
+        elapsed = time.perf_counter() - t0
+        self.stats["solve_times"].append(elapsed)
+        if sol is None:
+            return None
+        zs, out, st = sol
+        self.stats[status] += 1
+        self.stats["iterations"].append(int(st.get("iter_count", 0)))
+        self._z = zs
+        self._lam_g = np.asarray(out["lam_g"]).ravel()
+        self._lam_x = np.asarray(out["lam_x"]).ravel()
+        feet, com, rho = self._plan_fn(zs, P)
+        N, S = self._N, self._S
+        return MpcPlan(durations=zs[:S].copy(), footholds=np.asarray(feet), inputs=zs[S:].reshape(S * N, 2).reshape(S, N, 2),
+                       com=np.asarray(com), rho=float(rho), status=status, z=zs, solve_time=elapsed,
+                       iterations=int(st.get("iter_count", 0)))
+
+    def __call__(self, state) -> FootCommand:
+        self.stats["ticks"] += 1
+        plan = self.solve(state)
+        N = self._N
+        if plan is not None:
+            self._last_plan = plan
+            self._last_side, self._last_t = state.side, state.t
+            T1 = float(plan.durations[0])
+            foothold = plan.footholds[0] - state.foot
+            return FootCommand(foothold=foothold, t_remaining=T1, u_knots=plan.inputs[0], knot_dt=T1 / N,
+                               plan=plan, status=plan.status)
+        prev = self._last_plan
+        if prev is not None and self._last_side == state.side:
+            # shift the previous plan by the time elapsed since it was made
+            elapsed = state.t - self._last_t
+            T1 = float(prev.durations[0]) - elapsed
+            if T1 > self.cfg.dt_min and np.all(np.isfinite(prev.inputs)):
+                kdt = float(prev.durations[0]) / N
+                k0 = min(int(elapsed / kdt), N - 1)
+                self.stats["fallback_shift"] += 1
+                # the rest of the previous knots, re-timed to start now
+                u = prev.inputs[0][k0:]
+                return FootCommand(foothold=prev.footholds[0] - state.foot, t_remaining=T1, u_knots=u,
+                                   knot_dt=T1 / len(u), plan=prev, status="fallback_shift")
+        self.stats["fallback_alip"] += 1
+        self._z = None
+        self._lam_g = self._lam_x = None
+        cmd = self.fallback(state)
+        cmd.status = "fallback_alip"
+        return cmd
+
+    # ------------------------------------------------------------------ introspection
+    def plan_signals(self, plan: MpcPlan, state) -> dict:
+        """The spec signals at the plan's knots (numpy), e.g. to re-check rho with the numpy monitor."""
+        P = np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot])
+        M = np.asarray(self._signals_fn(plan.z, P))
+        return {n: M[:, i].copy() for i, n in enumerate(self.signal_names)}

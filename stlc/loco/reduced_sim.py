@@ -1,0 +1,367 @@
+"""Reduced-order closed-loop simulator: point-mass LIPM walking on planned steps, with a push.
+
+The plant is the enhanced LIPM of :mod:`stlc.loco.lipm` in world coordinates: the CoM moves as a
+pendulum about the stance foot at constant height H, the swing foot moves with the velocity the
+controller commands (per-axis limit ``gait.u_max``), and touchdown happens at the time the
+controller asked for (its ``t_remaining``): the swing foot becomes the stance foot (reset map).
+A push is a constant horizontal force on the CoM over [t_push, t_push + duration), so the flow stays
+exact (a constant force only shifts the pendulum's pivot by F / (m w^2)). Event times (touchdown,
+push start and end) split the integration step, so they are exact too; only the controller's
+zero-order hold is sampled.
+
+Failure modes the plant itself detects (independently of the controllers' own models):
+- fall: the CoM is further than ``gait.reach_max`` from the stance foot (the leg cannot reach);
+- leg-leg contact: the feet come closer than ``collision_distance`` while one swings, or a
+  foothold is crossed deeper than ``gait.cross_max`` past the stance foot.
+
+The recorded trace has the signal names of ``specs/loco/signals.stl`` at a uniform dt, and
+:func:`evaluate_recovery` checks it with the numpy reference monitor against ``specs/loco/loco.stl``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from .lipm import NUMPY, Gait, flow, orbital_energy, periodic_touchdown_state, reset
+
+__all__ = [
+    "SIGNALS", "Push", "ReducedState", "Trace", "SimResult", "simulate", "default_spec_path",
+    "load_loco_spec", "evaluate_recovery", "Recovery",
+]
+
+SIGNALS = (
+    "com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
+    "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z",
+)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal force of ``force`` newtons towards ``direction_deg`` (0 = forward/+x, 90 = left/+y),
+    starting ``phase`` x T_nominal after the touchdown that begins the ``step``-th stance (a left stance
+    with the default step = 2), lasting ``duration`` seconds. Impulse = force x duration."""
+
+    force: float
+    direction_deg: float
+    phase: float = 0.0
+    duration: float = 0.1
+    step: int = 2
+
+    @property
+    def impulse(self) -> float:
+        return self.force * self.duration
+
+    @classmethod
+    def parse(cls, text: str) -> "Push":
+        """``FORCE,DIRECTION_DEG,PHASE,DURATION`` (the last two optional)."""
+        parts = [p.strip() for p in text.split(",") if p.strip()]
+        if not 2 <= len(parts) <= 4:
+            raise ValueError(f"--push expects FORCE,DIRECTION_DEG[,PHASE[,DURATION]], got {text!r}")
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            raise ValueError(f"--push values must be numbers, got {text!r}") from None
+        if any(not math.isfinite(v) for v in vals):
+            raise ValueError(f"--push values must be finite, got {text!r}")
+        push = cls(*vals)
+        if not 0.0 <= push.phase < 1.0:
+            raise ValueError(f"push phase must be in [0, 1), got {push.phase}")
+        if push.duration <= 0:
+            raise ValueError(f"push duration must be positive, got {push.duration}")
+        if push.force < 0:
+            raise ValueError(f"push force must be >= 0 (use the direction to reverse it), got {push.force}")
+        return push
+
+
+@dataclass
+class ReducedState:
+    """The reduced state every controller sees (the Plan interface's reduced state).
+
+    ``p, v``: CoM position and velocity relative to the stance foot; ``s``: swing foot relative to the
+    stance foot; ``side``: +1 left stance, -1 right; ``t_step``: time since touchdown; ``foot``: stance
+    foot in world xy; ``t``: time.
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    s: np.ndarray
+    side: int
+    t_step: float
+    foot: np.ndarray
+    t: float = 0.0
+
+    @property
+    def x6(self) -> np.ndarray:
+        return np.concatenate([self.p, self.v, self.s])
+
+    @property
+    def com(self) -> np.ndarray:
+        return self.foot + self.p
+
+
+@dataclass
+class Trace:
+    """Uniformly sampled signals (``SIGNALS``) plus the time column; arrays of equal length."""
+
+    dt: float
+    time: np.ndarray
+    signals: dict
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def keyframe_indices(self) -> np.ndarray:
+        return np.flatnonzero(self.signals["keyframe"] > 0.5)
+
+    def write_csv(self, path: str | os.PathLike) -> None:
+        cols = ["time", *SIGNALS]
+        with open(path, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(cols)
+            data = np.column_stack([self.time] + [self.signals[n] for n in SIGNALS])
+            for row in data:
+                wr.writerow([f"{v:.9g}" for v in row])
+
+
+@dataclass
+class SimResult:
+    trace: Trace
+    fallen: bool
+    collided: bool
+    reason: str
+    touchdown_times: list
+    push: Optional[Push]
+    push_window: tuple            # (t_start, t_end) or (nan, nan)
+    controller_stats: dict
+    commands: list = field(default_factory=list)   # (t, FootCommand) per controller call, if kept
+
+
+def _record(rec: dict, st: ReducedState, gait: Gait, keyframe: bool) -> None:
+    w = gait.w
+    com = st.foot + st.p
+    sw = st.foot + st.s
+    vals = (
+        com[0], com[1], st.v[0], st.v[1], st.foot[0], st.foot[1], float(st.side), sw[0], sw[1],
+        st.t_step, 1.0 if keyframe else 0.0,
+        orbital_energy(st.p[0], st.v[0], w), orbital_energy(st.p[1], st.v[1], w),
+        gait.H + gait.pelvis_offset,
+    )
+    for name, val in zip(SIGNALS, vals):
+        rec[name].append(float(val))
+
+
+def simulate(
+    controller: Callable,
+    gait: Gait | None = None,
+    push: Push | None = None,
+    *,
+    steps_after_push: int = 5,
+    max_time: float = 6.0,
+    dt: float = 0.005,
+    control_dt: float = 0.02,
+    collision_distance: float = 0.08,
+    initial_side: int = 1,
+    keep_commands: bool = False,
+    on_tick: Callable | None = None,
+) -> SimResult:
+    """Walk the reduced model under ``controller`` and return the trace.
+
+    The walk starts on the nominal periodic gait right after a touchdown onto foot ``initial_side``
+    at the world origin, so the third stance (``push.step == 2``) is again a left stance.
+    The controller is called every ``control_dt`` and right after each touchdown; between calls its
+    command is held. The run stops after ``steps_after_push`` touchdowns following the end of the
+    push (or ``max_time``, or a fall / leg contact).
+    """
+    gait = gait or Gait()
+    w = gait.w
+    x0 = periodic_touchdown_state(gait, initial_side)
+    st = ReducedState(p=x0[0:2].copy(), v=x0[2:4].copy(), s=x0[4:6].copy(), side=initial_side, t_step=0.0,
+                      foot=np.zeros(2), t=0.0)
+    rec = {n: [] for n in SIGNALS}
+    times = []
+    _record(rec, st, gait, keyframe=True)
+    times.append(0.0)
+    if hasattr(controller, "reset"):
+        controller.reset()
+
+    touchdowns: list = []
+    push_t0 = push_t1 = math.nan
+    accel_push = np.zeros(2)
+    if push is not None:
+        th = math.radians(push.direction_deg)
+        accel_push = push.force / gait.mass * np.array([math.cos(th), math.sin(th)])
+        if push.step == 0:
+            push_t0 = push.phase * gait.T
+            push_t1 = push_t0 + push.duration
+
+    commands = []
+    cmd = controller(st)
+    t_cmd = 0.0
+    if keep_commands:
+        commands.append((0.0, cmd))
+    fallen = collided = False
+    reason = "ok"
+    n_steps = 0
+    keyframe_pending = False
+    eps = 1e-9
+
+    def x6():
+        return np.concatenate([st.p, st.v, st.s])
+
+    n_ticks = int(round(max_time / dt))
+    for tick in range(1, n_ticks + 1):
+        t_end = tick * dt
+        touched = False
+        while st.t < t_end - eps:
+            t_td = t_cmd + cmd.t_remaining if cmd is not None else math.inf
+            events = [t_end]
+            if t_td > st.t + eps:
+                events.append(t_td)
+            for te in (push_t0, push_t1):
+                if math.isfinite(te) and te > st.t + eps:
+                    events.append(te)
+            t_next = min(events)
+            if t_td <= st.t + eps:
+                t_next = st.t          # touchdown is due now
+            h = t_next - st.t
+            if h > 0:
+                mid = st.t + 0.5 * h
+                a = accel_push if (push_t0 <= mid < push_t1) else np.zeros(2)
+                u = cmd.u_at(st.t - t_cmd) if cmd is not None else np.zeros(2)
+                u = np.clip(np.nan_to_num(u), -gait.u_max, gait.u_max)
+                x = flow(x6(), u, w, h, accel=a, ops=NUMPY)
+                st.p, st.v, st.s = x[0:2], x[2:4], x[4:6]
+                st.t = t_next
+                st.t_step += h
+                # the plant's own checks, at every sub-step
+                if math.hypot(*st.p) > gait.reach_max:
+                    fallen, reason = True, f"fall: CoM {math.hypot(*st.p):.2f} m from the stance foot at t={st.t:.3f} s"
+                    break
+                if math.hypot(*st.s) < collision_distance:
+                    collided, reason = True, f"leg contact: feet {math.hypot(*st.s):.3f} m apart at t={st.t:.3f} s"
+                    break
+            if cmd is not None and abs(st.t - t_td) <= eps:
+                # touchdown: the swing foot becomes the stance foot
+                q = -st.side * st.s[1]
+                if q < -gait.cross_max - 1e-3:
+                    collided, reason = True, f"leg contact: crossed {-q:.3f} m past the stance foot at t={st.t:.3f} s"
+                    break
+                foot_new = st.foot + st.s
+                x = reset(x6(), ops=NUMPY)
+                st.p, st.v, st.s = x[0:2], x[2:4], x[4:6]
+                st.foot = foot_new
+                st.side = -st.side
+                st.t_step = 0.0
+                touchdowns.append(st.t)
+                n_steps += 1
+                keyframe_pending = touched = True
+                cmd = None    # the held command belonged to the finished step
+                if push is not None and push.step == n_steps and not math.isfinite(push_t0):
+                    push_t0 = st.t + push.phase * gait.T
+                    push_t1 = push_t0 + push.duration
+        if fallen or collided:
+            _record(rec, st, gait, keyframe=keyframe_pending)
+            times.append(st.t)
+            break
+        _record(rec, st, gait, keyframe=keyframe_pending)
+        times.append(t_end)
+        keyframe_pending = False
+        st.t = t_end
+        if push is not None and math.isfinite(push_t1):
+            after = [td for td in touchdowns if td >= push_t1]
+            if len(after) >= steps_after_push:
+                break
+        elif push is None and n_steps >= 2 + steps_after_push:
+            break
+        if touched or cmd is None or t_end - t_cmd >= control_dt - eps:
+            cmd = controller(st)
+            t_cmd = st.t
+            if keep_commands:
+                commands.append((st.t, cmd))
+            if on_tick is not None:
+                on_tick(st, cmd)
+
+    trace = Trace(dt=dt, time=np.asarray(times), signals={n: np.asarray(v) for n, v in rec.items()})
+    if fallen or collided:
+        # the last sample may sit off the uniform grid: snap it so the trace stays uniform
+        trace.time[-1] = trace.time[-2] + dt if len(trace.time) > 1 else 0.0
+    stats = dict(getattr(controller, "stats", {}))
+    return SimResult(trace, fallen, collided, reason, touchdowns, push, (push_t0, push_t1), stats, commands)
+
+
+# --------------------------------------------------------------------------------------------
+# Checking a trace against the specification
+
+
+def default_spec_path() -> Path:
+    """``specs/loco/loco.stl`` of the repository (override with ``STLC_LOCO_SPEC``)."""
+    env = os.environ.get("STLC_LOCO_SPEC")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "specs" / "loco" / "loco.stl"
+
+
+def spec_params(gait: Gait) -> dict:
+    """The spec parameters that must agree with the gait (one source of truth for w)."""
+    return {"w": gait.w}
+
+
+def load_loco_spec(gait: Gait | None = None, path: str | os.PathLike | None = None, params: dict | None = None):
+    """Compile the locomotion specs (raises :class:`stlc.SpecError` with diagnostics)."""
+    import stlc
+
+    merged = spec_params(gait or Gait())
+    merged.update(params or {})
+    return stlc.load(str(path or default_spec_path()), params=merged)
+
+
+@dataclass
+class Recovery:
+    """Verdict of one pushed walk. ``success`` = no fall, no leg contact, every foothold on the
+    treadmill (``always phi_foot``), one of the first two keyframes after the push inside the
+    Riemannian region (``phi_riem``), and the last two keyframes too (walking on)."""
+
+    success: bool
+    reason: str
+    rho_loco_after_push: float
+    rho_foot: float
+    riem_at_keyframes: list
+
+
+def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
+    """Check a pushed walk with the numpy reference monitor.
+
+    ``phi_riem`` is evaluated at every sample and read at the keyframe samples (first sample after
+    each touchdown) that follow the end of the push; ``phi_loco`` is reported at the end of the
+    push (its ``eventually`` then ranges over the rest of the trace).
+    """
+    tr = result.trace
+    sig = tr.signals
+    riem = np.asarray(doc.robustness("phi_riem", sig, tr.dt), dtype=float)
+    foot = np.asarray(doc.robustness("phi_foot", sig, tr.dt), dtype=float)
+    loco = np.asarray(doc.robustness("phi_loco", sig, tr.dt), dtype=float)
+    rho_foot = float(np.min(foot))
+    t1 = result.push_window[1] if math.isfinite(result.push_window[1]) else 0.0
+    k1 = min(int(math.ceil(t1 / tr.dt - 1e-9)), len(tr) - 1)
+    kf = [k for k in tr.keyframe_indices() if tr.time[k] >= t1 - 1e-9]
+    riem_kf = [float(riem[k]) for k in kf]
+    rho_loco = float(loco[k1])
+    if result.fallen or result.collided:
+        return Recovery(False, result.reason, rho_loco, rho_foot, riem_kf)
+    if rho_foot < 0:
+        return Recovery(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})", rho_loco, rho_foot, riem_kf)
+    if len(riem_kf) < recovery_steps + walk_on_keyframes:
+        return Recovery(False, f"only {len(riem_kf)} steps after the push", rho_loco, rho_foot, riem_kf)
+    if max(riem_kf[:recovery_steps]) < 0:
+        return Recovery(False, f"keyframe not back in the region within {recovery_steps} steps "
+                        f"(phi_riem {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
+    if min(riem_kf[-walk_on_keyframes:]) < 0:
+        return Recovery(False, "did not walk on inside the region", rho_loco, rho_foot, riem_kf)
+    return Recovery(True, "recovered", rho_loco, rho_foot, riem_kf)

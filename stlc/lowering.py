@@ -1,0 +1,304 @@
+r"""The one robustness lowering, shared by every backend.
+
+:class:`Lowering` walks a discretised core formula post-order (like cvxpy's ``canonicalize_tree``) and
+returns the robustness *signal*: one value per sample. It dispatches on the node class through the
+MRO (``lower_Always``, ..., falling back to a base class's rule), so a backend subclasses it and
+overrides only what differs. Shared sub-formulas (equal nodes) are lowered once.
+
+What a backend must provide is the small array API of :class:`ArrayOps`: constants, elementwise
+arithmetic, ``minimum``/``maximum``/``logaddexp``, and ``shift``. Everything temporal is written here
+against that API:
+
+* a bounded window ``[k+lo, k+hi]`` is a ``shift`` by ``lo`` of a length-``L = hi-lo+1`` window, and a
+  length-``L`` window is combined from the disjoint power-of-two blocks of ``L``'s binary expansion
+  (``O(n log L)`` elementwise operations; exact for any associative aggregation, log-sum-exp included).
+  The numpy backend overrides min/max with the ``O(n)`` van Herk / Gil-Werman algorithm;
+* an unbounded window is a prefix/suffix scan;
+* ``until`` and ``since`` use, for a window ``[a, b]``,
+
+  .. math::  (f\,U_{[a,b]}\,g)(k) = \min\big(\min_{[k, k+a-1]} f,\; (f\,U_{[0,b-a]}\,g)(k+a)\big),
+  .. math::  (f\,U_{[0,w]}\,g)(k) = \min\big(\max_{[k, k+w]} g,\; (f\,U\,g)(k)\big),
+
+  both exact in the max-min lattice, and the unbounded ``(f U g)(k) = max(g_k, min(f_k, (f U g)(k+1)))``,
+  a recurrence of clamp maps ``u -> max(A, min(B, u))`` that compose in closed form, so it is an
+  associative scan (``O(n log n)`` vectorised; a plain loop for the smooth semantics).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping, Optional
+
+from . import ir
+from .semantics import Semantics, Standard
+
+INF = math.inf
+
+
+class ArrayOps:
+    """The array API a backend implements. ``n`` is the number of samples of every signal.
+
+    Arrays are 1-D of length ``n`` (or whatever the backend uses, e.g. batch x time for torch);
+    scalars (params, constants) may appear wherever an array may.
+    """
+
+    name = "abstract"
+
+    def __init__(self, n: int):
+        self.n = int(n)
+
+    # ---- what a backend provides --------------------------------------------------------
+    def full(self, value: float) -> Any:
+        """A constant signal."""
+        raise TypeError(f"{type(self).__name__} does not implement full()")
+
+    def shift(self, x, k: int, fill: float) -> Any:
+        """``y[i] = x[i + k]`` where ``0 <= i + k < n``, else ``fill``."""
+        raise TypeError(f"{type(self).__name__} does not implement shift()")
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def pow(self, a, k: int):
+        return a ** k
+
+    def abs(self, a):
+        return abs(a)
+
+    def sqrt(self, a):
+        return a ** 0.5
+
+    def minimum(self, a, b):
+        raise TypeError(f"{type(self).__name__} does not implement minimum()")
+
+    def maximum(self, a, b):
+        raise TypeError(f"{type(self).__name__} does not implement maximum()")
+
+    def logaddexp(self, a, b):
+        raise TypeError(f"{type(self).__name__} does not implement logaddexp()")
+
+    def neg_abs_difference(self, a, b):
+        """``-|a - b|``, with ``0`` where ``a`` and ``b`` are the same infinity."""
+        return self.neg(self.abs(self.sub(a, b)))
+
+    def broadcast(self, x):
+        """Make a term that may be a scalar into a full signal."""
+        return x
+
+    # ---- temporal building blocks, generic over the API above ---------------------------
+    def window_extremum(self, x, lo: int, hi: Optional[int], kind: str, future: bool):
+        op = self.minimum if kind == "min" else self.maximum
+        identity = INF if kind == "min" else -INF
+        return self.window_reduce(x, lo, hi, op, identity, future)
+
+    def window_logsumexp(self, x, lo: int, hi: Optional[int], future: bool):
+        return self.window_reduce(x, lo, hi, self.logaddexp, -INF, future)
+
+    def window_reduce(self, x, lo: int, hi: Optional[int], op: Callable, identity: float, future: bool):
+        """Aggregate ``x`` with the associative ``op`` over ``[k+lo, k+hi]`` (future) or
+        ``[k-hi, k-lo]`` (past), clipped to the trace; an empty window gives ``identity``."""
+        sign = 1 if future else -1
+        if hi is None:
+            inner = self.scan(x, op, identity, reverse=future)
+        else:
+            inner = self.sliding(x, hi - lo + 1, op, identity, future)
+        return self.shift(inner, sign * lo, identity) if lo else inner
+
+    def scan(self, x, op: Callable, identity: float, reverse: bool):
+        """Prefix (``reverse=False``: over ``[0, k]``) or suffix (over ``[k, n-1]``) aggregation,
+        by doubling: ``O(n log n)`` elementwise operations."""
+        step = 1 if reverse else -1
+        out, size = x, 1
+        while size < self.n:
+            out = op(out, self.shift(out, step * size, identity))
+            size *= 2
+        return out
+
+    def sliding(self, x, length: int, op: Callable, identity: float, future: bool):
+        """``op`` over ``[k, k+length-1]`` (future) or ``[k-length+1, k]`` (past), from the disjoint
+        power-of-two blocks of ``length``."""
+        if length >= self.n:
+            return self.scan(x, op, identity, reverse=future)
+        step = 1 if future else -1
+        result, offset, block, size = None, 0, x, 1
+        remaining = length
+        while remaining:
+            if remaining & 1:
+                part = self.shift(block, step * offset, identity) if offset else block
+                result = part if result is None else op(result, part)
+                offset += size
+            remaining >>= 1
+            if remaining:
+                block = op(block, self.shift(block, step * size, identity))
+                size *= 2
+        return result
+
+    def until_scan(self, f, g, semantics: Semantics, future: bool):
+        """Unbounded ``f until g`` (future) or ``f since g`` (past):
+        ``U(k) = disj(g_k, conj(f_k, U(k+-1)))`` with ``U = -inf`` outside the trace."""
+        if isinstance(semantics, Standard):
+            # Compose the clamp maps h_k(u) = max(A_k, min(B_k, u)) by doubling:
+            # h1 o h2 = (max(A1, min(B1, A2)), min(B1, B2)); the identity map is (-inf, +inf).
+            step = 1 if future else -1
+            a, b = self.broadcast(g), self.broadcast(f)
+            size = 1
+            while size < self.n:
+                a2, b2 = self.shift(a, step * size, -INF), self.shift(b, step * size, INF)
+                a = self.maximum(a, self.minimum(b, a2))
+                b = self.minimum(b, b2)
+                size *= 2
+            return a
+        return self.recurrence(f, g, semantics, future)
+
+    def recurrence(self, f, g, semantics: Semantics, future: bool):
+        """The same recurrence, one sample at a time (for semantics whose maps do not compose)."""
+        raise TypeError(f"{type(self).__name__} cannot evaluate until/since under {semantics}")
+
+
+class Lowering:
+    """Post-order lowering of a discretised core formula to robustness signals.
+
+    ``signals`` maps each signal name to a backend array; ``params`` maps param names to scalars (or
+    backend symbols); ``functions`` maps extern names to callables on backend arrays.
+    """
+
+    def __init__(self, ops: ArrayOps, semantics: Semantics, signals: Mapping[str, Any],
+                 params: Mapping[str, Any] = (), functions: Mapping[str, Callable] = ()):
+        self.ops = ops
+        self.semantics = semantics
+        self.signals = dict(signals)
+        self.params = dict(params)
+        self.functions = dict(functions)
+        self.memo: dict[ir.Node, Any] = {}
+
+    def __call__(self, node: ir.Node):
+        return self.lower(node)
+
+    def lower(self, node: ir.Node):
+        try:
+            return self.memo[node]
+        except KeyError:
+            pass
+        for cls in type(node).__mro__:
+            rule = getattr(self, "lower_" + cls.__name__, None)
+            if rule is not None:
+                break
+        else:  # pragma: no cover - every core class has a rule; tests enforce it
+            raise TypeError(f"no lowering rule for {type(node).__name__}")
+        value = rule(node)
+        self.memo[node] = value
+        return value
+
+    # ---- terms -------------------------------------------------------------------------
+    def lower_Const(self, node: ir.Const):
+        return float(node.value)
+
+    def lower_SignalRef(self, node: ir.SignalRef):
+        return self.signals[node.name]
+
+    def lower_ParamRef(self, node: ir.ParamRef):
+        return self.params[node.name]
+
+    def lower_Neg(self, node: ir.Neg):
+        return self.ops.neg(self.lower(node.arg))
+
+    def lower_BinOp(self, node: ir.BinOp):
+        a, b = self.lower(node.lhs), self.lower(node.rhs)
+        ops = self.ops
+        return {"+": ops.add, "-": ops.sub, "*": ops.mul, "/": ops.div}[node.op](a, b)
+
+    def lower_Pow(self, node: ir.Pow):
+        return self.ops.pow(self.lower(node.base), node.exponent)
+
+    def lower_Call(self, node: ir.Call):
+        args = [self.lower(a) for a in node.args]
+        ops = self.ops
+        if node.func == "abs":
+            return ops.abs(args[0])
+        if node.func == "sqrt":
+            return ops.sqrt(args[0])
+        if node.func in ("min", "max"):
+            op = ops.minimum if node.func == "min" else ops.maximum
+            out = args[0]
+            for a in args[1:]:
+                out = op(out, a)
+            return out
+        return self.functions[node.func](*args)
+
+    # ---- formulas ----------------------------------------------------------------------
+    def lower_Predicate(self, node: ir.Predicate):
+        return self.ops.broadcast(self.lower(node.term))
+
+    def lower_BoolConst(self, node: ir.BoolConst):
+        return self.ops.full(INF if node.value else -INF)
+
+    def lower_Not(self, node: ir.Not):
+        return self.ops.neg(self.lower(node.arg))
+
+    def lower_And(self, node: ir.And):
+        return self.semantics.conj(self.ops, [self.lower(a) for a in node.args])
+
+    def lower_Or(self, node: ir.Or):
+        return self.semantics.disj(self.ops, [self.lower(a) for a in node.args])
+
+    def lower_Iff(self, node: ir.Iff):
+        return self.semantics.iff(self.ops, self.lower(node.lhs), self.lower(node.rhs))
+
+    def _window(self, node, kind: str):
+        iv = node.interval
+        return self.semantics.window(self.ops, self.lower(node.arg), iv.lo, iv.hi, kind, node.future)
+
+    def lower_Always(self, node: ir.Always):
+        return self._window(node, "min")
+
+    def lower_Eventually(self, node: ir.Eventually):
+        return self._window(node, "max")
+
+    def lower_Historically(self, node: ir.Historically):
+        return self._window(node, "min")
+
+    def lower_Once(self, node: ir.Once):
+        return self._window(node, "max")
+
+    def lower_Until(self, node: ir.Until):
+        return self._until(node)
+
+    def lower_Since(self, node: ir.Since):
+        return self._until(node)
+
+    def _until(self, node):
+        """See the module docstring for the decomposition."""
+        ops, sem, future = self.ops, self.semantics, node.future
+        f, g = self.lower(node.lhs), self.lower(node.rhs)
+        lo, hi = node.interval.lo, node.interval.hi
+        unbounded = ops.until_scan(f, g, sem, future)
+        if hi is None:
+            core = unbounded
+        else:
+            core = sem.conj2(ops, sem.window(ops, g, 0, hi - lo, "max", future), unbounded)
+        if lo == 0:
+            return core
+        sign = 1 if future else -1
+        shifted = ops.shift(core, sign * lo, -INF)
+        # f must hold on [k, k+lo-1] (future) or [k-lo+1, k] (past).
+        held = sem.window(ops, f, 0, lo - 1, "min", future)
+        return sem.conj2(ops, held, shifted)
+
+
+def core_node_classes() -> list[type]:
+    """Every class that may appear in a discretised core formula (tests check each has a rule)."""
+    return [ir.Const, ir.SignalRef, ir.ParamRef, ir.Neg, ir.BinOp, ir.Pow, ir.Call, ir.Predicate,
+            ir.BoolConst, ir.Not, ir.And, ir.Or, ir.Iff, ir.Always, ir.Eventually, ir.Historically,
+            ir.Once, ir.Until, ir.Since]

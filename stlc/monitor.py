@@ -1,0 +1,235 @@
+"""The numpy reference monitor: robustness at every sample of a recorded trace.
+
+It is the reference backend: the other backends are tested against it. Sliding minima and maxima use
+the van Herk / Gil-Werman algorithm (three vectorised passes, ``O(n)`` whatever the window), unbounded
+windows ``np.minimum.accumulate``, and ``until``/``since`` the associative scan of
+:mod:`stlc.lowering` (``O(n log n)``, vectorised).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Optional
+
+import numpy as np
+
+from . import ir
+from .diagnostics import Diagnostic, TraceError
+from .lowering import INF, ArrayOps, Lowering
+from .semantics import Semantics, Standard
+
+
+class NumpyOps(ArrayOps):
+    name = "numpy"
+
+    def full(self, value):
+        return np.full(self.n, float(value))
+
+    def broadcast(self, x):
+        if np.ndim(x) == 0:
+            return np.full(self.n, float(x))
+        return x
+
+    def shift(self, x, k, fill):
+        x = self.broadcast(x)
+        if k == 0:
+            return x
+        out = np.full(self.n, fill, dtype=np.result_type(x, np.float64))
+        if abs(k) < self.n:
+            if k > 0:
+                out[:-k] = x[k:]
+            else:
+                out[-k:] = x[:k]
+        return out
+
+    def minimum(self, a, b):
+        return np.minimum(a, b)
+
+    def maximum(self, a, b):
+        return np.maximum(a, b)
+
+    def logaddexp(self, a, b):
+        return np.logaddexp(a, b)
+
+    def abs(self, a):
+        return np.abs(a)
+
+    def sqrt(self, a):
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(a)
+
+    def div(self, a, b):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.true_divide(a, b)
+
+    def pow(self, a, k):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return np.power(np.asarray(a, dtype=float), k)
+
+    def neg_abs_difference(self, a, b):
+        with np.errstate(invalid="ignore"):
+            d = -np.abs(np.subtract(a, b))
+        return np.where(np.equal(a, b), 0.0, d)
+
+    def scan(self, x, op, identity, reverse):
+        ufunc = {self.minimum: np.minimum, self.maximum: np.maximum, self.logaddexp: np.logaddexp}.get(op)
+        if ufunc is None:
+            return super().scan(x, op, identity, reverse)
+        x = self.broadcast(x)
+        if reverse:
+            return ufunc.accumulate(x[::-1])[::-1]
+        return ufunc.accumulate(x)
+
+    def sliding(self, x, length, op, identity, future):
+        ufunc = {self.minimum: np.minimum, self.maximum: np.maximum}.get(op)
+        if ufunc is None or length >= self.n:
+            return super().sliding(x, length, op, identity, future)
+        x = self.broadcast(x)
+        if not future:
+            return sliding_extremum(x[::-1], length, ufunc, identity)[::-1]
+        return sliding_extremum(x, length, ufunc, identity)
+
+    def recurrence(self, f, g, semantics, future):
+        f, g = self.broadcast(f), self.broadcast(g)
+        out = np.empty(self.n)
+        order = range(self.n - 1, -1, -1) if future else range(self.n)
+        previous = -INF
+        for i in order:
+            previous = semantics.disj2(self, g[i], semantics.conj2(self, f[i], previous))
+            out[i] = previous
+        return out
+
+
+def sliding_extremum(x: np.ndarray, w: int, ufunc, identity: float) -> np.ndarray:
+    """``y[i] = ufunc.reduce(x[i : i + w])`` clipped at the end, in ``O(n)`` (van Herk / Gil-Werman).
+
+    Pad to whole blocks of ``w``; within each block take the suffix scan ``S`` and the prefix scan ``P``;
+    then the window starting at ``i`` spans the tail of one block and the head of the next, so
+    ``y[i] = ufunc(S[i], P[i + w - 1])``.
+    """
+    n = x.shape[0]
+    blocks = -(-n // w) + 1
+    padded = np.full(blocks * w, identity)
+    padded[:n] = x
+    grid = padded.reshape(blocks, w)
+    prefix = ufunc.accumulate(grid, axis=1).ravel()
+    suffix = ufunc.accumulate(grid[:, ::-1], axis=1)[:, ::-1].ravel()
+    return ufunc(suffix[:n], prefix[w - 1:w - 1 + n])
+
+
+class NumpyLowering(Lowering):
+    """The numpy lowering; it also checks every term for NaN, naming the term and the first time."""
+
+    def __init__(self, ops, semantics, signals, params=(), functions=(), dt: float = 1.0):
+        super().__init__(ops, semantics, signals, params, functions)
+        self.dt = dt
+        self.nan_diagnostics: list[Diagnostic] = []
+
+    def lower(self, node):
+        fresh = node not in self.memo
+        value = super().lower(node)
+        if fresh and isinstance(node, ir.Term) and not isinstance(node, (ir.SignalRef, ir.Const, ir.ParamRef)):
+            bad = np.isnan(value)
+            if np.any(bad):
+                children_nan = any(np.any(np.isnan(self.memo[c])) for c in node.children() if c in self.memo)
+                if not children_nan:
+                    k = int(np.argmax(bad)) if np.ndim(bad) else 0
+                    self.nan_diagnostics.append(Diagnostic(
+                        "E402", f"this term is undefined (NaN) at t = {k * self.dt:g} s (sample {k})", node.span,
+                        "guard the operation, e.g. sqrt(max(x, 0)) or a denominator kept away from 0"))
+        return value
+
+
+def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt: float,
+                      semantics: Semantics = Standard(), params: Mapping[str, float] = (),
+                      functions: Mapping[str, Callable] = (), sources=None) -> tuple[np.ndarray, NumpyLowering]:
+    """Robustness of a *discretised* core formula at every sample, and the lowering (its memo holds
+    every sub-formula's signal, which :func:`culprit` reads)."""
+    n = len(next(iter(signals.values()))) if signals else 1
+    arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+    lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt)
+    with np.errstate(invalid="ignore", over="ignore"):
+        rho = np.asarray(lowering.lower(formula), dtype=float)
+    rho = np.broadcast_to(rho, (n,)).copy()
+    if lowering.nan_diagnostics:
+        raise TraceError(lowering.nan_diagnostics, sources)
+    return rho, lowering
+
+
+@dataclass(frozen=True)
+class Culprit:
+    """The atom (or empty window) and the time that decide a robustness value."""
+
+    node: ir.Node
+    sample: int
+    value: float
+
+    def describe(self, dt: float) -> str:
+        from .printer import print_formula
+
+        where = f"t = {self.sample * dt:g} s"
+        if isinstance(self.node, ir.Temporal):
+            return f"{print_formula(self.node)} has an empty window at {where} (the trace ends)"
+        return f"{print_formula(self.node)} at {where} (robustness {self.value:g})"
+
+
+def culprit(node: ir.Node, k: int, lowering: Lowering) -> Optional[Culprit]:
+    """Walk down from ``node`` at sample ``k`` to the atom whose value equals the result (standard
+    semantics: every min/max returns one of its arguments)."""
+    memo = lowering.memo
+    n = lowering.ops.n
+
+    def value(x, i):
+        v = memo[x]
+        return float(v[i]) if np.ndim(v) else float(v)
+
+    def first(indices, child, target):
+        for i in indices:
+            if 0 <= i < n and value(child, i) == target:
+                return i
+        return None
+
+    while True:
+        target = value(node, k)
+        if isinstance(node, (ir.Predicate, ir.BoolConst, ir.Iff)):
+            return Culprit(node, k, target)
+        if isinstance(node, ir.Not):
+            node = node.arg
+            continue
+        if isinstance(node, (ir.And, ir.Or)):
+            nxt = next((a for a in node.args if value(a, k) == target), None)
+            if nxt is None:
+                return Culprit(node, k, target)
+            node = nxt
+            continue
+        if isinstance(node, (ir.Always, ir.Eventually, ir.Historically, ir.Once)):
+            lo, hi = node.interval.lo, node.interval.hi
+            span = range(k + lo, n if hi is None else min(n, k + hi + 1)) if node.future else \
+                range(k - lo, -1 if hi is None else max(-1, k - hi - 1), -1)
+            i = first(span, node.arg, target)
+            if i is None:
+                return Culprit(node, k, target)
+            node, k = node.arg, i
+            continue
+        if isinstance(node, (ir.Until, ir.Since)):
+            lo, hi = node.interval.lo, node.interval.hi
+            step = 1 if node.future else -1
+            last = (n - 1 if hi is None else min(n - 1, k + hi)) if node.future else (0 if hi is None else max(0, k - hi))
+            found = None
+            for kp in range(k + step * lo, last + step, step):
+                if not 0 <= kp < n:
+                    break
+                if value(node.rhs, kp) == target:
+                    found = (node.rhs, kp)
+                    break
+                between = range(k, kp, step) if node.future else range(k, kp, step)
+                j = first(between, node.lhs, target)
+                if j is not None and value(node.rhs, kp) >= target:
+                    found = (node.lhs, j)
+                    break
+            if found is None:
+                return Culprit(node, k, target)
+            node, k = found
+            continue
+        return Culprit(node, k, target)

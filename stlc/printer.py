@@ -1,0 +1,243 @@
+"""The canonical printer (``stlc fmt``, ``stlc compile``): one spelling per formula.
+
+Dispatches on the node class through the MRO (like sympy's printers). Parentheses are added only where
+precedence and associativity need them, plus around comparisons under temporal operators, for the
+reader. ``parse(print(phi)) == phi`` holds for every surface formula (a property test checks it).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from . import ir
+from .syntax import number_text
+
+# Binding strength, loosest first; mirrors grammar.lark.
+IFF, IMPLIES, OR, AND, BINARY_TEMPORAL, PREFIX, COMPARE, SUM, PRODUCT, UNARY, POWER, ATOM = range(12)
+
+
+class Printer:
+    def __init__(self, dt: Optional[float] = None):
+        # With dt, a discretised formula's sample bounds are shown back in seconds.
+        self.dt = dt
+
+    def __call__(self, node: ir.Node) -> str:
+        return self.text(node)[0]
+
+    def text(self, node) -> tuple[str, int]:
+        for cls in type(node).__mro__:
+            rule = getattr(self, "print_" + cls.__name__, None)
+            if rule is not None:
+                return rule(node)
+        raise TypeError(f"cannot print {type(node).__name__}")
+
+    def at(self, node, level: int) -> str:
+        """``node`` printed so that it binds at least as tightly as ``level``."""
+        s, own = self.text(node)
+        return s if own >= level else f"({s})"
+
+    def operand(self, node) -> str:
+        """Argument of a temporal operator or ``not``: parenthesise anything looser than a prefix,
+        and comparisons too (``always (x > 0)`` reads better than ``always x > 0``)."""
+        s, own = self.text(node)
+        return s if own >= PREFIX and own != COMPARE else f"({s})"
+
+    # ---- terms
+    def print_Const(self, node):
+        v = float(node.value)
+        return number_text(v), (UNARY if v < 0 else ATOM)
+
+    def print_Name(self, node):
+        return node.name, ATOM
+
+    print_SignalRef = print_ParamRef = print_Name
+
+    def print_Neg(self, node):
+        return "-" + self.at(node.arg, UNARY), UNARY
+
+    def print_BinOp(self, node):
+        level = SUM if node.op in "+-" else PRODUCT
+        return f"{self.at(node.lhs, level)} {node.op} {self.at(node.rhs, level + 1)}", level
+
+    def print_Pow(self, node):
+        return f"{self.at(node.base, ATOM)} ^ {number_text(node.exponent)}", POWER
+
+    def print_Apply(self, node):
+        if node.func == "^":
+            return f"{self.at(node.args[0], ATOM)} ^ {self.at(node.args[1], UNARY)}", POWER
+        return f"{node.func}({', '.join(self(a) for a in node.args)})", ATOM
+
+    print_Call = print_Apply
+
+    # ---- formulas
+    def print_BoolConst(self, node):
+        return ("true" if node.value else "false"), ATOM
+
+    def print_Compare(self, node):
+        return f"{self.at(node.lhs, SUM)} {node.op} {self.at(node.rhs, SUM)}", COMPARE
+
+    def print_Predicate(self, node):
+        term = node.term
+        if isinstance(term, ir.BinOp) and term.op == "-":
+            return f"{self.at(term.lhs, SUM)} >= {self.at(term.rhs, SUM)}", COMPARE
+        if isinstance(term, ir.Neg):
+            return f"{self.at(term.arg, SUM)} <= 0", COMPARE
+        return f"{self.at(term, SUM)} >= 0", COMPARE
+
+    def print_Not(self, node):
+        return "not " + self.operand(node.arg), PREFIX
+
+    def _chain(self, node, word, level):
+        first, *rest = node.args
+        parts = [self.at(first, level)] + [self.at(a, level + 1) for a in rest]
+        return f" {word} ".join(parts), level
+
+    def print_And(self, node):
+        return self._chain(node, "and", AND)
+
+    def print_Or(self, node):
+        return self._chain(node, "or", OR)
+
+    def print_Implies(self, node):
+        return f"{self.at(node.lhs, IMPLIES + 1)} implies {self.at(node.rhs, IMPLIES)}", IMPLIES
+
+    def print_Iff(self, node):
+        return f"{self.at(node.lhs, IFF)} iff {self.at(node.rhs, IFF + 1)}", IFF
+
+    def interval(self, iv: ir.Interval) -> str:
+        lo, hi = iv.lo, iv.hi
+        if hi is None and (lo is None or lo == 0 or (isinstance(lo, ir.Const) and lo.value == 0)):
+            return ""
+        return f"[{self.bound(lo)}, {self.bound(hi)}]"
+
+    def bound(self, b) -> str:
+        if b is None:
+            return "inf"
+        if isinstance(b, ir.Node):
+            return self.at(b, SUM)
+        if isinstance(b, int) and self.dt is not None:
+            return number_text(round(b * self.dt, 12))
+        return number_text(b)
+
+    def print_Temporal(self, node):
+        if isinstance(node, (ir.Until, ir.Since)):
+            return (f"{self.at_binary(node.lhs, BINARY_TEMPORAL)} {node.keyword}{self.interval(node.interval)} "
+                    f"{self.operand(node.rhs)}", BINARY_TEMPORAL)
+        return f"{node.keyword}{self.interval(node.interval)} {self.operand(node.arg)}", PREFIX
+
+    def at_binary(self, node, level):
+        s, own = self.text(node)
+        return s if own >= level and own != COMPARE else f"({s})"
+
+    # ---- declarations
+    def print_Module(self, node):
+        return "\n".join(self(item) for item in node.items), ATOM
+
+    def print_Import(self, node):
+        return f'import "{node.path}"', ATOM
+
+    def print_SignalDecl(self, node):
+        return f"signal {node.name}", ATOM
+
+    def print_ParamDecl(self, node):
+        return f"param {node.name} = {self(node.value)}", ATOM
+
+    def print_Def(self, node):
+        params = f"({', '.join(node.params)})" if node.params else ""
+        return f"def {node.name}{params} = {self(node.body)}", ATOM
+
+    def print_Extern(self, node):
+        return f"extern def {node.name}({', '.join(node.params)})", ATOM
+
+    def print_SpecDecl(self, node):
+        return f"spec {node.name} = {self(node.body)}", ATOM
+
+
+def print_formula(node: ir.Node, dt: Optional[float] = None) -> str:
+    return Printer(dt)(node)
+
+
+def format_source(text: str, file: str = "<string>") -> str:
+    """``stlc fmt``: the file printed canonically, comments kept, consecutive signals on one line."""
+    from .syntax import parse
+
+    module = parse(text, file)
+    comments = _comments(text)
+    printer = Printer()
+    out: list[str] = []
+    items = list(module.items)
+    i = 0
+    last_line = 0
+    while i < len(items):
+        item = items[i]
+        line = item.span.line
+        before = [c for c in comments if last_line < c[0] < line]
+        for c in before:
+            out.append(c[1])
+        if before and out and out[-1] != "":
+            pass
+        if isinstance(item, ir.SignalDecl):
+            names = [item.name]
+            while i + 1 < len(items) and isinstance(items[i + 1], ir.SignalDecl) and items[i + 1].span.line == line:
+                i += 1
+                names.append(items[i].name)
+            text_item = "signal " + ", ".join(names)
+        else:
+            text_item = printer(item)
+        end_line = _end_line(text, item, items[i + 1] if i + 1 < len(items) else None)
+        trailing = [c for c in comments if line <= c[0] <= end_line and c[0] not in {b[0] for b in before}]
+        if trailing:
+            text_item += "  " + " ".join(c[1] for c in trailing)
+        if out and _blank_before(text, line) and out[-1] != "":
+            out.insert(len(out) - len(before), "") if before else out.append("")
+        out.append(text_item)
+        last_line = end_line
+        i += 1
+    for c in comments:
+        if c[0] > last_line:
+            out.append(c[1])
+    return "\n".join(out).strip("\n") + "\n"
+
+
+def _comments(text: str) -> list[tuple[int, str]]:
+    out = []
+    for number, line in enumerate(text.splitlines(), 1):
+        in_string = False
+        for j, ch in enumerate(line):
+            if ch == '"':
+                in_string = not in_string
+            elif ch == "#" and not in_string:
+                out.append((number, line[j:].rstrip()))
+                break
+    return out
+
+
+def _end_line(text: str, item: ir.Node, following: Optional[ir.Node]) -> int:
+    """Last line that belongs to ``item``: up to the line before the next item."""
+    if following is None:
+        lines = text.splitlines()
+        last = len(lines)
+        while last > item.span.line and (not lines[last - 1].strip() or lines[last - 1].lstrip().startswith("#")):
+            last -= 1
+        return last
+    if following.span.line == item.span.line:
+        return item.span.line
+    return max(item.span.line, following.span.line - 1 - _trailing_blank_or_comment(text, following.span.line))
+
+
+def _trailing_blank_or_comment(text: str, line: int) -> int:
+    lines = text.splitlines()
+    count = 0
+    j = line - 2
+    while j >= 0 and (not lines[j].strip() or lines[j].lstrip().startswith("#")):
+        count += 1
+        j -= 1
+    return count
+
+
+def _blank_before(text: str, line: int) -> bool:
+    lines = text.splitlines()
+    j = line - 2
+    while j >= 0 and lines[j].lstrip().startswith("#"):
+        j -= 1
+    return j >= 0 and not lines[j].strip()
