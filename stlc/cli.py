@@ -131,6 +131,12 @@ def run_check(args) -> int:
     doc = load(args.spec, parse_params(args.param))
     semantics = _semantics(args.semantics)
     names = args.names or doc.specs
+    if not names:
+        from . import ir
+        from .diagnostics import Diagnostic, SpecError
+
+        raise SpecError([Diagnostic("E230", f"{args.spec} declares no spec", ir.Span(args.spec),
+                                    "add 'spec NAME = ...' to the file")])
     for name in names:
         doc.formula(name)  # unknown names fail before the trace is read
     trace = read_trace(args.trace)

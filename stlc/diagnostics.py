@@ -39,7 +39,7 @@ class Diagnostic:
 
     def render(self, source: Optional[str] = None) -> str:
         """GCC-style text; ``source`` (the file's text) adds the offending line and a caret."""
-        where = self.span.file if self.span.file else "<input>"
+        where = self.span.file if self.span.file and self.span.file != "<string>" else "stlc"
         if self.span:
             where = f"{where}:{self.span.line}:{self.span.column}"
         lines = [f"{where}: {self.severity}[{self.code}]: {self.message}"]

@@ -36,7 +36,7 @@ def loads(text: str, file: str = "<string>", params: Optional[Mapping[str, float
     diags = Collector()
     scope = passes.Scope()
     root = _load_module(text, file, scope, diags, sources, stack=[])
-    values = passes.param_values(scope, dict(params or {}), diags) if root is not None else {}
+    values = passes.param_values(scope, dict(params or {}), diags, file) if root is not None else {}
     doc = Document(root, scope, values, sources, diags, dict(params or {}))
     diags.raise_if_any(SpecError, sources)
     return doc
@@ -131,7 +131,7 @@ class Document:
 
     def _check_name(self, name: str) -> None:
         if name not in self._core:
-            raise SpecError([Diagnostic("E230", f"no spec named '{name}' in {self.file}",
+            raise SpecError([Diagnostic("E230", f"no spec named '{name}' in {self.file}", ir.Span(self.file),
                                         help=did_you_mean(name, self._core) or f"specs: {', '.join(self._core)}")])
 
     # ---- compiled forms
@@ -150,6 +150,9 @@ class Document:
     def discretised(self, name: str, dt: float) -> ir.Formula:
         """The core formula with bounds in samples of ``dt`` (raises E304 if a bound does not divide)."""
         diags = Collector()
+        if not (dt > 0 and math.isfinite(dt)):
+            diags.error("E305", f"the sampling period must be positive and finite, got {dt!r}", ir.Span(self.file))
+            diags.raise_if_any(SpecError)
         out = passes.discretise(self.formula(name), dt, diags)
         diags.raise_if_any(SpecError, self.sources)
         return out

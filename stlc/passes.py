@@ -410,7 +410,8 @@ def _kind(decl: ir.Node) -> str:
 # ------------------------------------------------------------------------- params
 
 
-def param_values(scope: Scope, overrides: Mapping[str, float], diags: Collector) -> dict[str, float]:
+def param_values(scope: Scope, overrides: Mapping[str, float], diags: Collector,
+                 file: str = "<string>") -> dict[str, float]:
     """Evaluate every param's default (params may use earlier params), then apply overrides."""
     values: dict[str, float] = {}
     state: dict[str, str] = {}
@@ -443,7 +444,7 @@ def param_values(scope: Scope, overrides: Mapping[str, float], diags: Collector)
 
     for name in overrides:
         if name not in scope.params:
-            diags.error("E203", f"unknown param '{name}'",
+            diags.error("E203", f"unknown param '{name}'", ir.Span(file),
                         help=did_you_mean(name, scope.params) or f"params declared: {', '.join(scope.params) or 'none'}")
     for name in scope.params:
         try:
@@ -474,7 +475,8 @@ def discretise(formula: ir.Formula, dt: float, diags: Optional[Collector] = None
     A bound ``b`` must satisfy ``|b/dt - round(b/dt)| <= 1e-9 * max(1, b/dt)`` (error E304 otherwise).
     """
     own = diags is None
-    diags = diags or Collector()
+    if diags is None:
+        diags = Collector()
     if not (dt > 0 and math.isfinite(dt)):
         diags.error("E305", f"the sampling period must be positive and finite, got {dt!r}")
         diags.raise_if_any()

@@ -158,48 +158,45 @@ def print_formula(node: ir.Node, dt: Optional[float] = None) -> str:
 
 
 def format_source(text: str, file: str = "<string>") -> str:
-    """``stlc fmt``: the file printed canonically, comments kept, consecutive signals on one line."""
+    """``stlc fmt``: the file printed canonically. Comments are kept (a comment on a declaration's
+    lines follows it), signals declared on one line stay on one line, and any run of blank lines
+    between declarations becomes one blank line."""
     from .syntax import parse
 
     module = parse(text, file)
     comments = _comments(text)
     printer = Printer()
+    # (first line, last line, text) for each declaration, with signal lists merged.
+    entries: list[list] = []
+    for item in module.items:
+        first = item.span.line
+        last = text.count("\n", 0, max(item.span.start, item.span.end - 1)) + 1
+        if isinstance(item, ir.SignalDecl) and entries and entries[-1][3] == "signal" and entries[-1][0] == first:
+            entries[-1][2] += ", " + item.name
+            continue
+        body = f"signal {item.name}" if isinstance(item, ir.SignalDecl) else printer(item)
+        entries.append([first, last, body, "signal" if isinstance(item, ir.SignalDecl) else ""])
+    events = []
+    claimed = set()
+    for first, last, body, _ in entries:
+        trailing = [c for line, c in comments if first <= line <= last]
+        claimed.update(line for line, _ in comments if first <= line <= last)
+        events.append((first, last, body + ("  " + " ".join(trailing) if trailing else "")))
+    events += [(line, line, c) for line, c in comments if line not in claimed]
+    events.sort()
+    source_lines = text.splitlines()
     out: list[str] = []
-    items = list(module.items)
-    i = 0
-    last_line = 0
-    while i < len(items):
-        item = items[i]
-        line = item.span.line
-        before = [c for c in comments if last_line < c[0] < line]
-        for c in before:
-            out.append(c[1])
-        if before and out and out[-1] != "":
-            pass
-        if isinstance(item, ir.SignalDecl):
-            names = [item.name]
-            while i + 1 < len(items) and isinstance(items[i + 1], ir.SignalDecl) and items[i + 1].span.line == line:
-                i += 1
-                names.append(items[i].name)
-            text_item = "signal " + ", ".join(names)
-        else:
-            text_item = printer(item)
-        end_line = _end_line(text, item, items[i + 1] if i + 1 < len(items) else None)
-        trailing = [c for c in comments if line <= c[0] <= end_line and c[0] not in {b[0] for b in before}]
-        if trailing:
-            text_item += "  " + " ".join(c[1] for c in trailing)
-        if out and _blank_before(text, line) and out[-1] != "":
-            out.insert(len(out) - len(before), "") if before else out.append("")
-        out.append(text_item)
-        last_line = end_line
-        i += 1
-    for c in comments:
-        if c[0] > last_line:
-            out.append(c[1])
-    return "\n".join(out).strip("\n") + "\n"
+    previous_last = None
+    for first, last, body in events:
+        if previous_last is not None and any(not source_lines[j].strip() for j in range(previous_last, first - 1)):
+            out.append("")
+        out.append(body)
+        previous_last = last
+    return "\n".join(out) + "\n"
 
 
 def _comments(text: str) -> list[tuple[int, str]]:
+    """(line, comment) for every ``#`` comment outside a string."""
     out = []
     for number, line in enumerate(text.splitlines(), 1):
         in_string = False
@@ -210,34 +207,3 @@ def _comments(text: str) -> list[tuple[int, str]]:
                 out.append((number, line[j:].rstrip()))
                 break
     return out
-
-
-def _end_line(text: str, item: ir.Node, following: Optional[ir.Node]) -> int:
-    """Last line that belongs to ``item``: up to the line before the next item."""
-    if following is None:
-        lines = text.splitlines()
-        last = len(lines)
-        while last > item.span.line and (not lines[last - 1].strip() or lines[last - 1].lstrip().startswith("#")):
-            last -= 1
-        return last
-    if following.span.line == item.span.line:
-        return item.span.line
-    return max(item.span.line, following.span.line - 1 - _trailing_blank_or_comment(text, following.span.line))
-
-
-def _trailing_blank_or_comment(text: str, line: int) -> int:
-    lines = text.splitlines()
-    count = 0
-    j = line - 2
-    while j >= 0 and (not lines[j].strip() or lines[j].lstrip().startswith("#")):
-        count += 1
-        j -= 1
-    return count
-
-
-def _blank_before(text: str, line: int) -> bool:
-    lines = text.splitlines()
-    j = line - 2
-    while j >= 0 and lines[j].lstrip().startswith("#"):
-        j -= 1
-    return j >= 0 and not lines[j].strip()

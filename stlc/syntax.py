@@ -107,19 +107,20 @@ def _transformer(file: str):
         def signal_decl(self, meta, names):
             return tuple(ir.SignalDecl(str(n), sp(n)) for n in names)
 
+        # A declaration's span covers the whole statement (stlc fmt needs its extent).
         def param_decl(self, meta, c):
-            return ir.ParamDecl(str(c[0]), c[1], sp(c[0]))
+            return ir.ParamDecl(str(c[0]), c[1], sp(meta))
 
         def def_decl(self, meta, c):
             name, params, body = c
-            return ir.Def(str(name), tuple(params or ()), body, sp(name))
+            return ir.Def(str(name), tuple(params or ()), body, sp(meta))
 
         def extern_decl(self, meta, c):
             name, params = c
-            return ir.Extern(str(name), tuple(params or ()), sp(name))
+            return ir.Extern(str(name), tuple(params or ()), sp(meta))
 
         def spec_decl(self, meta, c):
-            return ir.SpecDecl(str(c[0]), c[1], sp(c[0]))
+            return ir.SpecDecl(str(c[0]), c[1], sp(meta))
 
         def param_list(self, meta, names):
             return tuple(str(n) for n in names if n is not None)

@@ -33,7 +33,12 @@ stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot; this keeps it at least
 stance foot, which is more than the simulator's contact distance, and forces crossings to pass in
 front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
 
-Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2 - w_rho rho.
+Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
+      + w_ref sum_keyframes |sigma - sigma_ref|^2 - w_rho rho.
+The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
+receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
+in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
+(sigma_ref = (v_apex^2, -w^2 d_apex^2), a parameter) removes that without touching the spec.
 
 Solver: IPOPT (exact Hessian, MUMPS), warm-started from the shifted previous primal-dual solution,
 ``mu_init`` 1e-4; the NLP functions can be compiled to C (``codegen=True``). A solve that fails
@@ -52,9 +57,53 @@ from typing import Callable, Optional
 import numpy as np
 
 from .alip import AlipFootPlacement, FootCommand, clip_foothold
-from .lipm import Gait, casadi_ops, flow, orbital_energy, reset
+from .lipm import Gait, apex_of_gait, casadi_ops, flow, orbital_energy, reset
 
-__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness"]
+__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp"]
+
+
+def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
+    """Generate C for the solver's NLP functions and compile it to a shared library, cached by the
+    hash of the source under ``$STLC_CACHE_DIR`` (default ``~/.cache/stlc``). Returns the library's
+    path, or None when no C compiler works (the caller then keeps the SX virtual machine).
+
+    Why: the exact Hessian of the robustness dominates a tick in the SX VM (~0.7 ms per evaluation in
+    a probe, ~0.03 ms compiled); compiling costs seconds, hence the cache.
+    """
+    import hashlib
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if cc is None:
+        return None
+    cache = os.path.expanduser(os.environ.get("STLC_CACHE_DIR", "~/.cache/stlc"))
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)  # generate_dependencies writes into the working directory
+            solver.generate_dependencies("stl_mpc_nlp.c")
+        finally:
+            os.chdir(cwd)
+        src = os.path.join(tmp, "stl_mpc_nlp.c")
+        digest = hashlib.sha256(open(src, "rb").read() + " ".join(flags).encode()).hexdigest()[:16]
+        so = os.path.join(cache, f"stl_mpc_{digest}.so")
+        if os.path.exists(so):
+            return so
+        os.makedirs(cache, exist_ok=True)
+        tmp_so = os.path.join(tmp, "out.so")
+        try:
+            subprocess.run([cc, *flags, "-fPIC", "-shared", src, "-o", tmp_so, "-lm"], check=True,
+                           capture_output=True, timeout=600)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        # atomic publish: concurrent workers may compile the same library
+        part = so + f".{os.getpid()}.part"
+        shutil.copyfile(tmp_so, part)
+        os.replace(part, so)
+        return so
 
 
 @dataclass(frozen=True)
@@ -64,14 +113,18 @@ class MpcConfig:
     w_u: float = 0.02              # swing effort weight
     w_T: float = 1.0               # duration regulariser weight [1/s^2]
     w_rho: float = 1.0             # robustness weight
+    w_ref: float = 2.0             # keyframe orbital energies to the nominal gait's [s^4/m^4]
     allow_cross: bool = True
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
     keepout_b: float = 0.12        # lateral semi-axis [m]
     reach_mpc: float = 0.5         # CoM reach kept by the plan (the plant falls at gait.reach_max)
     dt_min: float = 0.01           # shortest remaining step the plan may choose [s]
     rho_min: float = 0.0           # the spec constraint: rho >= rho_min
-    semantics: str = "standard"    # or "lse:<k>"
-    codegen: bool = False          # compile the NLP's functions to C with the system compiler
+    # The NLP needs a smooth robustness: with the exact min/max (Standard) IPOPT stalls at the kinks
+    # (max_iter on most ticks in a probe); LogSumExp(k) converges in a few iterations. Its value is
+    # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
+    semantics: str = "lse:50"      # or "standard"
+    codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
     max_iter: int = 40
     tol: float = 1e-6
     spec_name: str = "phi_loco"
@@ -144,15 +197,21 @@ class StlMpc:
         ops = casadi_ops()
         nz = S + S * N * 2
         z = ca.SX.sym("z", nz)
-        P = ca.SX.sym("P", 10)
-        x0, t_step0, side0, foot0 = P[0:6], P[6], P[7], P[8:10]
+        P = ca.SX.sym("P", 12)
+        x0, t_step0, side0, foot0, sigma_ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
         T = [z[j] for j in range(S)]
         U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
 
         sig = {n: [] for n in ("com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x",
                                "swing_y", "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z")}
 
+        tracking = 0
+
         def sample(X, foot, side, ts, kf):
+            nonlocal tracking
+            if kf:
+                # keyframe orbits near the nominal gait's (a reference where the spec is indifferent)
+                tracking += (orbital_energy(X[0], X[2], w) - sigma_ref[0]) ** 2 + (orbital_energy(X[1], X[3], w) - sigma_ref[1]) ** 2
             sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
             sig["com_vx"].append(X[2]); sig["com_vy"].append(X[3])
             sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])
@@ -208,7 +267,7 @@ class StlMpc:
         con(rho, c.rho_min, ca.inf)
 
         dur = [t_step0 + T[0]] + T[1:]
-        J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) - c.w_rho * rho
+        J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking - c.w_rho * rho
 
         nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
         opts = {
@@ -226,9 +285,15 @@ class StlMpc:
             "ipopt.max_iter": c.max_iter,
             "ipopt.hessian_approximation": "exact",
         }
-        if c.codegen:
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+        self.nlp = nlp
         self.solver = ca.nlpsol("stl_mpc", "ipopt", nlp, opts)
+        self.codegen_path = None
+        if c.codegen:
+            so = compile_nlp(self.solver)
+            if so is not None:
+                # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
+                self.solver = ca.nlpsol("stl_mpc", "ipopt", so, opts)
+                self.codegen_path = so
         self._lbg = np.array(lbg, dtype=float)
         self._ubg = np.array(ubg, dtype=float)
         self._nz, self._ng = nz, len(g_list)
@@ -249,6 +314,11 @@ class StlMpc:
         self._last_side = None
         self._last_t = None
 
+    def _params(self, state) -> np.ndarray:
+        v_apex, d_apex = apex_of_gait(self.gait)
+        ref = [v_apex ** 2, -(self.gait.w * d_apex) ** 2]
+        return np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot, ref])
+
     def _bounds(self, t_step: float):
         g, c = self.gait, self.cfg
         lbx = np.full(self._nz, -g.u_max)
@@ -260,13 +330,31 @@ class StlMpc:
         ubx[1:self._S] = g.T_max
         return lbx, ubx
 
+    def cold_guess(self, state) -> np.ndarray:
+        """Nominal durations, and constant swing velocities that carry each swing foot straight to the
+        nominal foothold (one nominal step length ahead, one step width to the swing leg's side)."""
+        g = self.gait
+        N, S = self._N, self._S
+        z = np.zeros(self._nz)
+        z[0] = max(g.T - state.t_step, self.cfg.dt_min)
+        z[1:S] = g.T
+        v_apex, _ = apex_of_gait(g)
+        step = 2 * v_apex * math.sinh(g.w * g.T / 2) / g.w
+        s = np.asarray(state.s, dtype=float)
+        side = state.side
+        for j in range(S):
+            target = np.array([step, -side * g.width])
+            u = np.clip((target - s) / z[j], -g.u_max, g.u_max)
+            z[S + 2 * j * N:S + 2 * (j + 1) * N] = np.tile(u, N)
+            s = -(s + u * z[j])
+            side = -side
+        return z
+
     def _initial_guess(self, state, lbx, ubx) -> np.ndarray:
         g = self.gait
         N, S = self._N, self._S
         if self._z is None:
-            z = np.zeros(self._nz)
-            z[0] = g.T - state.t_step
-            z[1:S] = g.T
+            z = self.cold_guess(state)
         else:
             z = self._z.copy()
             if state.side != self._last_side:
@@ -283,7 +371,7 @@ class StlMpc:
     def solve(self, state) -> MpcPlan:
         """Solve once for ``state`` (see the module docstring for the fall-back chain)."""
         c = self.cfg
-        P = np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot])
+        P = self._params(state)
         lbx, ubx = self._bounds(state.t_step)
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
@@ -355,6 +443,6 @@ class StlMpc:
     # ------------------------------------------------------------------ introspection
     def plan_signals(self, plan: MpcPlan, state) -> dict:
         """The spec signals at the plan's knots (numpy), e.g. to re-check rho with the numpy monitor."""
-        P = np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot])
+        P = self._params(state)
         M = np.asarray(self._signals_fn(plan.z, P))
         return {n: M[:, i].copy() for i, n in enumerate(self.signal_names)}

@@ -182,8 +182,9 @@ def simulate(
     gait = gait or Gait()
     w = gait.w
     x0 = periodic_touchdown_state(gait, initial_side)
+    # centred on the treadmill: the feet at +-W/2
     st = ReducedState(p=x0[0:2].copy(), v=x0[2:4].copy(), s=x0[4:6].copy(), side=initial_side, t_step=0.0,
-                      foot=np.zeros(2), t=0.0)
+                      foot=np.array([0.0, initial_side * 0.5 * gait.width]), t=0.0)
     rec = {n: [] for n in SIGNALS}
     times = []
     _record(rec, st, gait, keyframe=True)
@@ -325,8 +326,9 @@ def load_loco_spec(gait: Gait | None = None, path: str | os.PathLike | None = No
 @dataclass
 class Recovery:
     """Verdict of one pushed walk. ``success`` = no fall, no leg contact, every foothold on the
-    treadmill (``always phi_foot``), one of the first two keyframes after the push inside the
-    Riemannian region (``phi_riem``), and the last two keyframes too (walking on)."""
+    treadmill (``always phi_foot``), one of the first two keyframes after the push a proper apex
+    keyframe inside the Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last two
+    keyframes too (walking on)."""
 
     success: bool
     reason: str
@@ -338,13 +340,14 @@ class Recovery:
 def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
     """Check a pushed walk with the numpy reference monitor.
 
-    ``phi_riem`` is evaluated at every sample and read at the keyframe samples (first sample after
-    each touchdown) that follow the end of the push; ``phi_loco`` is reported at the end of the
+    ``phi_step`` (a keyframe whose state is in the Riemannian region) is evaluated at every sample
+    and read at the keyframe samples (first sample after each touchdown) that follow the end of the
+    push; ``phi_loco`` is reported at the end of the
     push (its ``eventually`` then ranges over the rest of the trace).
     """
     tr = result.trace
     sig = tr.signals
-    riem = np.asarray(doc.robustness("phi_riem", sig, tr.dt), dtype=float)
+    riem = np.asarray(doc.robustness("phi_step", sig, tr.dt), dtype=float)
     foot = np.asarray(doc.robustness("phi_foot", sig, tr.dt), dtype=float)
     loco = np.asarray(doc.robustness("phi_loco", sig, tr.dt), dtype=float)
     rho_foot = float(np.min(foot))
@@ -361,7 +364,7 @@ def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_k
         return Recovery(False, f"only {len(riem_kf)} steps after the push", rho_loco, rho_foot, riem_kf)
     if max(riem_kf[:recovery_steps]) < 0:
         return Recovery(False, f"keyframe not back in the region within {recovery_steps} steps "
-                        f"(phi_riem {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
+                        f"(phi_step {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
     if min(riem_kf[-walk_on_keyframes:]) < 0:
         return Recovery(False, "did not walk on inside the region", rho_loco, rho_foot, riem_kf)
     return Recovery(True, "recovered", rho_loco, rho_foot, riem_kf)

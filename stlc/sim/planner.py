@@ -163,3 +163,51 @@ class ALIPPlanner:
         footholds = np.array(fh)
         return Plan(footholds=footholds, step_durations=np.full(k, T), com_height=H,
                     com_vel=np.array(self.speed, dtype=float), stance_side=state.stance_side, t_plan=t)
+
+
+class StlMpcPlanner:
+    """Adapter: the STL-MPC of ``stlc.loco.mpc`` (``StlMpc``) behind the :class:`Planner` protocol.
+
+    The loco package's controllers take a stance-foot-frame state ``(p, v, s, side, t_step, foot, t)``
+    and return a ``FootCommand`` (foothold relative to the stance foot, time to touchdown, and the
+    full ``MpcPlan``).  This class converts one into the other; the MPC itself, its gait and its spec
+    are the loco engineer's.  ``speed`` is the gait's ``v_des`` (CoM velocity at the step switch),
+    the same meaning as :class:`ALIPPlanner`'s ``speed``.
+    """
+
+    def __init__(self, speed: float = 0.6, com_height: float = 0.80, period: float = 0.35, width: float = 0.32,
+                 rate_hz: float = 30.0, **mpc_options):
+        from dataclasses import replace
+
+        from stlc.loco.lipm import Gait
+        from stlc.loco.mpc import MpcConfig, StlMpc
+
+        gait = replace(Gait(), H=com_height, T=period, width=width, v_des=speed)
+        self.gait = gait
+        self.mpc = StlMpc(gait, MpcConfig(**mpc_options) if mpc_options else None, control_dt=1.0 / rate_hz)
+        self.rate_hz = rate_hz
+        self.speed = speed
+
+    @property
+    def stats(self) -> dict:
+        return self.mpc.stats
+
+    def plan(self, state: ReducedState, t: float) -> Plan:
+        from stlc.loco.reduced_sim import ReducedState as LocoState
+
+        foot = np.asarray(state.stance_foot, dtype=float)
+        ls = LocoState(p=np.asarray(state.com_pos[:2]) - foot, v=np.asarray(state.com_vel[:2], dtype=float),
+                       s=np.asarray(state.swing_foot, dtype=float) - foot, side=int(state.stance_side),
+                       t_step=float(state.t_in_step), foot=foot, t=float(t))
+        cmd = self.mpc(ls)
+        mp = cmd.plan
+        if mp is not None and getattr(mp, "footholds", None) is not None:
+            footholds = np.asarray(mp.footholds, dtype=float).reshape(-1, 2)
+            durs = np.asarray(mp.durations, dtype=float).copy()
+            footholds[0] = foot + np.asarray(cmd.foothold, dtype=float)
+            durs[0] = state.t_in_step + float(cmd.t_remaining)
+        else:
+            footholds = (foot + np.asarray(cmd.foothold, dtype=float))[None, :]
+            durs = np.array([state.t_in_step + float(cmd.t_remaining)])
+        return Plan(footholds=footholds, step_durations=durs, com_height=self.gait.H,
+                    com_vel=np.array([self.speed, 0.0]), stance_side=state.stance_side, t_plan=t)

@@ -41,7 +41,7 @@ TRACE_SIGNALS = ("com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stan
 #: Additional diagnostics written to the CSV.
 EXTRA_SIGNALS = ("com_z", "contact_left", "contact_right", "target_x", "target_y", "push_fx", "push_fy")
 
-DEFAULT_SPEC_FILE = os.path.join("specs", "loco", "locomotion.stl")
+DEFAULT_SPEC_FILE = os.path.join("specs", "loco", "loco.stl")
 DEFAULT_SPEC_NAME = "phi_loco"
 
 LEFT, RIGHT = 0, 1
@@ -107,6 +107,7 @@ class SimConfig:
     record_frames: Optional[object] = None  # callable(model, data) per frame time, for video
     frame_dt: float = 1.0 / 30.0
     progress: bool = False
+    check_spec: bool = True  # run check_trace on the trace at the end (verdict + robustness)
 
 
 @dataclass
@@ -147,13 +148,13 @@ def make_planner(name: str, speed: float, cfg: SimConfig):
         return ALIPPlanner(speed=(speed, 0.0), com_height=cfg.com_height, period=cfg.period, width=cfg.width,
                            rate_hz=cfg.planner_rate)
     if name in ("stl-mpc", "stl_mpc", "stlmpc"):
+        from .planner import StlMpcPlanner
+
         try:
-            from stlc.loco import make_sim_planner  # provided by the loco engineer
+            return StlMpcPlanner(speed=speed, com_height=cfg.com_height, period=cfg.period, width=cfg.width,
+                                 rate_hz=cfg.planner_rate)
         except ImportError as exc:
-            raise RuntimeError("the STL-MPC planner is not available yet (stlc.loco.make_sim_planner "
-                               f"could not be imported: {exc}); use --planner alip") from exc
-        return make_sim_planner(speed=speed, com_height=cfg.com_height, period=cfg.period, width=cfg.width,
-                                rate_hz=cfg.planner_rate)
+            raise RuntimeError(f"the STL-MPC planner is not available ({exc}); use --planner alip") from exc
     raise ValueError(f"unknown planner {name!r}: choose alip or stl-mpc")
 
 
@@ -472,6 +473,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     res = RunResult(fell=fell, fall_time=fall_time, fall_reason=fall_reason, sim_time=sim_time, wall_time=wall,
                     rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace, push_time=push_time,
                     leg_contacts=leg_contacts, qp_failures=wbc.n_fail, tracking=tracking, config=cfg)
+    if cfg.check_spec:
+        res.check = check_trace(trace, params={"w": w})
     return res
 
 
@@ -487,11 +490,13 @@ def write_trace_csv(trace: dict, path: str) -> None:
 
 
 def check_trace(trace: dict, spec_file: Optional[str] = None, spec_name: Optional[str] = None,
-                dt: Optional[float] = None) -> dict:
+                dt: Optional[float] = None, params: Optional[dict] = None) -> dict:
     """Check a trace against the locomotion spec with the language core's numpy monitor.
 
     Returns ``{"verdict": bool | None, "robustness": float | None, "note": str}``; ``robustness`` is
-    rho[0] of ``stlc.load(spec_file).robustness(spec_name, signals, dt)`` and ``verdict`` is rho >= 0.
+    rho[0] of ``stlc.load(spec_file, params).robustness(spec_name, signals, dt)`` and ``verdict`` is
+    rho >= 0.  ``params`` overrides spec parameters; :func:`simulate` passes ``w = sqrt(g / H)`` so
+    that the Riemannian region uses the same LIPM frequency as the recorded ``sigma_x, sigma_y``.
     When the language core or the spec file is not available yet the verdict is ``None`` and ``note``
     says why; the simulation itself never depends on it.
     """
@@ -516,7 +521,7 @@ def check_trace(trace: dict, spec_file: Optional[str] = None, spec_name: Optiona
         return {"verdict": None, "robustness": None, "note": f"spec file {spec_file} not found"}
     signals = {k: np.asarray(trace[k], dtype=float) for k in TRACE_SIGNALS}
     try:
-        doc = load(spec_file)
+        doc = load(spec_file, params=params) if params else load(spec_file)
         rho = np.asarray(doc.robustness(spec_name, signals, dt), dtype=float)
     except Exception as exc:  # report the language core's message, never crash the run
         return {"verdict": None, "robustness": None, "note": f"spec check failed: {type(exc).__name__}: {exc}"}

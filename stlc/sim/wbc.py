@@ -46,6 +46,7 @@ leaves the planned motion alone.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -170,6 +171,27 @@ def _rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
     return w * (ang / (2.0 * np.sin(ang)))
 
 
+def _orientation_error(quat, yaw: float) -> np.ndarray:
+    """World-frame rotation vector of q_des * q^-1, q_des = yaw about z (roll = pitch = 0).
+
+    Pure-Python quaternion algebra: for one 3-vector this is ~10x cheaper than numpy on 3x3 matrices.
+    """
+    w, x, y, z = float(quat[0]), -float(quat[1]), -float(quat[2]), -float(quat[3])  # q^-1 (unit q)
+    cw, sz = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    # (cw, 0, 0, sz) * (w, x, y, z)
+    ew = cw * w - sz * z
+    ex = cw * x - sz * y
+    ey = cw * y + sz * x
+    ez = cw * z + sz * w
+    if ew < 0.0:
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    n = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if n < 1e-9:
+        return np.array([2.0 * ex, 2.0 * ey, 2.0 * ez])
+    k = 2.0 * math.atan2(n, ew) / n
+    return np.array([k * ex, k * ey, k * ez])
+
+
 def _yaw_matrix(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -214,6 +236,10 @@ class WholeBodyController:
         spin = [int(model.jnt_dofadr[model.joint(f"{s}-achilles-rod").id]) for s in SIDE_NAME]
         self._dep_used = np.array([d_ for d_ in self.idx.dep_dof if d_ not in spin])
         self._Jraw = np.zeros((6 + 6 + 12, nv))
+        from scipy.linalg.lapack import dposv
+
+        self._dposv = dposv
+        self._eye_f = {2: np.eye(6), 4: np.eye(12)}
         g = self.g
         self._com_kp = np.asarray(g.com_kp, dtype=float)
         self._com_kd = np.asarray(g.com_kd, dtype=float)
@@ -254,9 +280,15 @@ class WholeBodyController:
         """
         Jeq = data.efc_J[: 12 * self.m.nv].reshape(12, self.m.nv)
         Ad = Jeq[:, self._dep_used]
-        Ai = Jeq[:, self.idx.ind_dof]
         AtA = Ad.T @ Ad
-        self._G[self._dep_used] = -np.linalg.solve(AtA, Ad.T @ Ai)
+        rhs = Ad.T @ Jeq[:, self.idx.ind_dof]
+        _, X, info = self._dposv(AtA, rhs, overwrite_a=1, overwrite_b=1)  # LAPACK Cholesky solve
+        if info != 0:  # singular loop Jacobian (should not happen): fall back to a pseudo-inverse
+            X = np.linalg.pinv(Ad, rcond=1e-6) @ Jeq[:, self.idx.ind_dof]
+            X = -X
+            self._G[self._dep_used] = X
+            return self._G
+        self._G[self._dep_used] = -X
         return self._G
 
     # ------------------------------------------------------------------ control
@@ -271,7 +303,7 @@ class WholeBodyController:
         self._tick += 1
         qd_pred = self._qd_act0 + self._vd_act * (data.time - self._t_qp)
         tau = self._tau_qp - self.damping * (qd_act - qd_pred)
-        np.clip(tau, -idx.tau_max, idx.tau_max, out=tau)
+        tau = np.minimum(np.maximum(tau, -idx.tau_max), idx.tau_max)
         data.ctrl[:] = tau / idx.gear
         self.last_tau = tau
         return tau
@@ -330,9 +362,8 @@ class WholeBodyController:
             b[0:2] = cmd.com_acc[:2]
         self.last_vcom = vcom.copy()
         w[0:3] = self._w_com if len(stance) == 2 else self._w_com_ss
-        R = data.xmat[idx.pelvis].reshape(3, 3)
-        e_ori = _rotvec_from_matrix(_yaw_matrix(cmd.yaw) @ R.T)
-        self.int_ori = np.clip(self.int_ori + e_ori * dt, -0.1, 0.1)
+        e_ori = _orientation_error(data.xquat[idx.pelvis], cmd.yaw)
+        self.int_ori = np.minimum(np.maximum(self.int_ori + e_ori * dt, -0.1), 0.1)
         b[3:6] = g.ori_kp * e_ori - g.ori_kd * Jv[3:6] + g.ori_ki * self.int_ori
         w[3:6] = g.w_ori
         r = 6
@@ -358,7 +389,7 @@ class WholeBodyController:
         H[:ni, :ni] += self._reg_diag
         c[6:ni] += g.w_post * (g.post_kp * (idx.home_q - q_act) - g.post_kd * v[6:])
         if nf:
-            H[ni:, ni:] += g.w_force * np.eye(nf)
+            H[ni:, ni:] += g.w_force * self._eye_f[nc]
         # tau = T x + t0, T = [Mr[6:], -Jc[:, 6:]^T]
         T = np.empty((10, nx))
         T[:, :ni] = Mr[6:]
@@ -368,7 +399,8 @@ class WholeBodyController:
         c -= g.w_tau * (T.T @ t0)
 
         # constraints, built transposed for quadprog (C^T x >= b): base dynamics (equalities), friction
-        n_unload = sum(1 for i in range(nc) if np.isfinite(cmd.max_normal[foot_of_pt[i]]))
+        unload = np.isfinite(cmd.max_normal[0]) or np.isfinite(cmd.max_normal[1])
+        n_unload = sum(1 for i in range(nc) if np.isfinite(cmd.max_normal[foot_of_pt[i]])) if unload else 0
         ncon = 6 + 5 * nc + n_unload
         Ct = np.zeros((nx, ncon))
         bc = np.zeros(ncon)
@@ -379,14 +411,13 @@ class WholeBodyController:
             Ct[ni:, 6:6 + 5 * nc] = self._fric_t[nc]
             bc[6:6 + 5 * nc] = self._fric_b[nc]
             col = 6 + 5 * nc
-            for i in range(nc):
+            for i in range(nc if n_unload else 0):
                 fm = cmd.max_normal[foot_of_pt[i]]
                 if np.isfinite(fm):
                     Ct[ni + 3 * i + 2, col] = -1.0
                     bc[col] = -max(0.5 * fm, g.f_min)
                     col += 1
-        H = 0.5 * (H + H.T)
-        try:
+        try:  # H is symmetric by construction (sums of A^T W A)
             x = quadprog.solve_qp(H, c, Ct, bc, 6)[0]
             tau = T @ x + t0
             if np.any(np.abs(tau) > idx.tau_max):
@@ -401,7 +432,7 @@ class WholeBodyController:
             self.n_fail += 1
             self.last_status = str(exc)
             return
-        self._tau_qp = np.clip(tau, -idx.tau_max, idx.tau_max)
+        self._tau_qp = np.minimum(np.maximum(tau, -idx.tau_max), idx.tau_max)
         self._vd_act = x[6:ni].copy()
         self.last_forces = x[ni:]
         self.last_vdot = x[:ni]

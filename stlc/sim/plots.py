@@ -1,0 +1,92 @@
+"""Plots of a run: CoM trajectory and velocity, footholds on the treadmill, orbital energies.
+
+matplotlib is imported inside the functions (it costs ~1 s) with the non-interactive Agg backend.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_com", "plot_footholds"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_com(result, path: str) -> str:
+    """Four panels against time: CoM x, CoM y with the stance foot, CoM velocity, pelvis height."""
+    plt = _plt()
+    tr = result.trace
+    t = tr["time"]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    ax[0].plot(t, tr["com_x"], label="CoM x")
+    ax[0].plot(t, tr["foot_x"], ".", ms=2, label="stance foot x")
+    ax[0].set_ylabel("x [m]")
+    ax[1].plot(t, tr["com_y"], label="CoM y")
+    ax[1].plot(t, tr["foot_y"], ".", ms=2, label="stance foot y")
+    ax[1].set_ylabel("y [m]")
+    ax[2].plot(t, tr["com_vx"], label="v_x")
+    ax[2].plot(t, tr["com_vy"], label="v_y")
+    ax[2].set_ylabel("CoM velocity [m/s]")
+    ax[3].plot(t, tr["pelvis_z"], label="pelvis z")
+    ax[3].plot(t, tr["com_z"], label="CoM z")
+    ax[3].set_ylabel("height [m]")
+    ax[3].set_xlabel("time [s]")
+    push = np.abs(tr["push_fx"]) + np.abs(tr["push_fy"]) > 0
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8)
+        if push.any():
+            a.axvspan(t[push][0], t[push][-1], color="red", alpha=0.2)
+    title = "fell: " + result.fall_reason if result.fell else "no fall"
+    fig.suptitle(f"Cassie closed loop ({title})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_footholds(result, path: str, treadmill=None) -> str:
+    """Top view: CoM path, footholds (left/right) and their planned targets, the treadmill rectangle."""
+    plt = _plt()
+    from matplotlib.patches import Rectangle
+
+    from .scene import TREADMILL
+
+    tm = treadmill or TREADMILL
+    tr = result.trace
+    fig, ax = plt.subplots(figsize=(10, 4))
+    xs = np.concatenate([tr["com_x"], [s["x"] for s in result.steps]]) if result.steps else tr["com_x"]
+    x_lo, x_hi = float(np.min(xs)) - 0.5, float(np.max(xs)) + 0.5
+    ax.add_patch(Rectangle((tm.x_min, tm.y_min), tm.x_max - tm.x_min, tm.y_max - tm.y_min, color="0.85",
+                           label="treadmill"))
+    ax.plot(tr["com_x"], tr["com_y"], "k-", lw=1, label="CoM")
+    for side, col in (("left", "tab:blue"), ("right", "tab:orange")):
+        st = [s for s in result.steps if s["side"] == side]
+        if st:
+            ax.plot([s["x"] for s in st], [s["y"] for s in st], "o", color=col, ms=5, label=f"{side} foothold")
+            ax.plot([s["target_x"] for s in st], [s["target_y"] for s in st], "x", color=col, ms=5,
+                    label=f"{side} target")
+    push = np.abs(tr["push_fx"]) + np.abs(tr["push_fy"]) > 0
+    if push.any():
+        i = int(np.flatnonzero(push)[0])
+        f = np.array([tr["push_fx"][i], tr["push_fy"][i]])
+        f = 0.3 * f / max(np.linalg.norm(f), 1e-9)
+        ax.annotate("", xy=(tr["com_x"][i] + f[0], tr["com_y"][i] + f[1]), xytext=(tr["com_x"][i], tr["com_y"][i]),
+                    arrowprops=dict(color="red", arrowstyle="->", lw=2))
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(min(tm.y_min, float(np.min(tr["com_y"]))) - 0.2, max(tm.y_max, float(np.max(tr["com_y"]))) + 0.2)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper left", fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
