@@ -16,13 +16,14 @@ from typing import Optional, Sequence
 
 EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
 
-# Sub-commands that live with the code they drive; imported only to register their parsers
-# (their heavy imports happen when they run).
+# Sub-commands that live with the code they drive: (name, help, module, function). Only the module of
+# the command being run is imported (it registers its own arguments), so `stlc --help` and `stlc check`
+# never import numpy, casadi or mujoco through them.
 _EXTENSIONS = [
-    ("stlc.backend", "add_parser"),
-    ("stlc.loco.cli", "add_walk_parser"),
-    ("stlc.loco.cli", "add_sweep_parser"),
-    ("stlc.sim.cli", "add_parser"),
+    ("backends", "list the installed backends and what each supports", "stlc.backend", "add_parser"),
+    ("walk", "reduced-order walk with a push (STL-MPC or ALIP)", "stlc.loco.cli", "add_walk_parser"),
+    ("sweep", "push-recovery campaign: STL-MPC vs ALIP, spider plot", "stlc.loco.cli", "add_sweep_parser"),
+    ("sim", "Cassie in MuJoCo with the 2 kHz whole-body controller", "stlc.sim.cli", "add_parser"),
 ]
 
 
@@ -33,7 +34,7 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_ERROR)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Optional[Sequence[str]] = None) -> argparse.ArgumentParser:
     parser = _Parser(prog="stlc", description="Signal Temporal Logic specifications: check traces, compile "
                                                "to robustness expressions, and plan with them.")
     parser.add_argument("--version", action="version", version=f"stlc {_version()}")
@@ -70,10 +71,19 @@ def build_parser() -> argparse.ArgumentParser:
     fmt.add_argument("--check", action="store_true", help="exit 1 if a file is not canonically formatted")
     fmt.set_defaults(run=run_fmt)
 
-    for module, attr in _EXTENSIONS:
-        if _module_exists(module):
+    wanted = _command(argv)
+    for name, help_text, module, attr in _EXTENSIONS:
+        if name == wanted and _module_exists(module):
             getattr(importlib.import_module(module), attr)(sub)
+        else:
+            sub.add_parser(name, help=help_text, add_help=False)
     return parser
+
+
+def _command(argv: Optional[Sequence[str]]) -> Optional[str]:
+    """The sub-command named on the command line (the first word that is not an option)."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    return next((w for w in words if not w.startswith("-")), None)
 
 
 def _module_exists(name: str) -> bool:
@@ -260,7 +270,7 @@ def run_fmt(args) -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from .diagnostics import StlcError
 
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
         parser.print_help()

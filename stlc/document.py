@@ -261,6 +261,10 @@ class Document:
             lengths.add(a.shape[0])
         if len(lengths) > 1:
             diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
+        # The trace's length comes from every signal given, not only those the spec reads.
+        lengths |= {int(np.shape(v)[0]) for v in signals.values() if np.ndim(v) == 1}
+        if len(lengths) > 1 and not diags:
+            diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
         diags.raise_if_any(TraceError, self.sources)
         n = lengths.pop() if lengths else 1
         if n == 0:

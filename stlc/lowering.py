@@ -89,9 +89,13 @@ class ArrayOps:
     def logaddexp(self, a, b):
         raise TypeError(f"{type(self).__name__} does not implement logaddexp()")
 
+    def difference(self, a, b):
+        """``a - b``, but ``0`` where ``a`` and ``b`` are the same infinity (``iff`` needs it)."""
+        return self.sub(a, b)
+
     def neg_abs_difference(self, a, b):
         """``-|a - b|``, with ``0`` where ``a`` and ``b`` are the same infinity."""
-        return self.neg(self.abs(self.sub(a, b)))
+        return self.neg(self.abs(self.difference(a, b)))
 
     def broadcast(self, x):
         """Make a term that may be a scalar into a full signal."""

@@ -67,9 +67,9 @@ class NumpyOps(ArrayOps):
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return np.power(np.asarray(a, dtype=float), k)
 
-    def neg_abs_difference(self, a, b):
+    def difference(self, a, b):
         with np.errstate(invalid="ignore"):
-            d = -np.abs(np.subtract(a, b))
+            d = np.subtract(a, b)
         return np.where(np.equal(a, b), 0.0, d)
 
     def scan(self, x, op, identity, reverse):
@@ -154,6 +154,10 @@ def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt
     rho = np.broadcast_to(rho, (n,)).copy()
     if lowering.nan_diagnostics:
         raise TraceError(lowering.nan_diagnostics, sources)
+    bad = np.flatnonzero(np.isnan(rho))
+    if bad.size:  # a safety net: every NaN should have been traced to a term above
+        raise TraceError([Diagnostic("E404", f"the robustness is undefined (NaN) at sample {int(bad[0])}",
+                                     formula.span)], sources)
     return rho, lowering
 
 

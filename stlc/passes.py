@@ -54,6 +54,13 @@ class Scope:
         name = getattr(item, "name", None)
         if name is None:
             return
+        from .syntax import KEYWORDS
+
+        for word in (name, *getattr(item, "params", ())):
+            if word in KEYWORDS:
+                diags.error("E202", f"'{word}' is a keyword and cannot be used as a name", item.span,
+                            f"choose another name, e.g. '{word}_'")
+                return
         previous = self.lookup(name)
         if previous is not None:
             where = previous.span
@@ -224,16 +231,19 @@ class Elaborator:
             args = self._each(node.args, bindings, self.visit)
             inner = dict(zip(decl.params, args))
             key = f"{name}(...)"
-            if key in self._in_progress and self._in_progress.count(key) > 32:
-                self._fail("E209", f"macro '{name}' expands without end", node.span)
+            if key in self._in_progress:
+                # Macros are expanded at their call sites, so a macro that calls itself never ends.
+                chain = " -> ".join(k[:-5] for k in self._in_progress[self._in_progress.index(key):] if k.endswith("(...)"))
+                self._fail("E209", f"macro '{name}' calls itself ({chain} -> {name})", node.span,
+                           "macros are expanded where they are used, so they cannot be recursive")
             self._in_progress.append(key)
             try:
                 return self.visit(decl.body, inner)
             except _Abort:
-                self.diags.items[-1] = dataclasses.replace(
-                    self.diags.items[-1],
-                    notes=(*self.diags.items[-1].notes,
-                           f"in the expansion of '{name}' at {node.span.file}:{node.span.line}:{node.span.column}"))
+                last = self.diags.items[-1]
+                note = f"in the expansion of '{name}' at {node.span.file}:{node.span.line}:{node.span.column}"
+                if note not in last.notes and len(last.notes) < 4:
+                    self.diags.items[-1] = dataclasses.replace(last, notes=(*last.notes, note))
                 raise
             finally:
                 self._in_progress.pop()
@@ -414,18 +424,23 @@ def param_values(scope: Scope, overrides: Mapping[str, float], diags: Collector,
                  file: str = "<string>") -> dict[str, float]:
     """Evaluate every param's default (params may use earlier params), then apply overrides."""
     values: dict[str, float] = {}
-    state: dict[str, str] = {}
+    busy: list[str] = []
+    failed: set[str] = set()
 
     def value_of(name: str) -> float:
         if name in overrides:
             return float(overrides[name])
         if name in values:
             return values[name]
-        decl = scope.params[name]
-        if state.get(name) == "busy":
-            diags.error("E208", f"param '{name}' depends on itself", decl.span)
+        if name in failed:
             raise _Abort
-        state[name] = "busy"
+        decl = scope.params[name]
+        if name in busy:
+            chain = " -> ".join([*busy[busy.index(name):], name])
+            diags.error("E208", f"param '{name}' depends on itself ({chain})", decl.span)
+            failed.update(busy)
+            raise _Abort
+        busy.append(name)
         sub = Collector()
         elab = Elaborator(scope, _LazyParams(value_of), sub)
         try:
@@ -433,13 +448,18 @@ def param_values(scope: Scope, overrides: Mapping[str, float], diags: Collector,
             values[name] = evaluate_constant(term, _LazyParams(value_of))
         except _NotConstant as exc:
             diags.error("E302", f"param '{name}' must be constant, but it depends on '{exc.args[0]}'", decl.value.span)
+            failed.add(name)
             raise _Abort
         except (ZeroDivisionError, ValueError, OverflowError) as exc:
             diags.error("E213", f"param '{name}' cannot be evaluated: {exc}", decl.value.span)
+            failed.add(name)
             raise _Abort
+        except _Abort:
+            failed.add(name)
+            raise
         finally:
             diags.items.extend(sub.items)
-            state[name] = "done"
+            busy.pop()
         return values[name]
 
     for name in overrides:

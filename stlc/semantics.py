@@ -8,7 +8,8 @@ Conventions shared by every semantics (discrete time, sample period ``dt``, trac
 
 * ``rho(a >= b, k) = a_k - b_k``, ``rho(a <= b, k) = b_k - a_k``; ``>`` and ``<`` are the same;
 * ``rho(not f) = -rho(f)``; ``true = +inf``, ``false = -inf``;
-* ``rho(f iff g) = -|rho(f) - rho(g)|`` (rtamt's convention; ``0`` where both are the same infinity);
+* ``rho(f iff g) = -|rho(f) - rho(g)|`` (rtamt's convention; the difference is taken as ``0`` where both
+  are the same infinity, so ``true iff true`` is ``0`` under the standard semantics, never NaN);
 * ``always[a,b] f`` at ``k`` aggregates ``f`` over ``k' in [k+a, k+b]`` with ``conj``, ``eventually`` with
   ``disj``; ``historically``/``once`` over ``[k-b, k-a]``. Intervals are closed, ``b = inf`` allowed;
 * ``f until[a,b] g`` at ``k`` = ``disj`` over ``k' in [k+a, k+b]`` of ``conj(g(k'), conj of f over [k, k'-1])``
@@ -119,7 +120,7 @@ class LogSumExp(Semantics):
 
     def iff(self, ops, a, b):
         # -max_k(a - b, b - a): a smooth lower bound of -|a - b|.
-        d = ops.sub(a, b)
+        d = ops.difference(a, b)
         return ops.neg(self.disj2(ops, d, ops.neg(d)))
 
     def __str__(self) -> str:

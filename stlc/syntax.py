@@ -156,7 +156,10 @@ def _transformer(file: str):
             return cls(lhs, rhs, interval if interval is not None else ir.Interval(ir.Const(0.0), None, sp(op)), sp(meta))
 
         def interval(self, meta, c):
-            return ir.Interval(c[0], c[1], sp(meta))
+            # An 'inf' upper bound means unbounded (None); an 'inf' lower bound is kept so that the
+            # time pass can reject it (E303).
+            lo = c[0] if c[0] is not None else ir.Const(math.inf, sp(meta))
+            return ir.Interval(lo, c[1], sp(meta))
 
         def inf(self, meta, c):
             return None
@@ -230,11 +233,17 @@ def _syntax_diagnostic(exc, text: str, file: str) -> Diagnostic:
         line, column, pos = len(lines), len(lines[-1]) + 1, len(text)
     expected = sorted(getattr(exc, "expected", None) or getattr(exc, "accepts", None) or [])
     words = sorted({_describe_terminal(e) for e in expected} - {"something else"})
-    rest = text[pos:pos + 3]
     in_formula = "'and'" in words or "'+'" in words or isinstance(exc, UnexpectedCharacters)
-    for op, message, hint in _FOREIGN_OPERATORS:
-        if rest.startswith(op) and (in_formula or op not in ("=", "==")):
-            return Diagnostic("E102", message, ir.Span(file, line, column, pos, pos + len(op)), hint)
+    # The parser may have accepted the first character of a two-character operator ('-' of '->',
+    # '*' of '**'), so look one character back too.
+    for back in (0, 1):
+        start = pos - back
+        if start < 0 or (back and column - back < 1):
+            continue
+        rest = text[start:start + 3]
+        for op, message, hint in _FOREIGN_OPERATORS:
+            if rest.startswith(op) and (back == 0 or len(op) > 1) and (in_formula or op not in ("=", "==")):
+                return Diagnostic("E102", message, ir.Span(file, line, column - back, start, start + len(op)), hint)
     if isinstance(exc, UnexpectedCharacters):
         ch = text[pos] if pos < len(text) else ""
         return Diagnostic("E101", f"unexpected character {ch!r}", ir.Span(file, line, column, pos, pos + 1))

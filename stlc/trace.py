@@ -117,17 +117,17 @@ def _read_csv(p: Path) -> Trace:
         raise TraceError([Diagnostic("E414", f"{file} has a header but no data rows", ir.Span(file, header_line, 1))])
     signals = {h: data[:, i] for i, h in enumerate(header)}
     time = signals.pop("time")
-    return Trace(file, time, signals, _uniform_dt(time, file, rows=[n for n, _ in numbered[1:]]))
+    return Trace(file, time, signals, _uniform_dt(time, file, [n for n, _ in numbered[1:]], text))
 
 
-def _uniform_dt(time, file: str, rows) -> float:
+def _uniform_dt(time, file: str, rows, source: str = "") -> float:
     import numpy as np
 
     if time.shape[0] < 2:
         return 1.0
     steps = np.diff(time)
-    # The mean step, to 12 significant digits: a CSV's rounded times must not leak into the period.
-    dt = float(f"{(time[-1] - time[0]) / (time.shape[0] - 1):.12g}")
+    # The median step, to 12 significant digits: a CSV's rounded times must not leak into the period.
+    dt = float(f"{float(np.median(steps)):.12g}")
     if not dt > 0:
         raise TraceError([Diagnostic("E422", "time must increase from row to row", ir.Span(file))])
     bad = np.flatnonzero(np.abs(steps - dt) > UNIFORM_TOLERANCE * dt)
@@ -137,5 +137,6 @@ def _uniform_dt(time, file: str, rows) -> float:
         raise TraceError([Diagnostic(
             "E422", f"non-uniform sampling: the step from t = {time[i]:g} to t = {time[i + 1]:g} is "
                     f"{steps[i]:g} s but the trace's period is {dt:g} s",
-            ir.Span(file, line, 1, 0, 1), "resample the trace uniformly (stlc monitors discrete time)")])
+            ir.Span(file, line, 1, 0, 1), "resample the trace uniformly (stlc monitors discrete time)")],
+            {file: source} if source else None)
     return dt

@@ -126,7 +126,7 @@ class MpcConfig:
     semantics: str = "lse:50"      # or "standard"
     codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
     max_iter: int = 40
-    tol: float = 1e-6
+    tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
 
 
@@ -221,10 +221,11 @@ class StlMpc:
             sig["sigma_x"].append(orbital_energy(X[0], X[2], w)); sig["sigma_y"].append(orbital_energy(X[1], X[3], w))
             sig["pelvis_z"].append(g.H + g.pelvis_offset)
 
-        g_list, lbg, ubg = [], [], []
+        g_list, lbg, ubg, tags = [], [], [], []
 
-        def con(expr, lo, hi):
-            g_list.append(expr); lbg.append(lo); ubg.append(hi)
+        def con(expr, lo, hi, tag):
+            # tag = (step, kind, knot): lets the warm start shift multipliers across a touchdown
+            g_list.append(expr); lbg.append(lo); ubg.append(hi); tags.append(tag)
 
         X = x0
         foot = foot0
@@ -234,12 +235,14 @@ class StlMpc:
         for j in range(S):
             dtj = T[j] / N
             t_base = t_step0 if j == 0 else 0
+            if j > 0:
+                # CoM reach right after touchdown. Along a LIPM orbit (p^2)'' = 2 p'^2 + 2 w^2 p^2 >= 0,
+                # so |p|^2 is convex in time and its maximum over a step is at one of its two ends:
+                # checking the ends is exact for the model, no need for every knot.
+                con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reach0", 0))
             for k in range(N + 1):
                 sample(X, foot, side, t_base + k * dtj, kf=(k == 0 and j > 0))
                 coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
-                if k > 0 or j > 0:
-                    # CoM reach: the plant falls beyond gait.reach_max
-                    con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2)
                 if k == N:
                     break
                 u = U[:, j * N + k]
@@ -247,24 +250,36 @@ class StlMpc:
                 X = flow(X, u, w, dtj, ops=ops)
                 q = -side * X[5]      # lateral swing offset on the swing leg's own side
                 if c.allow_cross:
-                    con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf)
+                    con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf, (j, "keepout", k))
                 else:
-                    con(q, g.width_min, ca.inf)
+                    con(q, g.width_min, ca.inf, (j, "nocross", k))
+            con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reachN", 0))
             # foothold: kinematic box
             q = -side * X[5]
-            con(X[4], -g.step_max_x, g.step_max_x)
-            con(q, -g.cross_max if c.allow_cross else g.width_min, g.width_max)
+            con(X[4], -g.step_max_x, g.step_max_x, (j, "box_x", 0))
+            con(q, -g.cross_max if c.allow_cross else g.width_min, g.width_max, (j, "box_q", 0))
             footholds.append(ca.vertcat(foot[0] + X[4], foot[1] + X[5]))
             foot = ca.vertcat(foot[0] + X[4], foot[1] + X[5])
             X = reset(X, ops=ops)
             side = -side
+        con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (S, "reach0", 0))
         sample(X, foot, side, 0, kf=True)
         coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
 
         signals = {n: ca.vertcat(*v) for n, v in sig.items()}
         rho = robustness(signals)
         self._rho_index = len(g_list)
-        con(rho, c.rho_min, ca.inf)
+        con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
+        # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)
+        index = {t: i for i, t in enumerate(tags)}
+        shift = []
+        for i, (j, kind, k) in enumerate(tags):
+            if j < 0:
+                shift.append(i)
+            else:
+                src = (min(j + 1, S - 1 if kind != "reach0" else S), kind, k)
+                shift.append(index.get(src, i))
+        self._shift_g = np.array(shift, dtype=int)
 
         dur = [t_step0 + T[0]] + T[1:]
         J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking - c.w_rho * rho
@@ -280,8 +295,8 @@ class StlMpc:
             "ipopt.warm_start_mult_bound_push": 1e-6,
             "ipopt.warm_start_slack_bound_push": 1e-6,
             "ipopt.tol": c.tol,
-            "ipopt.acceptable_tol": 1e-4,
-            "ipopt.acceptable_iter": 3,
+            "ipopt.acceptable_tol": 10 * c.tol,
+            "ipopt.acceptable_iter": 2,
             "ipopt.max_iter": c.max_iter,
             "ipopt.hessian_approximation": "exact",
         }
@@ -306,7 +321,7 @@ class StlMpc:
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
         self.stats = {"ticks": 0, "solved": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
-                      "solve_times": [], "iterations": []}
+                      "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
         self._lam_x = None
@@ -362,8 +377,12 @@ class StlMpc:
                 z[0:S - 1] = z[1:S].copy()
                 z[S:] = np.concatenate([z[S + 2 * N:], z[S + 2 * (S - 1) * N:]])
                 if self._lam_g is not None:
-                    self._lam_g = None
-                    self._lam_x = None
+                    # shift the multipliers the same way (constraints by tag, bounds by block)
+                    self._lam_g = self._lam_g[self._shift_g]
+                    lx = self._lam_x.copy()
+                    lx[0:S - 1] = self._lam_x[1:S]
+                    lx[S:] = np.concatenate([self._lam_x[S + 2 * N:], self._lam_x[S + 2 * (S - 1) * N:]])
+                    self._lam_x = lx
             else:
                 z[0] = z[0] - (state.t - self._last_t)
         return np.clip(z, lbx, ubx)
@@ -375,6 +394,7 @@ class StlMpc:
         lbx, ubx = self._bounds(state.t_step)
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
+        c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
         status, sol = None, None
         for attempt, rho_lo in (("solved", c.rho_min), ("relaxed", -np.inf)):
             lbg = self._lbg.copy()
@@ -395,6 +415,7 @@ class StlMpc:
                 break
         elapsed = time.perf_counter() - t0
         self.stats["solve_times"].append(elapsed)
+        self.stats["solve_cpu_times"].append(time.thread_time() - c0)
         if sol is None:
             return None
         zs, out, st = sol

@@ -107,6 +107,10 @@ class SimConfig:
     record_frames: Optional[object] = None  # callable(model, data) per frame time, for video
     frame_dt: float = 1.0 / 30.0
     progress: bool = False
+    gains: Optional[object] = None  # stlc.sim.wbc.WbcGains; None: the defaults
+    trace_from_start: bool = False  # also record settle + shift (the specs expect walking only)
+    pivot: str = "ankle"  # stance-foot point for the planner and the trace: "ankle" or "center"
+    record_timing: bool = False  # keep every QP solve time in RunResult.timing
     check_spec: bool = True  # run check_trace on the trace at the end (verdict + robustness)
 
 
@@ -126,6 +130,7 @@ class RunResult:
     tracking: dict
     check: dict = field(default_factory=dict)
     config: Optional[SimConfig] = None
+    timing: dict = field(default_factory=dict)  # planner_s, qp_s: per-call wall times [s]
 
     @property
     def recovered(self) -> bool:
@@ -135,6 +140,7 @@ class RunResult:
         return {
             "fell": self.fell, "fall_time": self.fall_time, "fall_reason": self.fall_reason,
             "sim_time": round(self.sim_time, 4), "wall_time": round(self.wall_time, 3), "rtf": round(self.rtf, 3),
+            "rtf_cpu": round(float(self.timing.get("rtf_cpu", float("nan"))), 3),
             "n_steps": len(self.steps), "push_time": self.push_time, "leg_contacts": self.leg_contacts,
             "qp_failures": self.qp_failures, "tracking": self.tracking,
             "verdict": self.check.get("verdict"), "robustness": self.check.get("robustness"),
@@ -233,7 +239,7 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
     mujoco.mj_forward(m, d)
-    wbc = WholeBodyController(m, qp_every=cfg.qp_every)
+    wbc = WholeBodyController(m, gains=cfg.gains, qp_every=cfg.qp_every)
     idx = wbc.idx
     planner = planner if planner is not None else make_planner(cfg.planner, cfg.speed, cfg)
     dt = m.opt.timestep
@@ -249,16 +255,27 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
         leg_of_body[b] = 0 if name.startswith("left") else (1 if name.startswith("right") else -1)
     geom_leg = leg_of_body[m.geom_bodyid]
 
-    # foot end-point offsets relative to the foot centre at heading 0 (from the home pose)
-    rel_ends = []
-    for s in (LEFT, RIGHT):
-        e = foot_points(m, d, idx, s)
-        c = e.mean(axis=0)
-        rel_ends.append(e - c)
-    r = idx.foot_radius
-
     def foot_center(side):
         return foot_points(m, d, idx, side).mean(axis=0)
+
+    def foot_pivot(side):
+        """The stance-foot point the planner pivots about (and the trace's foot_x, foot_y).
+
+        ``ankle``: the foot joint's axis projected on the sole, i.e. the centre of pressure when the
+        ankle torque is zero; it lies ~2 cm from the capsule's midpoint.  With the midpoint as the
+        pivot, the LIP model is off by that much and ALIP's velocity regulation drifts (0.1 m/s
+        forward when stepping in place).  ``center``: the capsule midpoint.
+        """
+        c = foot_center(side)
+        if cfg.pivot == "ankle":
+            c[:2] = d.xpos[idx.foot_body[side], :2]
+        return c
+
+    # foot end-point offsets relative to the pivot at heading 0 (from the home pose)
+    rel_ends = []
+    for s in (LEFT, RIGHT):
+        rel_ends.append(foot_points(m, d, idx, s) - foot_pivot(s))
+    r = idx.foot_radius
 
     def foot_normal_force(side) -> float:
         g = idx.foot_geom[side]
@@ -277,7 +294,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     n_settle = int(round(cfg.settle / dt))
     n_shift = int(round(cfg.shift / dt))
     n_walk = int(round(cfg.duration / dt))
-    n_total = n_settle + n_shift + n_walk
+    n_launch_max = int(round(0.6 / dt))
+    n_total = n_settle + n_shift + n_launch_max + n_walk  # upper bound; walking time is exact
     trace_every = max(1, int(round(cfg.trace_dt / dt)))
     plan_every = max(1, int(round(1.0 / (planner.rate_hz * dt))))
     frame_every = max(1, int(round(cfg.frame_dt / dt)))
@@ -289,61 +307,91 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     t_td = 0.0
     swing_ref = None
     plan: Optional[Plan] = None
-    stance_foot = None
+    stance_foot = foot_pivot(LEFT)  # until walking starts: the first stance foot
     keyframe_pending = False
     shift_coef = None
     shift_x = 0.0
+    phase = "settle"  # settle -> lean -> launch -> walk
+    walk_k = None
+    launch_k = None
+    launch_v = 0.0
     fell, fall_time, fall_reason = False, None, ""
     push_time = None
     push_vec = np.zeros(3)
     push_end = -1.0
     leg_contacts = 0
     err_h, err_ori, td_err = [], [], []
-    walk_start = (n_settle + n_shift) * dt
+    plan_times = []
+    render_time = 0.0
+    if cfg.record_timing:
+        wbc.solve_times = []
+    walk_start = None
     pbar = None
     if cfg.progress:
         try:
             from tqdm import tqdm
 
-            pbar = tqdm(total=round(n_total * dt, 2), unit="sim s", leave=False)
+            pbar = tqdm(total=round(cfg.settle + cfg.shift + 0.3 + cfg.duration, 1), unit="sim s", leave=False)
         except ImportError:
             pbar = None
 
     wall0 = _time.perf_counter()
+    cpu0 = _time.process_time()
     for k in range(n_total):
         t = k * dt
+        if walk_k is not None and k - walk_k >= n_walk:
+            break
         mujoco.mj_step1(m, d)
         build = wbc.will_solve()  # the command is only read on QP ticks: skip building it otherwise
-        if k < n_settle + n_shift and not build:
+        if phase == "settle" and k >= n_settle:
+            phase = "lean"
+        elif phase == "lean" and k >= n_settle + n_shift:
+            phase, launch_k = "launch", k
+        if phase != "walk" and not build:
             pass
-        elif k < n_settle + n_shift:
+        elif phase != "walk":
             fl, fr = foot_center(LEFT), foot_center(RIGHT)
             mid = 0.5 * (fl + fr)
+            half = 0.5 * abs(fl[1] - fr[1])
             cmd.contact = (True, True)
             cmd.swing_side = -1
             cmd.com_xy_feedback = True
-            if k < n_settle:
+            com = d.subtree_com[idx.pelvis]
+            if phase == "settle":
                 cmd.com_pos = np.array([mid[0], mid[1], H])
                 cmd.com_vel = np.zeros(3)
                 cmd.com_acc = np.zeros(3)
                 shift_x = mid[0]
-            else:
+            elif phase == "lean":
+                # rest-to-rest quintic to a small lean toward the right foot: from there, with the
+                # centre of pressure on the right foot, the LIP reaches the midline with the periodic
+                # orbit's lateral velocity v1 (orbital energy: (y_R - y_lean)^2 = (y_R - y_mid)^2 - v1^2/w^2)
                 if shift_coef is None:
-                    half = 0.5 * abs(fl[1] - fr[1])
                     v1 = half * w * math.tanh(w * cfg.period / 2.0)
-                    com_y = d.subtree_com[idx.pelvis][1]
-                    shift_coef = _quintic(com_y, 0.0, 0.0, mid[1], v1, -w * w * half, cfg.shift)
+                    cop = fr[1] + 0.02  # centre of pressure a little inside the right foot
+                    d0 = mid[1] - cop
+                    lean = d0 - math.sqrt(max(d0 * d0 - (v1 / w) ** 2, 0.0))
+                    shift_coef = _quintic(com[1], 0.0, 0.0, mid[1] - lean, 0.0, 0.0, cfg.shift)
+                    launch_v = v1
                 y, vy, ay = _poly_eval(shift_coef, t - n_settle * dt)
                 cmd.com_pos = np.array([shift_x, y, H])
                 cmd.com_vel = np.array([0.0, vy, 0.0])
                 cmd.com_acc = np.array([0.0, ay, 0.0])
-        else:
+            else:  # launch: let the CoM fall toward the midline as a LIP about the right foot's CoP
+                vcom = wbc.last_vcom
+                cop = fr[1] + 0.02
+                cmd.com_pos = np.array([shift_x, com[1], H])
+                cmd.com_vel = np.array([0.0, vcom[1], 0.0])
+                cmd.com_acc = np.array([0.0, w * w * (com[1] - cop), 0.0])
+                if vcom[1] >= launch_v or com[1] >= mid[1] or k - launch_k >= n_launch_max:
+                    phase, walk_k, walk_start = "walk", k, t
+        if phase == "walk":
             if swing_ref is None:  # walking starts: left stance, the right foot lifts
                 stance = LEFT
                 t_td = t
-                stance_foot = foot_center(LEFT)
+                stance_foot = foot_pivot(LEFT)
                 swing_ref = _SwingRef(foot_points(m, d, idx, RIGHT), cfg.swing_height, r - 0.006)
-                keyframe_pending = True
+                keyframe_pending = False  # lift-off from double support is not a touchdown
                 wbc.reset_integrators()
             swing = 1 - stance
             t_in = t - t_td
@@ -356,8 +404,10 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 L = mass * np.cross(rel, vcom) + d.subtree_angmom[idx.pelvis]
                 state = ReducedState(t=t, com_pos=com.copy(), com_vel=vcom, stance_foot=stance_foot[:2].copy(),
                                      stance_side=_side_sign(stance), t_in_step=t_in,
-                                     swing_foot=foot_center(swing)[:2], ang_mom=L[:2].copy(), mass=mass)
+                                     swing_foot=foot_pivot(swing)[:2], ang_mom=L[:2].copy(), mass=mass)
+                tp = _time.perf_counter()
                 plan = planner.plan(state, t)
+                plan_times.append(_time.perf_counter() - tp)
             T = float(plan.step_durations[0])
             if build:
                 target = np.asarray(plan.footholds[0], dtype=float)
@@ -393,7 +443,7 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
             t_in = d.time - t_td
             swing = 1 - stance
             if t_in > 0.5 * float(plan.step_durations[0]) and foot_normal_force(swing) > cfg.touchdown_force:
-                new_c = foot_center(swing)
+                new_c = foot_pivot(swing)
                 steps.append({"time": d.time, "side": "left" if swing == LEFT else "right",
                               "x": float(new_c[0]), "y": float(new_c[1]),
                               "target_x": float(plan.footholds[0][0]), "target_y": float(plan.footholds[0][1]),
@@ -429,11 +479,11 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 fell, fall_time, fall_reason = True, d.time, reason
                 if cfg.stop_on_fall:
                     break
-        if swing_ref is not None and (k - (n_settle + n_shift)) % trace_every == 0:
+        if (swing_ref is not None or cfg.trace_from_start) and (k - (walk_k or 0)) % trace_every == 0:
             com = d.subtree_com[idx.pelvis]
             mujoco.mj_subtreeVel(m, d)
             vcom = d.subtree_linvel[idx.pelvis]
-            sw = foot_center(1 - stance)
+            sw = foot_pivot(1 - stance)
             cl = foot_normal_force(LEFT) > 1.0
             cr = foot_normal_force(RIGHT) > 1.0
             trace["time"].append(d.time)
@@ -449,14 +499,17 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
             trace["sigma_y"].append(vcom[1] ** 2 - w * w * (com[1] - stance_foot[1]) ** 2)
             trace["pelvis_z"].append(d.qpos[2])
             trace["contact_left"].append(float(cl)); trace["contact_right"].append(float(cr))
-            tg = plan.footholds[0] if plan is not None else (np.nan, np.nan)
+            tg = plan.footholds[0] if (plan is not None and swing_ref is not None) else (np.nan, np.nan)
             trace["target_x"].append(float(tg[0])); trace["target_y"].append(float(tg[1]))
             trace["push_fx"].append(float(d.xfrc_applied[idx.pelvis, 0])); trace["push_fy"].append(float(d.xfrc_applied[idx.pelvis, 1]))
         if cfg.record_frames is not None and k % frame_every == 0:
+            tr0 = _time.perf_counter()
             cfg.record_frames(m, d)
+            render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
         if pbar is not None and k % 2000 == 0 and k:
             pbar.update(1.0)
-    wall = _time.perf_counter() - wall0
+    wall = _time.perf_counter() - wall0 - render_time
+    cpu = _time.process_time() - cpu0 - render_time
     if pbar is not None:
         pbar.close()
     sim_time = d.time
@@ -473,6 +526,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     res = RunResult(fell=fell, fall_time=fall_time, fall_reason=fall_reason, sim_time=sim_time, wall_time=wall,
                     rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace, push_time=push_time,
                     leg_contacts=leg_contacts, qp_failures=wbc.n_fail, tracking=tracking, config=cfg)
+    res.timing = {"planner_s": np.asarray(plan_times), "qp_s": np.asarray(wbc.solve_times or []),
+                  "cpu_s": cpu, "rtf_cpu": sim_time / cpu if cpu > 0 else float("inf")}
     if cfg.check_spec:
         res.check = check_trace(trace, params={"w": w})
     return res
@@ -527,3 +582,30 @@ def check_trace(trace: dict, spec_file: Optional[str] = None, spec_name: Optiona
         return {"verdict": None, "robustness": None, "note": f"spec check failed: {type(exc).__name__}: {exc}"}
     r0 = float(np.ravel(rho)[0])
     return {"verdict": bool(r0 >= 0.0), "robustness": r0, "note": f"{os.path.basename(spec_file)}:{spec_name}"}
+
+
+def find_push_limit(direction_deg: float, phase: float = 0.25, speed: float = 0.3, push_duration: float = 0.1,
+                    f_hi: float = 400.0, iterations: int = 6, after: float = 2.0, walk_after: float = 4.0,
+                    model=None, planner_name: str = "alip") -> dict:
+    """Largest recoverable push force by bisection on [0, f_hi] (brief section 6).
+
+    Success = no fall and no leg-leg contact during ``walk_after`` seconds of walking after the push
+    (the spec-based "keyframe back in R within two steps" criterion can be applied to the traces with
+    :func:`check_trace`).  Returns the bracket ``max_force_N`` (recovered) / ``first_fail_N`` and the
+    impulse.  Cost: ``iterations`` closed-loop runs of about 2.2 + after + walk_after simulated seconds.
+    """
+    from .scene import build_model
+
+    m = model if model is not None else build_model()
+    lo, hi = 0.0, float(f_hi)
+    for _ in range(iterations):
+        f = 0.5 * (lo + hi)
+        cfg = SimConfig(planner=planner_name, speed=speed, duration=after + walk_after,
+                        push=Push(f, direction_deg, phase, push_duration, after=after), check_spec=False)
+        r = simulate(cfg, model=m)
+        if (not r.fell) and r.leg_contacts == 0:
+            lo = f
+        else:
+            hi = f
+    return {"direction_deg": direction_deg, "phase": phase, "speed": speed, "max_force_N": lo,
+            "first_fail_N": hi, "impulse_Ns": lo * push_duration}

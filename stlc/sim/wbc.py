@@ -47,6 +47,7 @@ leaves the planned motion alone.
 from __future__ import annotations
 
 import math
+from time import perf_counter as _perf_counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,8 +114,11 @@ def foot_points(model, data, idx: CassieIndex, side: int) -> np.ndarray:
 class WbcGains:
     """Task gains (PD in 1/s^2 and 1/s) and QP weights.  Chosen for critically damped-ish tasks."""
 
-    com_kp: tuple = (60.0, 60.0, 120.0)
-    com_kd: tuple = (15.0, 15.0, 22.0)
+    # double support only (single support leaves x, y to the planner).  The horizontal gains are
+    # bounded by the support polygon: a LIP needs its centre of pressure at x + kp e / w^2, and with a
+    # 0.16 m line foot kp = 60 pushed it past the toe and rocked the feet heel-to-toe; kp = 15 does not
+    com_kp: tuple = (15.0, 20.0, 120.0)
+    com_kd: tuple = (8.0, 9.0, 22.0)
     com_ki_z: float = 60.0
     ori_kp: float = 150.0
     ori_kd: float = 25.0
@@ -132,6 +136,7 @@ class WbcGains:
     contact_kd: float = 40.0
     w_force: float = 1e-6
     w_tau: float = 1e-4
+    w_ankle_ss: float = 1e-2  # extra weight on the stance ankle torque in single support
     w_reg: float = 1e-4
     f_min: float = 10.0  # minimum normal force per stance contact point [N]
     mu: float = 0.6  # friction used inside the QP (the floor has mu = 1)
@@ -232,6 +237,7 @@ class WholeBodyController:
         self.last_tau = np.zeros(model.nu)
         self.last_forces = np.zeros(0)
         self.last_vcom = np.zeros(3)
+        self.solve_times = None  # set to [] to record the wall time of every QP solve [s]
         # preallocated / precomputed pieces of the QP
         spin = [int(model.jnt_dofadr[model.joint(f"{s}-achilles-rod").id]) for s in SIDE_NAME]
         self._dep_used = np.array([d_ for d_ in self.idx.dep_dof if d_ not in spin])
@@ -297,7 +303,12 @@ class WholeBodyController:
         idx = self.idx
         qd_act = data.qvel[idx.act_dof]
         if self._tick % self.qp_every == 0:
-            self._solve(data, cmd)
+            if self.solve_times is not None:
+                t0 = _perf_counter()
+                self._solve(data, cmd)
+                self.solve_times.append(_perf_counter() - t0)
+            else:
+                self._solve(data, cmd)
             self._qd_act0 = qd_act.copy()
             self._t_qp = data.time
         self._tick += 1
@@ -397,6 +408,13 @@ class WholeBodyController:
         t0 = hr[6:]
         H += g.w_tau * (T.T @ T)
         c -= g.w_tau * (T.T @ t0)
+        if len(stance) == 1 and g.w_ankle_ss > 0:
+            # single support: keep the stance ankle (nearly) passive, so that the centre of pressure
+            # stays under the ankle axis, the pivot the planner's LIP/ALIP model assumes
+            j = 5 * stance[0] + 4
+            Tj = T[j]
+            H += g.w_ankle_ss * np.outer(Tj, Tj)
+            c -= g.w_ankle_ss * Tj * t0[j]
 
         # constraints, built transposed for quadprog (C^T x >= b): base dynamics (equalities), friction
         unload = np.isfinite(cmd.max_normal[0]) or np.isfinite(cmd.max_normal[1])
@@ -436,3 +454,6 @@ class WholeBodyController:
         self._vd_act = x[6:ni].copy()
         self.last_forces = x[ni:]
         self.last_vdot = x[:ni]
+        # diagnostics: commanded vs QP-achieved CoM and pelvis angular accelerations (J vdot, no Jdot v)
+        self.last_task_cmd = b[:6].copy()
+        self.last_task_qp = J[:6] @ x[:ni]

@@ -1,0 +1,169 @@
+"""The cvxpy backend of stlc: STL robustness as LP or mixed-integer (big-M) constraints.
+
+    >>> import cvxpy as cp, stlc
+    >>> doc = stlc.loads("signal x\\nspec reach = eventually[0, 3] (x >= 1)")
+    >>> x = cp.Variable(4, bounds=[-2, 2])
+    >>> enc = doc.robustness("reach", {"x": x}, dt=1.0, backend="cvxpy", encoding="milp")
+    >>> _ = enc.problem(constraints=[x <= 1.5]).solve(solver=cp.HIGHS)
+    >>> round(float(enc.rho.value), 6)
+    0.5
+
+``robustness(doc, name, signals, dt, encoding="milp"|"lp", **options)``:
+
+* with cvxpy expressions as signals (shape ``(N,)`` each) it returns an :class:`Encoding` (``rho`` at
+  ``t = 0``, its ``constraints`` and ``stats``; see :func:`stlc_cvxpy.encoding.encode` for the options
+  ``bounds``, ``big_m``, ``times``, ``bound``, ``windows``, ``memo``);
+* with numpy arrays (``stlc check --backend cvxpy``) it pins the signals to them, encodes the robustness
+  at *every* sample, maximises their sum (one solve: each value is a lower bound of its robustness, and
+  all are exact together) with HiGHS, polishes by re-solving the LP with the binaries fixed, and returns
+  the optimum as a numpy array of length ``N``: the encoding's robustness signal.
+
+cvxpy is imported only when the backend is used (as cvxpy's own optional solvers are).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+__all__ = ["CvxpyBackend", "encode", "Encoding", "Stats", "solve_fixed"]
+
+
+class CvxpyBackend:
+    name = "cvxpy"
+    description = "robustness as LP (concave fragment) or big-M MILP constraints, solved with HiGHS"
+    requires = ("cvxpy", "highspy")
+    semantics = ("standard",)
+    encodings = ("lp", "milp")
+    unsupported: Mapping[str, str] = {
+        "Pow": "only in constant terms: an atom must be affine in the signals",
+        "Call": "abs, sqrt, min, max and externs only in constant terms: an atom must be affine in the signals",
+    }
+
+    def robustness(self, doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None,
+                   params=None, encoding: str = "milp", check_horizon: bool = True, **options):
+        import numpy as np
+
+        from stlc.diagnostics import BackendError, Diagnostic
+        from stlc.semantics import Standard
+
+        if semantics is not None and not isinstance(semantics, Standard):
+            raise BackendError([Diagnostic("E511", f"the cvxpy backend encodes only the standard semantics, "
+                                                   f"not {semantics}",
+                                           help="use the casadi or torch backend for smooth semantics")])
+        import cvxpy as cp
+
+        from .encoding import encode
+
+        formula = doc.discretised(name, dt)
+        symbolic = any(isinstance(v, cp.Expression) for v in signals.values())
+        if not symbolic:
+            arrays = doc.check_signals(name, signals, dt, check_horizon)
+            return solve_fixed(formula, arrays, encoding=encoding, params=doc.param_env(params),
+                               functions=doc.functions("cvxpy"), **options)
+        info = doc.info(name)
+        _check_symbolic(doc, name, info, signals, dt, check_horizon)
+        used = {s: signals[s] for s in info.signals}
+        n = _length(signals)
+        return encode(formula, used, encoding=encoding, params=doc.param_env(params),
+                      functions=doc.functions("cvxpy"), n=n, **options)
+
+
+def _length(signals) -> int:
+    import numpy as np
+
+    for v in signals.values():
+        shape = getattr(v, "shape", None) or np.shape(v)
+        if shape:
+            return int(shape[0])
+    return 1
+
+
+def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
+    import numpy as np
+
+    from stlc import passes
+    from stlc.diagnostics import Collector, TraceError, did_you_mean
+
+    diags = Collector()
+    lengths = set()
+    for s in info.signals:
+        if s not in signals:
+            diags.error("E410", f"no signal '{s}' was given (spec '{name}' needs it)", doc.scope.signals[s].span,
+                        did_you_mean(s, signals) or f"signals given: {', '.join(signals) or 'none'}")
+            continue
+        shape = getattr(signals[s], "shape", None)
+        shape = np.shape(signals[s]) if shape is None else shape
+        if len(shape) != 1:
+            diags.error("E411", f"signal '{s}' must have shape (N,), got {tuple(shape)}")
+            continue
+        lengths.add(shape[0])
+    if len(lengths) > 1:
+        diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
+    diags.raise_if_any(TraceError, doc.sources)
+    n = lengths.pop() if lengths else 1
+    if check_horizon:
+        hor = passes.horizon(doc.discretised(name, dt))
+        if math.isfinite(hor) and n < hor + 1:
+            from stlc.diagnostics import Diagnostic
+
+            raise TraceError([Diagnostic(
+                "E403", f"the signals are too short for spec '{name}': {n} samples but its horizon is {hor:g} "
+                        f"samples, so {int(hor) + 1} are needed", doc.scope.specs[name].span,
+                "use more samples, or pass check_horizon=False to evaluate on clipped windows")], doc.sources)
+
+
+def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", params=(), functions=(),
+                polish: bool = True, solver_options: Mapping[str, Any] | None = None, **options):
+    """The optimum of the encoding with the signals pinned to ``arrays``, at every sample (numpy array).
+
+    Each signal becomes a cvxpy ``Variable`` constrained equal to its samples, bounded by the trace's
+    own range (so big-M is tight but no branch is decided by the bounds alone).
+    """
+    import cvxpy as cp
+    import numpy as np
+
+    from stlc.diagnostics import BackendError, Diagnostic
+
+    from .encoding import encode
+
+    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items() if k != "__n__"}
+    n = len(next(iter(arrays.values()))) if arrays else 1
+    variables = {k: cp.Variable(n, name=k) for k in arrays}
+    bounds = {k: (float(a.min()), float(a.max())) for k, a in arrays.items()}
+    bounds.update(options.pop("bounds", None) or {})
+    enc = encode(formula, variables, encoding=encoding, params=params, functions=functions, bounds=bounds,
+                 times="all", n=n, **options)
+    pins = [variables[k] == arrays[k] for k in arrays]
+    exprs = [v for v in enc.values if isinstance(v, cp.Expression)]
+    out = np.array([np.nan if isinstance(v, cp.Expression) else v for v in enc.values], dtype=float)
+    if not exprs:
+        return out
+    opts = {"mip_rel_gap": 0.0, "mip_abs_gap": 1e-10, "mip_feasibility_tolerance": 1e-9,
+            "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
+    opts.update(solver_options or {})
+    objective = cp.sum(cp.hstack(exprs))
+    problem = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins])
+    problem.solve(solver=cp.HIGHS, **opts)
+    if problem.status not in ("optimal", "optimal_inaccurate"):
+        raise BackendError([Diagnostic("E520", f"HiGHS found no optimum of the {encoding} encoding with the "
+                                               f"signals fixed (status: {problem.status})",
+                                       help="pass bounds=... (or a larger big_m) if the default big-M is too "
+                                            "small for these signals")])
+    if polish and enc.binaries is not None:
+        fixed = [enc.binaries == np.round(enc.binaries.value)]
+        lp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins, *fixed])
+        lp.solve(solver=cp.HIGHS, **{k: v for k, v in opts.items() if not k.startswith("mip")})
+    values = iter(float(e.value) for e in exprs)
+    for i, v in enumerate(enc.values):
+        if isinstance(v, cp.Expression):
+            out[i] = next(values)
+    return out
+
+
+def __getattr__(name):  # lazy re-exports: importing stlc_cvxpy must not import cvxpy
+    if name in ("encode", "Encoding", "Stats"):
+        from . import encoding
+
+        return getattr(encoding, name)
+    raise AttributeError(name)

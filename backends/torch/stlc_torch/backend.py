@@ -1,0 +1,174 @@
+"""The torch backend: the one lowering of :mod:`stlc.lowering` over :class:`stlc_torch.ops.TorchOps`.
+
+torch is imported only when a robustness is asked for, so ``stlc backends`` can list this backend (and
+say that torch is missing) without importing it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any, Mapping, Optional, Sequence
+
+from stlc.diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
+
+
+class TorchBackend:
+    """Robustness of a spec as a differentiable torch tensor.
+
+    ``robustness(doc, name, signals, dt, semantics=, params=, **options)``:
+
+    * ``signals`` maps each signal to a tensor with time on the last axis, ``(time,)`` or
+      ``(batch, time)`` (any leading batch shape; the shapes broadcast), or is one tensor
+      ``(..., time, n_signals)`` whose last axis follows ``signal_order`` (default: the file's signal
+      declarations). The result is a tensor of the broadcast batch shape by ``time``, in the inputs'
+      dtype (integer inputs become torch's default float) and on their device: the robustness at every
+      sample, differentiable wherever the robustness is.
+    * ``signals`` of numpy arrays or lists (as ``stlc check --backend torch`` passes) are validated as
+      the numpy monitor validates them and evaluated in float64 on the CPU; the result is then a float64
+      numpy array.
+    * ``params`` may hold tensors (e.g. learnable thresholds, a ``(batch, 1)`` tensor per trace); they
+      are used in terms, as for every backend. Interval bounds use the document's values.
+    * Externs are the callables registered with ``doc.register(name, fn, backend="torch")``.
+
+    Options: ``check_horizon`` (default ``True``: a trace shorter than the spec's finite horizon is
+    E403, as in the numpy monitor), ``signal_order``, ``dtype`` and ``device`` (override those of the
+    inputs).
+    """
+
+    name = "torch"
+    description = "batched, differentiable robustness on torch tensors (CPU or GPU, float32/float64)"
+    requires = ("torch",)
+    semantics = ("standard", "logsumexp")
+    encodings = ("differentiable",)
+    unsupported: Mapping[str, str] = {}
+
+    def robustness(self, doc, name: str, signals, dt: float, *, semantics=None, params=None,
+                   check_horizon: bool = True, signal_order: Optional[Sequence[str]] = None,
+                   dtype=None, device=None) -> Any:
+        import numpy as np
+        import torch
+
+        from stlc.lowering import Lowering
+        from stlc.semantics import Standard
+
+        from .ops import TorchOps
+
+        semantics = semantics if semantics is not None else Standard()
+        formula = doc.discretised(name, dt)
+        info = doc.info(name)
+
+        if isinstance(signals, torch.Tensor):
+            signals = _split_stacked(signals, list(signal_order or doc.signals))
+        numpy_in = not any(isinstance(v, torch.Tensor) for v in signals.values())
+        if numpy_in:
+            arrays = doc.check_signals(name, signals, dt, check_horizon)
+            n = _length(arrays, info.signals)
+            dtype = dtype or torch.float64
+            tensors = {s: torch.as_tensor(np.asarray(arrays[s], dtype=float), dtype=dtype, device=device)
+                       for s in info.signals}
+        else:
+            tensors, n, dtype, device = _check_tensors(doc, name, info, signals, dt, check_horizon,
+                                                       dtype, device)
+
+        ops = TorchOps(n, dtype, device)
+        env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
+        functions = _functions(doc, name, info)
+        rho = ops.broadcast(Lowering(ops, semantics, tensors, env, functions)(formula))
+
+        batch = torch.broadcast_shapes(*(t.shape[:-1] for t in tensors.values())) if tensors else ()
+        batch = torch.broadcast_shapes(batch, rho.shape[:-1])
+        if rho.shape != (*batch, n):
+            rho = rho.expand(*batch, n)
+        if not rho.is_contiguous() or rho.data_ptr() in {t.data_ptr() for t in tensors.values()}:
+            rho = rho.clone()  # never hand back a view of (or aliasing) the caller's signals
+        if numpy_in:
+            return rho.detach().to("cpu", torch.float64).numpy()
+        return rho
+
+
+def _split_stacked(stacked, order: list[str]) -> dict:
+    if stacked.ndim < 2 or stacked.shape[-1] != len(order):
+        raise TraceError([Diagnostic(
+            "E411", f"a stacked signal tensor must be (..., time, {len(order)}) for the signals "
+                    f"{', '.join(order)}; got shape {tuple(stacked.shape)}",
+            help="pass a dict of tensors, or signal_order=[...] naming the last axis")])
+    return {s: stacked[..., i] for i, s in enumerate(order)}
+
+
+def _length(arrays: Mapping[str, Any], needed: Sequence[str]) -> int:
+    for s in needed:
+        return int(arrays[s].shape[-1])
+    for v in arrays.values():  # a spec without signals: the trace still gives the time grid
+        return int(len(v))
+    return 1
+
+
+def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
+    """Validate tensor signals as :meth:`stlc.Document.check_signals` validates numpy ones (without
+    looking at their values, which would cost a device sync)."""
+    import torch
+
+    diags = Collector()
+    given = {}
+    for s in info.signals:
+        if s not in signals:
+            diags.error("E410", f"the trace has no signal '{s}' (spec '{name}' needs it)",
+                        doc.scope.signals[s].span,
+                        did_you_mean(s, signals) or f"signals in the trace: {', '.join(signals) or 'none'}")
+            continue
+        t = signals[s]
+        if not isinstance(t, torch.Tensor):
+            t = torch.as_tensor(t)
+        if t.ndim == 0:
+            diags.error("E411", f"signal '{s}' must have a time axis (the last one), got a scalar")
+            continue
+        if t.is_complex():
+            diags.error("E411", f"signal '{s}' is complex")
+            continue
+        given[s] = t
+    lengths = {t.shape[-1] for t in given.values()}
+    if len(lengths) > 1:
+        diags.error("E413", f"signals have different lengths on the time axis (the last one): {sorted(lengths)}")
+    devices = {t.device for t in given.values()}
+    if len(devices) > 1 and device is None:
+        diags.error("E411", f"signals are on different devices: {', '.join(sorted(map(str, devices)))}",
+                    help="move them to one device, or pass device=...")
+    diags.raise_if_any(TraceError, doc.sources)
+
+    if given:
+        n = lengths.pop()
+        device = device or devices.pop()
+        if dtype is None:
+            dtype = functools.reduce(torch.promote_types, (t.dtype for t in given.values()))
+            if not dtype.is_floating_point:
+                dtype = torch.get_default_dtype()
+    else:
+        others = [v for v in signals.values() if isinstance(v, torch.Tensor) and v.ndim > 0]
+        n = int(others[0].shape[-1]) if others else 1
+        device = device or (others[0].device if others else None)
+        dtype = dtype or (others[0].dtype if others and others[0].dtype.is_floating_point
+                          else torch.get_default_dtype())
+    if n == 0:
+        raise TraceError([Diagnostic("E414", "the trace is empty")])
+    if check_horizon:
+        hor = doc.horizon(name, dt)
+        if math.isfinite(hor) and n < hor + 1:
+            raise TraceError([Diagnostic(
+                "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "
+                        f"horizon is {hor:g} samples ({hor * dt:g} s), so {int(hor) + 1} samples are needed",
+                doc.scope.specs[name].span,
+                "record a longer trace, shorten the spec's intervals, or pass check_horizon=False")], doc.sources)
+    tensors = {s: t.to(device=device, dtype=dtype) for s, t in given.items()}
+    return tensors, n, dtype, device
+
+
+def _functions(doc, name, info) -> dict:
+    have = doc.functions("torch")
+    missing = [f for f in info.externs if f not in have]
+    if missing:
+        decl = doc.scope.externs[missing[0]]
+        raise SpecError([Diagnostic("E232", f"extern '{missing[0]}' has no torch implementation", decl.span,
+                                    f"register one: doc.register('{missing[0]}', fn, backend='torch')")],
+                        doc.sources)
+    return have

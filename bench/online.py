@@ -1,0 +1,253 @@
+"""Per-sample cost of the online monitor, against rtamt's Python online monitor, side by side.
+
+    python bench/online.py            # full run (a few minutes at most: rtamt is slow)
+    python bench/online.py --quick    # fewer samples
+
+For each formula both monitors are fed the same synthetic trace one sample at a time, as a control loop
+would: stlc with ``OnlineMonitor.update(t, {signal: value})``, rtamt with
+``StlDiscreteTimeSpecification.update(k, [(signal, value), ...])`` after ``pastify()`` (rtamt's online
+mode for bounded-future formulas; its period is 1 s so the bounds are written in samples, the same
+work). Reported: mean cost per sample over the whole stream (one timer around the loop), median and
+p95 of the individual updates (a timer around each call, so they include ~0.1 us of timer overhead),
+and rtamt's mean over the stlc mean.
+
+Formulas: the locomotion atoms of specs/loco/ (phi_foot, phi_riem, phi_keyframe as they are; phi_loco
+and phi_stable use unbounded ``always``/``eventually`` and are rejected online with E601 by design),
+three online forms of phi_loco built from the same defs (bounded future windows of 100-300 samples, a
+nested one, and the past-time dual), and issue 6's ``G[0,T]((x>0) -> F[0,0.5](y<1))``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+import stlc  # noqa: E402
+from stlc import ir  # noqa: E402
+
+LOCO = os.path.join(ROOT, "specs", "loco")
+DT = 0.005  # 200 Hz trace (the simulator's 2 kHz loop samples its trace every few ticks)
+
+LOCO_ONLINE = """
+import "loco.stl"
+
+# Online forms of phi_loco (the file's own phi_loco is unbounded: rejected online with E601).
+spec loco_window = always[0, 1.5] foot_on_treadmill and eventually[0, 1] (at_keyframe and in_region)
+spec loco_nested = always[0, 1.5] (foot_on_treadmill and eventually[0, 1] (at_keyframe and in_region))
+spec loco_past = historically foot_on_treadmill and once[0, 1] (at_keyframe and in_region)
+"""
+
+ISSUE = """signal x, y
+param T = 2
+spec g_implies_f = always[0, T] ((x > 0) implies eventually[0, 0.5] (y < 1))
+"""
+
+
+# --------------------------------------------------------------------------- traces
+
+def loco_trace(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * DT
+    step = 0.35
+    phase = np.mod(t, step)
+    keyframe = (np.diff(np.floor(t / step), prepend=-1.0) > 0).astype(float)
+    com_x = 0.5 * t + 0.01 * rng.standard_normal(n)
+    foot_x = np.floor(t / step) * 0.5 * step + 0.1
+    return {
+        "com_x": com_x, "com_y": 0.05 * np.sin(math.pi * t / step), "com_vx": 0.5 + 0.05 * rng.standard_normal(n),
+        "com_vy": 0.1 * np.cos(math.pi * t / step), "foot_x": foot_x,
+        "foot_y": 0.15 * np.where(np.floor(t / step) % 2 == 0, 1.0, -1.0), "stance": np.ones(n),
+        "swing_x": foot_x + 0.2, "swing_y": -0.15 * np.ones(n), "t_step": phase, "keyframe": keyframe,
+        "sigma_x": 0.25 + 0.02 * rng.standard_normal(n), "sigma_y": -0.15 + 0.01 * rng.standard_normal(n),
+        "pelvis_z": 0.9 + 0.01 * rng.standard_normal(n),
+    }
+
+
+def xy_trace(n: int, seed: int = 1) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {"x": rng.standard_normal(n), "y": 1.0 + rng.standard_normal(n)}
+
+
+# --------------------------------------------------------------------------- stlc core IR -> rtamt text
+
+def _num(v: float) -> str:
+    return repr(float(v))
+
+
+def rtamt_term(t, params) -> str:
+    if isinstance(t, ir.SignalRef):
+        return t.name
+    if isinstance(t, ir.Const):
+        v = float(t.value)
+        return _num(v) if v >= 0 else f"(0 - {_num(-v)})"
+    if isinstance(t, ir.ParamRef):
+        v = float(params[t.name])
+        return _num(v) if v >= 0 else f"(0 - {_num(-v)})"
+    if isinstance(t, ir.Neg):
+        return f"(0 - {rtamt_term(t.arg, params)})"
+    if isinstance(t, ir.BinOp):
+        return f"({rtamt_term(t.lhs, params)} {t.op} {rtamt_term(t.rhs, params)})"
+    if isinstance(t, ir.Pow):
+        if t.exponent < 1:
+            raise ValueError("no rtamt rendering of a non-positive power")
+        base = rtamt_term(t.base, params)
+        return "(" + " * ".join([base] * t.exponent) + ")"
+    if isinstance(t, ir.Call) and t.func == "abs":
+        return f"abs({rtamt_term(t.args[0], params)})"
+    raise ValueError(f"no rtamt rendering of {t!r}")
+
+
+def rtamt_formula(f, params) -> str:
+    """A discretised core formula (bounds in samples) as rtamt text (period 1 s, so bounds = samples)."""
+    if isinstance(f, ir.Predicate):
+        return f"({rtamt_term(f.term, params)} >= 0)"
+    if isinstance(f, ir.Not):
+        return f"(not {rtamt_formula(f.arg, params)})"
+    if isinstance(f, (ir.And, ir.Or)):
+        op = " and " if isinstance(f, ir.And) else " or "
+        return "(" + op.join(rtamt_formula(a, params) for a in f.args) + ")"
+    if isinstance(f, ir.Iff):
+        return f"({rtamt_formula(f.lhs, params)} iff {rtamt_formula(f.rhs, params)})"
+    if isinstance(f, ir.Temporal):
+        lo, hi = f.interval.lo, f.interval.hi
+        iv = "" if (hi is None and lo == 0) else f"[{lo},{hi}]"
+        if isinstance(f, (ir.Until, ir.Since)):
+            return f"(({rtamt_formula(f.lhs, params)}) {f.keyword}{iv} ({rtamt_formula(f.rhs, params)}))"
+        return f"({f.keyword}{iv}({rtamt_formula(f.arg, params)}))"
+    raise ValueError(f"no rtamt rendering of {type(f).__name__}")
+
+
+# --------------------------------------------------------------------------- timing
+
+def time_stlc(doc, name, trace, repeats: int = 3):
+    n = len(next(iter(trace.values())))
+    mon = doc.online(name, DT)
+    names = list(mon.signals)
+    rows = [dict(zip(names, vals)) for vals in zip(*(trace[s].tolist() for s in names))]
+    times = [i * DT for i in range(n)]
+    best = math.inf
+    for _ in range(repeats):
+        mon = doc.online(name, DT)
+        update = mon.update
+        t0 = time.perf_counter()
+        for t, row in zip(times, rows):
+            update(t, row)
+        best = min(best, (time.perf_counter() - t0) / n)
+    mon = doc.online(name, DT)
+    update = mon.update
+    per = []
+    clock = time.perf_counter_ns
+    for t, row in zip(times, rows):
+        a = clock()
+        update(t, row)
+        per.append(clock() - a)
+    # steady state only for the percentiles (the warm-up path has extra guards)
+    steady = per[mon.latency:] or per
+    return best, statistics.median(steady) * 1e-9, float(np.percentile(steady, 95)) * 1e-9, mon
+
+
+def time_rtamt(text: str, signals: list[str], trace, n: int):
+    import rtamt
+
+    spec = rtamt.StlDiscreteTimeSpecification()
+    for s in signals:
+        spec.declare_var(s, "float")
+    spec.declare_var("out", "float")
+    spec.spec = f"out = {text}"
+    spec.parse()
+    spec.pastify()
+    cols = [trace[s][:n].tolist() for s in signals]
+    rows = [list(zip(signals, vals)) for vals in zip(*cols)]
+    t0 = time.perf_counter()
+    for k, row in enumerate(rows):
+        spec.update(k, row)
+    return (time.perf_counter() - t0) / n
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer samples")
+    ap.add_argument("--samples", type=int, default=None, help="stlc samples per formula (default 20000)")
+    ap.add_argument("--rtamt-samples", type=int, default=None, help="rtamt samples per formula (default 2000)")
+    args = ap.parse_args(argv)
+    n = args.samples or (4000 if args.quick else 20000)
+    n_rt = args.rtamt_samples or (500 if args.quick else 2000)
+
+    loco_doc = stlc.loads(LOCO_ONLINE, os.path.join(LOCO, "_bench_online.stl"))
+    issue_doc = stlc.loads(ISSUE)
+    cases = [(loco_doc, s, loco_trace) for s in ("phi_foot", "phi_riem", "phi_keyframe", "loco_window",
+                                                  "loco_nested", "loco_past")]
+    cases.append((issue_doc, "g_implies_f", xy_trace))
+
+    try:
+        import rtamt  # noqa: F401
+        have_rtamt = True
+    except ImportError:
+        have_rtamt = False
+
+    rows = []
+    for doc, name, make in cases:
+        trace = make(max(n, n_rt))
+        mean, med, p95, mon = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()})
+        formula = doc.discretised(name, DT)
+        n_pred = sum(1 for x in _walk(formula) if isinstance(x, ir.Predicate))
+        n_temp = sum(1 for x in _walk(formula) if isinstance(x, ir.Temporal))
+        rt = None
+        if have_rtamt:
+            try:
+                text = rtamt_formula(formula, doc.param_env())
+                rt = time_rtamt(text, list(mon.signals), trace, n_rt)
+            except Exception as exc:  # report, never hide: a formula rtamt cannot parse gets a note
+                print(f"rtamt failed on {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, rt))
+
+    print(f"stlc.online vs rtamt {_rtamt_version()} online (pastified, discrete time), dt = {DT} s, "
+          f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}\n")
+    print("| spec | predicates | temporal ops | latency (samples) | stlc mean us/sample | stlc median | "
+          "stlc p95 | rtamt mean us/sample | rtamt / stlc |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, n_pred, n_temp, lat, mean, med, p95, rt in rows:
+        rts = f"{rt * 1e6:.1f}" if rt is not None else "n/a"
+        ratio = f"{rt / mean:.0f}x" if rt is not None else "n/a"
+        print(f"| {name} | {n_pred} | {n_temp} | {lat} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | "
+              f"{rts} | {ratio} |")
+    print("\nphi_loco / phi_stable (unbounded always/eventually) online:")
+    try:
+        loco_doc.online("phi_loco", DT)
+    except stlc.SpecError as exc:
+        print("    " + exc.render().replace("\n", "\n    "))
+    return 0
+
+
+def _walk(f):
+    seen = set()
+    stack = [f]
+    while stack:
+        x = stack.pop()
+        if id(x) in seen:
+            continue
+        seen.add(id(x))
+        yield x
+        stack.extend(c for c in x.children() if isinstance(c, ir.Formula))
+
+
+def _rtamt_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("rtamt")
+    except Exception:
+        return "?"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

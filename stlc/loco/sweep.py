@@ -1,0 +1,237 @@
+"""Push-recovery campaign (brief section 6): directions x stance phases, bisection on the push force.
+
+For each controller, direction and phase of a left-leg stance, the largest force F (fixed duration,
+default 0.1 s) such that the walk recovers (:func:`stlc.loco.reduced_sim.evaluate_recovery`: no fall,
+no leg contact, footholds on the treadmill, a keyframe back in the Riemannian region within two steps,
+and walking on) is found by bisection on [0, f_max], assuming success is monotone in F. The result
+is the largest force that was *seen* to succeed (``lo`` of the final bracket); ``f_max`` itself is tried
+first, so a controller that survives it is reported as ">= f_max" (``capped``).
+
+Both controllers run with the same :class:`stlc.loco.lipm.Gait`. Work is spread over processes
+(``concurrent.futures``); each worker builds its controllers once (the MPC's compiled NLP is cached on
+disk, so only the first build anywhere compiles).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Iterable, Optional
+
+__all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "run_sweep", "write_csv", "read_csv", "plot_spider",
+           "summarise"]
+
+CONTROLLERS = ("stl-mpc", "alip")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    directions: tuple = tuple(range(0, 360, 30))   # degrees, 0 = forward, 90 = left
+    phases: tuple = (0.0, 0.25, 0.5, 0.75)         # of a left-leg stance [P]
+    duration: float = 0.1                         # push duration [s]
+    f_max: float = 600.0                          # upper end of the bisection [N]
+    iterations: int = 7                           # bisection steps: resolution f_max / 2^iterations
+    controllers: tuple = CONTROLLERS
+    workers: int = 2
+    allow_cross: bool = True                      # STL-MPC may cross its legs
+
+    @classmethod
+    def quick(cls, **kw) -> "SweepConfig":
+        """A reduced campaign: 4 directions, one phase, 5 bisection steps."""
+        base = dict(directions=(0, 90, 180, 270), phases=(0.25,), iterations=5)
+        base.update(kw)
+        return cls(**base)
+
+
+@dataclass
+class SweepRow:
+    controller: str
+    direction_deg: float
+    phase: float
+    max_force: float
+    max_impulse: float
+    capped: bool
+    simulations: int
+    reason_above: str      # why the smallest failing force failed
+
+
+# ---------------------------------------------------------------------------------------------
+# per-process controller cache
+
+_CACHE: dict = {}
+
+
+def make_controller(name: str, gait=None, allow_cross: bool = True):
+    """Build (once per process) the named controller with the shared gait."""
+    from .alip import AlipFootPlacement
+    from .lipm import Gait
+
+    gait = gait or Gait()
+    key = (name, gait, allow_cross)
+    if key not in _CACHE:
+        if name == "alip":
+            _CACHE[key] = AlipFootPlacement(gait)
+        elif name == "stl-mpc":
+            from .mpc import MpcConfig, StlMpc
+
+            _CACHE[key] = StlMpc(gait, MpcConfig(allow_cross=allow_cross))
+        else:
+            raise ValueError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
+    return _CACHE[key]
+
+
+def _spec(gait):
+    key = ("spec", gait)
+    if key not in _CACHE:
+        from .reduced_sim import load_loco_spec
+
+        _CACHE[key] = load_loco_spec(gait)
+    return _CACHE[key]
+
+
+def trial(controller_name: str, force: float, direction: float, phase: float, duration: float = 0.1,
+          gait=None, allow_cross: bool = True):
+    """One pushed walk; returns the :class:`Recovery` verdict."""
+    from .lipm import Gait
+    from .reduced_sim import Push, evaluate_recovery, simulate
+
+    gait = gait or Gait()
+    ctrl = make_controller(controller_name, gait, allow_cross)
+    res = simulate(ctrl, gait, Push(force, direction, phase, duration))
+    return evaluate_recovery(res, _spec(gait))
+
+
+def max_recoverable_force(controller_name: str, direction: float, phase: float, cfg: SweepConfig,
+                          gait=None) -> SweepRow:
+    """Bisection on the force (see the module docstring)."""
+    n = 0
+
+    def ok(f):
+        nonlocal n
+        n += 1
+        return trial(controller_name, f, direction, phase, cfg.duration, gait, cfg.allow_cross)
+
+    top = ok(cfg.f_max)
+    if top.success:
+        return SweepRow(controller_name, direction, phase, cfg.f_max, cfg.f_max * cfg.duration, True, n, "")
+    lo, hi, why = 0.0, cfg.f_max, top.reason
+    for _ in range(cfg.iterations):
+        mid = 0.5 * (lo + hi)
+        r = ok(mid)
+        if r.success:
+            lo = mid
+        else:
+            hi, why = mid, r.reason
+    return SweepRow(controller_name, direction, phase, lo, lo * cfg.duration, False, n, why)
+
+
+def _task(args):
+    name, d, p, cfg = args
+    return max_recoverable_force(name, d, p, cfg)
+
+
+def run_sweep(cfg: SweepConfig, progress: bool = True) -> list:
+    """Run the campaign; returns the rows sorted by controller, direction, phase."""
+    tasks = [(c, float(d), float(p), cfg) for c in cfg.controllers for d in cfg.directions for p in cfg.phases]
+    # the MPC tasks are ~30x slower than ALIP's: submit them first so the pool stays balanced
+    tasks.sort(key=lambda t: t[0] != "stl-mpc")
+    rows = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc="push sweep", unit="case")
+    if cfg.workers <= 1:
+        for t in tasks:
+            rows.append(_task(t))
+            if bar:
+                bar.update(1)
+    else:
+        # build the MPC once in the parent first so that its compiled NLP is in the disk cache
+        if "stl-mpc" in cfg.controllers:
+            make_controller("stl-mpc", allow_cross=cfg.allow_cross)
+        with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+            futs = [pool.submit(_task, t) for t in tasks]
+            for fut in as_completed(futs):
+                rows.append(fut.result())
+                if bar:
+                    bar.update(1)
+    if bar:
+        bar.close()
+    rows.sort(key=lambda r: (r.controller, r.direction_deg, r.phase))
+    return rows
+
+
+FIELDS = ["controller", "direction_deg", "phase", "max_force", "max_impulse", "capped", "simulations", "reason_above"]
+
+
+def write_csv(rows: Iterable[SweepRow], path) -> None:
+    with open(path, "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=FIELDS)
+        wr.writeheader()
+        for r in rows:
+            wr.writerow(asdict(r))
+
+
+def read_csv(path) -> list:
+    out = []
+    with open(path) as fh:
+        for d in csv.DictReader(fh):
+            out.append(SweepRow(d["controller"], float(d["direction_deg"]), float(d["phase"]), float(d["max_force"]),
+                                float(d["max_impulse"]), d["capped"] == "True", int(d["simulations"]), d["reason_above"]))
+    return out
+
+
+def plot_spider(rows: list, path, title: str = "") -> None:
+    """Polar plot of the max recoverable force per direction, one panel per phase, both controllers
+    (0 deg = forward at the top, 90 deg = left on the left, as seen from above)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    phases = sorted({r.phase for r in rows})
+    ctrls = [c for c in CONTROLLERS if any(r.controller == c for r in rows)]
+    colors = {"stl-mpc": "tab:blue", "alip": "tab:red"}
+    fig, axes = plt.subplots(1, len(phases), subplot_kw={"projection": "polar"}, figsize=(4.2 * len(phases), 4.6),
+                             squeeze=False)
+    for ax, ph in zip(axes[0], phases):
+        ax.set_theta_zero_location("N")
+        ax.set_theta_direction(1)
+        for c in ctrls:
+            rs = sorted((r for r in rows if r.controller == c and r.phase == ph), key=lambda r: r.direction_deg)
+            if not rs:
+                continue
+            th = np.radians([r.direction_deg for r in rs] + [rs[0].direction_deg])
+            f = [r.max_force for r in rs] + [rs[0].max_force]
+            ax.plot(th, f, "-o", color=colors.get(c), label=c, ms=3)
+            ax.fill(th, f, color=colors.get(c), alpha=0.15)
+        ax.set_title(f"phase s = {ph:g}", fontsize=10)
+        ax.set_xticks(np.radians(np.arange(0, 360, 30)))
+    axes[0][0].legend(loc="lower left", bbox_to_anchor=(-0.15, -0.15), fontsize=8)
+    fig.suptitle(title or "max recoverable push force [N] (0.1 s) during a left stance; 90 deg = inward", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def summarise(rows: list) -> str:
+    """A text table: per direction and phase, the max force of each controller and the ratio."""
+    by = {(r.controller, r.direction_deg, r.phase): r for r in rows}
+    dirs = sorted({r.direction_deg for r in rows})
+    phases = sorted({r.phase for r in rows})
+    lines = [f"{'dir':>5} {'phase':>5} {'STL-MPC [N]':>12} {'ALIP [N]':>10} {'ratio':>6}"]
+    for d in dirs:
+        for p in phases:
+            a = by.get(("stl-mpc", d, p))
+            b = by.get(("alip", d, p))
+            fa = f"{a.max_force:.0f}{'+' if a.capped else ''}" if a else "-"
+            fb = f"{b.max_force:.0f}{'+' if b.capped else ''}" if b else "-"
+            ratio = f"{a.max_force / b.max_force:.2f}" if a and b and b.max_force > 0 else "-"
+            lines.append(f"{d:5.0f} {p:5.2f} {fa:>12} {fb:>10} {ratio:>6}")
+    return "\n".join(lines)

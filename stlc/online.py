@@ -1,0 +1,1354 @@
+r"""Online monitoring: robustness sample by sample, with exactly the offline values.
+
+    >>> import stlc
+    >>> doc = stlc.loads("signal x\nspec s = always[0, 1] (x > 0)")
+    >>> mon = doc.online("s", dt=0.5)
+    >>> mon.update(0.0, {"x": 3.0}), mon.update(0.5, {"x": 2.0}), mon.update(1.0, {"x": 5.0})
+    ([], [], [(0.0, 2.0)])
+    >>> mon.finish()
+    [(0.5, 2.0), (1.0, 5.0)]
+
+What is final when
+------------------
+The monitor is compiled from the discretised core IR (:meth:`stlc.Document.discretised`). Every
+sub-formula ``phi`` gets a *latency* ``d(phi)`` in samples, equal to its future horizon
+(:func:`stlc.passes.horizon`): its value at sample ``k`` is final once sample ``k + d`` has arrived,
+because it reads nothing later. Atoms and past operators add nothing (``d = 0`` for a past-only
+formula: final at once); ``always/eventually[a, b]`` and ``until[a, b]`` add ``b``; a connective takes the
+max over its arguments (the faster ones wait in a delay line). So after the warm-up of ``d(top)``
+samples, each :meth:`OnlineMonitor.update` returns exactly one value, ``(t_k, rho(k))`` for
+``k = j - d(top)``, stamped with the time it belongs to (``t_k = t_0 + k dt``, ``t_0`` the first time stamp).
+:meth:`OnlineMonitor.finish` ends the trace at ``n`` samples and returns the remaining ``d(top)`` values
+with every window clipped at the trace end, exactly as :mod:`stlc.monitor` clips. Streaming a whole trace
+and finishing therefore gives the offline signal at *every* sample (:func:`stream_signal`).
+
+An operator without an upper bound that looks into the future (``always``, ``eventually``, ``until``
+without ``[a, b]``) has no finite latency: its value at ``t`` depends on the whole rest of the trace, so
+nothing would ever be final before the trace ends. The monitor rejects it when it is built, with error
+E601 at the operator and what to write instead (a bounded interval, the past dual, or an offline check).
+
+Algorithms (``w = b - a + 1`` samples per window; every update is ``O(1)`` amortised, memory ``O(w)``
+per temporal node, plain Python floats and :class:`collections.deque`, no numpy on the per-sample path)
+-----------------------------------------------------------------------------------------------------
+
+* ``always/eventually[a, b]`` (future) and ``historically/once[a, b]`` (past): Lemire's monotone wedge,
+  a deque of (index, value) whose values increase (min) from the front; a new value pops the back while it
+  is no larger, the front expires when its index leaves the window. Each value enters and leaves once.
+  A past window ``[k-b, k-a]`` delays its input by ``a`` samples first; an unbounded past window is a
+  running min/max.
+* ``f since[a, b] g``: the lowering's identity (exact in the max-min lattice)
+
+  .. math:: (f\,S_{[0,w]}\,g)(k) = \min\big(\max_{[k-w,k]} g,\ (f\,S\,g)(k)\big), \qquad
+            (f\,S\,g)(k) = \max\big(g_k, \min(f_k, (f\,S\,g)(k-1))\big),
+
+  a wedge and an ``O(1)`` forward recurrence; ``[a, b]`` is ``min`` of ``historically[0, a-1] f`` and the
+  ``[0, b-a]`` value delayed by ``a``.
+* ``f until[a, b] g``: the same identity holds, but the unbounded until is a *backward* recurrence (it
+  reads the whole future), so online it is replaced by a van Herk / Gil-Werman block scheme. Cut time into
+  blocks of ``L = w = b - a + 1`` samples. For ``k`` in block ``B = [s, e]`` the window ``[k, k+b-a]``
+  covers the tail ``[k, e]`` of ``B`` and a head ``[e+1, k+b-a]`` of the next block, and
+
+  .. math:: (f\,U_{[0,b-a]}\,g)(k) = \max\big(S(k),\ \min(F(k), P(k+b-a))\big)
+
+  with, inside ``B``, the backward until ``S(k) = max(g_k, min(f_k, S(k+1)))`` (``S(e+1) = -inf``) and the
+  suffix minimum ``F(k) = min f[k..e]``, computed in one backward pass of ``L`` steps when ``B`` is complete,
+  and, in the next block from its start ``s'``, the forward prefix
+  ``P(m) = max(P(m-1), min(g_m, min f[s'..m-1]))`` (``P = -inf`` on an empty head). So each sample costs
+  ``O(1)`` plus one ``O(L)`` pass every ``L`` samples, four buffers of at most ``L`` floats. ``[a, b]`` with
+  ``a > 0`` is ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))``. At the trace end the open block is closed
+  by a clipped backward pass, which is what the offline ``min(max g, U)`` gives there.
+* Boolean connectives, predicates and terms are generated as straight-line Python source for the whole
+  formula (one function per monitor, a local variable per sub-formula, ``a if a < b else b`` for min):
+  the per-sample cost is a few dozen bytecodes per node rather than a numpy call.
+
+Semantics: :class:`stlc.Standard` everywhere. :class:`stlc.LogSumExp` for the connectives, the windows
+(a two-stack sliding log-sum-exp, exact up to rounding) and ``since``; its smooth ``until`` is defined
+offline through the unbounded until over the whole trace, so it is rejected online (E603).
+
+Errors: E601 unbounded future operator; E602 time stamps that do not advance by ``dt`` (a gap, a repeat or
+time going backwards); E603 an operator the online monitor cannot evaluate under the chosen semantics;
+E605 an update after :meth:`OnlineMonitor.finish`. Trace errors reuse the offline codes: E410 a missing
+signal, E411 a non-numeric value, E412 a non-finite value, E402 a term undefined (NaN).
+
+Early stopping (the simulator): :class:`ViolationWatch` turns a spec of the form ``always[a, b] psi`` (``b``
+may be unbounded), or a conjunction with such conjuncts, into a *sound* early verdict: the robustness at
+``t = 0`` of ``always psi`` is the minimum of the final values of ``psi``, so it is known to be negative as
+soon as one of them is, long before the window (or the run) ends.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+from . import ir
+from .diagnostics import Collector, Diagnostic, SpecError, TraceError
+from .semantics import LogSumExp, Semantics, Standard
+
+INF = math.inf
+NAN = math.nan
+LOGE2 = math.log(2.0)
+#: A time step may differ from ``dt`` by this much, relative (the offline trace reader's tolerance).
+TIME_TOLERANCE = 1e-6
+
+__all__ = ["OnlineMonitor", "stream_signal", "ViolationWatch", "early_stop", "TIME_TOLERANCE"]
+
+
+# =========================================================================== temporal operators
+#
+# Each factory returns an _Op: ``push(x)`` (or ``push(f, g)``) takes the next input value and returns the
+# output value that became final with it (``None`` while warming up); ``finish()`` returns the remaining
+# outputs with windows clipped at the end of the input; ``sizes()`` the current buffer lengths and
+# ``bound`` the documented maximum of each buffer.
+
+
+class _Op:
+    __slots__ = ("push", "finish", "sizes", "bound", "delay")
+
+    def __init__(self, push, finish, sizes, bound, delay):
+        self.push = push        # callable
+        self.finish = finish    # callable -> list
+        self.sizes = sizes      # callable -> list[int]
+        self.bound = bound      # int: max length of any one buffer
+        self.delay = delay      # samples between an input and the output it completes
+
+
+def _no_outputs() -> list:
+    return []
+
+
+def _future_extremum(a: int, b: int, is_min: bool) -> _Op:
+    """``min`` (``max``) of x over ``[k+a, k+b]``: Lemire's wedge; output k is final with input k+b."""
+    vals: deque = deque()
+    idx: deque = deque()
+    j = 0
+    ident = INF if is_min else -INF
+
+    if is_min:
+        def push(x):
+            nonlocal j
+            while vals and vals[-1] >= x:
+                vals.pop()
+                idx.pop()
+            vals.append(x)
+            idx.append(j)
+            k = j - b
+            j += 1
+            if k < 0:
+                return None
+            s = k + a
+            while idx[0] < s:
+                idx.popleft()
+                vals.popleft()
+            return vals[0]
+    else:
+        def push(x):
+            nonlocal j
+            while vals and vals[-1] <= x:
+                vals.pop()
+                idx.pop()
+            vals.append(x)
+            idx.append(j)
+            k = j - b
+            j += 1
+            if k < 0:
+                return None
+            s = k + a
+            while idx[0] < s:
+                idx.popleft()
+                vals.popleft()
+            return vals[0]
+
+    def finish():
+        out = []
+        for k in range(max(0, j - b), j):
+            s = k + a
+            while idx and idx[0] < s:
+                idx.popleft()
+                vals.popleft()
+            out.append(vals[0] if vals else ident)
+        return out
+
+    return _Op(push, finish, lambda: [len(vals)], b - a + 1, b)
+
+
+def _past_extremum(a: int, b: Optional[int], is_min: bool) -> _Op:
+    """``min`` (``max``) of x over ``[k-b, k-a]`` (``b = None``: ``[0, k-a]``), final at once."""
+    ident = INF if is_min else -INF
+    delay: deque = deque()
+    if b is None:
+        acc = ident
+
+        if is_min:
+            def push(x):
+                nonlocal acc
+                if a:
+                    delay.append(x)
+                    if len(delay) <= a:
+                        return acc
+                    x = delay.popleft()
+                if x < acc:
+                    acc = x
+                return acc
+        else:
+            def push(x):
+                nonlocal acc
+                if a:
+                    delay.append(x)
+                    if len(delay) <= a:
+                        return acc
+                    x = delay.popleft()
+                if x > acc:
+                    acc = x
+                return acc
+
+        return _Op(push, _no_outputs, lambda: [len(delay)], max(a, 1), 0)
+
+    vals: deque = deque()
+    idx: deque = deque()
+    width = b - a
+    j = 0  # index of the next value entering the window (time - a)
+
+    if is_min:
+        def push(x):
+            nonlocal j
+            if a:
+                delay.append(x)
+                if len(delay) <= a:
+                    return ident
+                x = delay.popleft()
+            while vals and vals[-1] >= x:
+                vals.pop()
+                idx.pop()
+            vals.append(x)
+            idx.append(j)
+            s = j - width
+            j += 1
+            while idx[0] < s:
+                idx.popleft()
+                vals.popleft()
+            return vals[0]
+    else:
+        def push(x):
+            nonlocal j
+            if a:
+                delay.append(x)
+                if len(delay) <= a:
+                    return ident
+                x = delay.popleft()
+            while vals and vals[-1] <= x:
+                vals.pop()
+                idx.pop()
+            vals.append(x)
+            idx.append(j)
+            s = j - width
+            j += 1
+            while idx[0] < s:
+                idx.popleft()
+                vals.popleft()
+            return vals[0]
+
+    return _Op(push, _no_outputs, lambda: [len(vals), len(delay)], max(width + 1, a), 0)
+
+
+def _until_window(w: int) -> _Op:
+    """``f until[0, w] g`` (standard semantics) by the block scheme of the module docstring."""
+    L = w + 1
+    cur_f: list = []
+    cur_g: list = []
+    prev_s: Optional[list] = None
+    prev_f: Optional[list] = None
+    pos = 0
+    P = -INF      # prefix until of the current block up to the last input
+    Fp = INF      # min f over the current block so far
+
+    def close(fs, gs):
+        """Backward pass over a block: S(k) = max(g, min(f, S(k+1))), F(k) = min f[k..end]."""
+        n = len(fs)
+        S = [0.0] * n
+        F = [0.0] * n
+        sv, fm = -INF, INF
+        for i in range(n - 1, -1, -1):
+            fi = fs[i]
+            gi = gs[i]
+            t = fi if fi < sv else sv
+            sv = gi if gi > t else t
+            if fi < fm:
+                fm = fi
+            S[i] = sv
+            F[i] = fm
+        return S, F
+
+    def push(f, g):
+        nonlocal P, Fp, prev_s, prev_f, pos, cur_f, cur_g
+        t = g if g < Fp else Fp
+        if t > P:
+            P = t
+        if f < Fp:
+            Fp = f
+        cur_f.append(f)
+        cur_g.append(g)
+        if len(cur_f) == L:
+            prev_s, prev_f = close(cur_f, cur_g)
+            cur_f = []
+            cur_g = []
+            P, Fp = -INF, INF
+            pos = 1
+            return prev_s[0]
+        if prev_s is None:
+            return None
+        p = pos
+        pos = p + 1
+        t = prev_f[p]
+        if P < t:
+            t = P
+        s = prev_s[p]
+        return s if s > t else t
+
+    def finish():
+        out = []
+        if prev_s is not None:
+            for p in range(pos, L):
+                t = prev_f[p]
+                if P < t:
+                    t = P
+                s = prev_s[p]
+                out.append(s if s > t else t)
+        if cur_f:
+            S, _ = close(cur_f, cur_g)
+            out.extend(S)
+        return out
+
+    def sizes():
+        return [len(cur_f), len(cur_g), len(prev_s or ()), len(prev_f or ())]
+
+    return _Op(push, finish, sizes, L, w)
+
+
+def _until(a: int, b: int) -> _Op:
+    """``f until[a, b] g`` = ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))`` (standard semantics)."""
+    w = b - a
+    if a == 0:
+        return _until_window(w)
+    held = _future_extremum(0, a - 1, True)
+    core = _until_window(w)
+    held_push, core_push = held.push, core.push
+    buf: deque = deque()
+    j = 0
+
+    def push(f, g):
+        nonlocal j
+        x = held_push(f)
+        if x is not None:
+            buf.append(x)
+        v = core_push(f, g)
+        j += 1
+        if j <= b:
+            return None
+        x = buf.popleft()
+        return x if x < v else v
+
+    def finish():
+        n = j
+        first = max(0, n - b)
+        held_rest = list(buf) + held.finish()
+        core_rest = core.finish()
+        core_first = max(0, n - w)
+        out = []
+        for k in range(first, n):
+            x = held_rest[k - first]
+            kk = k + a
+            v = core_rest[kk - core_first] if kk < n else -INF
+            out.append(x if x < v else v)
+        return out
+
+    def sizes():
+        return [len(buf), *held.sizes(), *core.sizes()]
+
+    return _Op(push, finish, sizes, max(w + 2, a), b)
+
+
+def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
+    """``f since[a, b] g`` (final at once): ``conj(historically[0,a-1] f, core(k-a))`` with
+    ``core = conj(once[0, b-a] g, unbounded since)`` and the forward recurrence
+    ``U(k) = disj(g_k, conj(f_k, U(k-1)))``, ``U(-1) = -inf``."""
+    conj2, disj2 = sem.conj2, sem.disj2
+    U = -INF
+    window = None if b is None else sem.past_window(0, b - a, False)
+    held = sem.past_window(0, a - 1, True) if a else None
+    delay: deque = deque()
+    wpush = window.push if window is not None else None
+    hpush = held.push if held is not None else None
+
+    if sem.exact:
+        def unbounded(f, g):
+            nonlocal U
+            t = f if f < U else U
+            U = g if g > t else t
+            return U
+    else:
+        def unbounded(f, g):
+            nonlocal U
+            U = disj2(g, conj2(f, U))
+            return U
+
+    if wpush is None:
+        core = unbounded
+    elif sem.exact:
+        def core(f, g):
+            u = unbounded(f, g)
+            m = wpush(g)
+            return m if m < u else u
+    else:
+        def core(f, g):
+            u = unbounded(f, g)
+            return conj2(wpush(g), u)
+
+    if hpush is None:
+        push = core
+    else:
+        exact = sem.exact
+
+        def push(f, g):
+            h = hpush(f)
+            delay.append(core(f, g))
+            if len(delay) <= a:
+                v = -INF
+            else:
+                v = delay.popleft()
+            if exact:
+                return h if h < v else v
+            return conj2(h, v)
+
+    def sizes():
+        out = [len(delay)]
+        for op in (window, held):
+            if op is not None:
+                out.extend(op.sizes())
+        return out
+
+    bound = max((b - a + 1) if b is not None else 1, a, 1)
+    return _Op(push, _no_outputs, sizes, bound, 0)
+
+
+# ---- log-sum-exp windows (two-stack sliding aggregation: O(1) amortised, no subtraction)
+
+def _logaddexp(x, y):
+    """numpy's ``logaddexp`` on two floats, operation for operation."""
+    if x == y:
+        return x + LOGE2
+    tmp = x - y
+    if tmp > 0:
+        return x + math.log1p(math.exp(-tmp))
+    if tmp <= 0:
+        return y + math.log1p(math.exp(tmp))
+    return tmp
+
+
+def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> _Op:
+    """Flat log-sum-exp over ``[k+a, k+b]`` (future) or ``[k-b, k-a]`` (past), as :class:`LogSumExp`:
+    ``max_k = lse(k x) / k``, ``min_k = lse(-k x) / -k``; a two-stack queue keeps the window's sum."""
+    scale = -k if is_min else k
+    inv = -1.0 / k if is_min else 1.0 / k
+    empty = -INF * inv
+    front: list = []   # aggregates: front[-1] = lse of every element in the front stack
+    back: list = []    # raw scaled values, newest last
+    back_agg = -INF
+
+    def qpush(x):
+        nonlocal back_agg
+        back.append(x)
+        back_agg = _logaddexp(back_agg, x)
+
+    def qpop():
+        nonlocal back_agg
+        if not front:
+            agg = -INF
+            while back:
+                agg = _logaddexp(back.pop(), agg)
+                front.append(agg)
+            back_agg = -INF
+        front.pop()
+
+    def query():
+        if front:
+            return _logaddexp(front[-1], back_agg) * inv if back else front[-1] * inv
+        return back_agg * inv if back else empty
+
+    def size():
+        return len(front) + len(back)
+
+    if b is None:  # past, unbounded: running log-sum-exp (numpy's logaddexp.accumulate, same order)
+        acc = -INF
+        delay: deque = deque()
+
+        def push(x):
+            nonlocal acc
+            if a:
+                delay.append(x)
+                if len(delay) <= a:
+                    return acc * inv
+                x = delay.popleft()
+            acc = _logaddexp(acc, x * scale)
+            return acc * inv
+
+        return _Op(push, _no_outputs, lambda: [len(delay)], max(a, 1), 0)
+
+    L = b - a + 1
+    if future:
+        j = 0
+
+        def push(x):
+            nonlocal j
+            qpush(x * scale)
+            if len(front) + len(back) > L:
+                qpop()
+            kk = j - b
+            j += 1
+            if kk < 0:
+                return None
+            return query()
+
+        def finish():
+            out = []
+            for kk in range(max(0, j - b), j):
+                keep = max(0, j - kk - a)
+                while size() > keep:
+                    qpop()
+                out.append(query())
+            return out
+
+        return _Op(push, finish, lambda: [size()], L, b)
+
+    delay = deque()
+
+    def push(x):
+        if a:
+            delay.append(x)
+            if len(delay) <= a:
+                return empty
+            x = delay.popleft()
+        qpush(x * scale)
+        if len(front) + len(back) > L:
+            qpop()
+        return query()
+
+    return _Op(push, _no_outputs, lambda: [size(), len(delay)], max(L, a), 0)
+
+
+# =========================================================================== semantics as code
+
+
+class _SemanticsCode:
+    """How one semantics is written as Python source (connectives) and as window operators."""
+
+    exact = True
+
+    def __init__(self, semantics: Semantics):
+        self.semantics = semantics
+        self.helpers: dict[str, Any] = {}
+        if isinstance(semantics, Standard):
+            self.exact = True
+            self.conj2 = lambda x, y: x if x < y else y
+            self.disj2 = lambda x, y: x if x > y else y
+        elif isinstance(semantics, LogSumExp):
+            self.exact = False
+            kk = float(semantics.k)
+            inv = 1.0 / kk
+
+            def disj2(x, y):
+                return _logaddexp(x * kk, y * kk) * inv
+
+            def conj2(x, y):
+                return -disj2(-x, -y)
+
+            def iff(x, y):
+                d = x - y
+                return -disj2(d, -d)
+
+            self.conj2, self.disj2, self.iff2 = conj2, disj2, iff
+            self.helpers = {"_conj2": conj2, "_disj2": disj2, "_iff2": iff}
+            self.k = kk
+        else:
+            raise SpecError([Diagnostic("E603", f"the online monitor supports the standard and logsumexp "
+                                                f"semantics, not {semantics}",
+                                        help="check the trace offline, or use Standard()/LogSumExp(k)")])
+
+    # ---- source for the connectives (target, args) -> lines
+    def fold(self, target: str, args: Sequence[str], kind: str) -> list[str]:
+        if self.exact:
+            cmp = "<" if kind == "min" else ">"
+            lines = [f"{target} = {args[0]}"]
+            lines += [f"if {a} {cmp} {target}: {target} = {a}" for a in args[1:]]
+            return lines
+        fn = "_conj2" if kind == "min" else "_disj2"
+        expr = args[0]
+        for a in args[1:]:
+            expr = f"{fn}({expr}, {a})"
+        return [f"{target} = {expr}"]
+
+    def iff_code(self, target: str, x: str, y: str) -> list[str]:
+        if self.exact:
+            return [f"{target} = 0.0 if {x} == {y} else -abs({x} - {y})"]
+        return [f"{target} = _iff2({x}, {y})"]
+
+    # ---- python combine functions for finish() (same arithmetic as the generated source)
+    def combine(self, kind: str) -> Callable[[Sequence[float]], float]:
+        op = self.conj2 if kind == "min" else self.disj2
+
+        def fold(xs):
+            out = xs[0]
+            for x in xs[1:]:
+                out = op(out, x)
+            return out
+        return fold
+
+    def iff(self, x, y):
+        if self.exact:
+            return 0.0 if x == y else -abs(x - y)
+        return self.iff2(x, y)
+
+    # ---- temporal operators
+    def future_window(self, a, b, is_min):
+        if self.exact:
+            return _future_extremum(a, b, is_min)
+        return _lse_window(a, b, is_min, self.k, True)
+
+    def past_window(self, a, b, is_min):
+        if self.exact:
+            return _past_extremum(a, b, is_min)
+        return _lse_window(a, b, is_min, self.k, False)
+
+
+# =========================================================================== term helpers
+
+
+def _div0(x, y):
+    """``x / 0`` as numpy computes it (``+-inf``, ``nan`` for ``0/0``)."""
+    if x == 0 or x != x:
+        return NAN
+    return math.copysign(INF, x) * math.copysign(1.0, y)
+
+
+def _pow(x, k):
+    try:
+        return x ** k
+    except ZeroDivisionError:  # 0 ** -k
+        return INF if k % 2 == 0 or math.copysign(1.0, x) > 0 else -INF
+    except OverflowError:
+        return INF if (x > 0 or k % 2 == 0) else -INF
+
+
+def _sqrt(x):
+    return math.sqrt(x) if x >= 0 else NAN
+
+
+def _fmin(x, y):
+    """numpy's ``minimum``: NaN-propagating."""
+    return x if x <= y else (y if y < x else NAN)
+
+
+def _fmax(x, y):
+    return x if x >= y else (y if y > x else NAN)
+
+
+def _is_literal(code: str) -> bool:
+    return not code.isidentifier() or code in ("INF", "NAN")
+
+
+def _literal(value: float) -> str:
+    value = float(value)
+    if math.isinf(value):
+        return "INF" if value > 0 else "(-INF)"
+    if math.isnan(value):
+        return "NAN"
+    return repr(value)
+
+
+# =========================================================================== the compiler
+
+
+class _Node:
+    """One sub-formula of the monitored formula."""
+
+    __slots__ = ("formula", "kind", "var", "latency", "in_latency", "children", "op", "index")
+
+    def __init__(self, formula, kind, var, latency, in_latency, children, op=None):
+        self.formula = formula
+        self.kind = kind              # 'pred', 'const', 'not', 'and', 'or', 'iff', 'temporal'
+        self.var = var
+        self.latency = latency        # value for sample k is final at update k + latency
+        self.in_latency = in_latency  # latency of the aligned inputs
+        self.children = children
+        self.op = op
+        self.index = 0
+
+
+class _Compiler:
+    def __init__(self, formula: ir.Formula, semantics: Semantics, params: Mapping[str, float],
+                 functions: Mapping[str, Callable], diags: Collector):
+        self.sem = _SemanticsCode(semantics)
+        self.params = dict(params)
+        self.functions = dict(functions)
+        self.diags = diags
+        self.nodes: dict[ir.Node, _Node] = {}
+        self.order: list[_Node] = []
+        self.terms: dict[ir.Node, str] = {}
+        self.term_lines: list[str] = []
+        self.term_nodes: list[tuple[ir.Node, str]] = []   # (term, var) in evaluation order
+        self.signals: list[str] = []
+        self.signal_vars: dict[str, str] = {}
+        self.predicates: list[str] = []
+        self.ns: dict[str, Any] = {"INF": INF, "NAN": NAN, "_div0": _div0, "_pow": _pow, "_sqrt": _sqrt,
+                                   "_fmin": _fmin, "_fmax": _fmax, "abs": abs, **self.sem.helpers}
+        self.counter = 0
+        self.check(formula)
+        self.delay_names: dict[tuple[int, int], str] = {}   # (child index, delay) -> name of its deque
+        if not diags:
+            self.top = self.node(formula)
+            for n in self.order:
+                if n.kind in ("pred", "const"):
+                    continue
+                for c in n.children:
+                    d = n.in_latency - c.latency
+                    if d and (c.index, d) not in self.delay_names:
+                        self.delay_names[(c.index, d)] = f"_dl{len(self.delay_names)}"
+
+    # ---- what the online monitor cannot do, all reported at once
+    def check(self, formula: ir.Formula) -> None:
+        seen = set()
+
+        def walk(node):
+            if id(node) in seen:
+                return
+            seen.add(id(node))
+            if isinstance(node, ir.Temporal) and node.future and node.interval.hi is None:
+                self.diags.error("E601", *_unbounded_message(node))
+            if isinstance(node, ir.Until) and not self.sem.exact and node.interval is not None:
+                if node.interval.hi is not None:
+                    self.diags.error(
+                        "E603", f"'until' cannot be monitored online under {self.sem.semantics}: the smooth "
+                                "until is defined through the unbounded until over the whole rest of the trace, "
+                                "so its value is final only when the trace ends", node.span,
+                        "use the standard semantics online, a 'since' (past) instead, or check offline")
+            for c in node.children():
+                if isinstance(c, ir.Formula):
+                    walk(c)
+
+        walk(formula)
+
+    def fresh(self, prefix: str) -> str:
+        self.counter += 1
+        return f"{prefix}{self.counter}"
+
+    # ---- terms: straight-line source, one local per distinct sub-term
+    def term(self, node: ir.Node) -> str:
+        if node in self.terms:
+            return self.terms[node]
+        if isinstance(node, ir.Const):
+            code = _literal(node.value)
+            self.terms[node] = code
+            return code
+        if isinstance(node, ir.ParamRef):
+            code = _literal(self.params[node.name])
+            self.terms[node] = code
+            return code
+        if isinstance(node, ir.SignalRef):
+            if node.name not in self.signal_vars:
+                var = f"s{len(self.signals)}"
+                self.signals.append(node.name)
+                self.signal_vars[node.name] = var
+            self.terms[node] = self.signal_vars[node.name]
+            return self.terms[node]
+        var = self.fresh("t")
+        if isinstance(node, ir.Neg):
+            expr = f"-{self.term(node.arg)}"
+        elif isinstance(node, ir.BinOp):
+            x, y = self.term(node.lhs), self.term(node.rhs)
+            if node.op == "/":
+                if _is_literal(y) and float(eval(y, dict(self.ns))) != 0:
+                    expr = f"{x} / {y}"
+                else:
+                    expr = f"{x} / {y} if {y} else _div0({x}, {y})"
+            else:
+                expr = f"{x} {node.op} {y}"
+        elif isinstance(node, ir.Pow):
+            x = self.term(node.base)
+            k = node.exponent
+            expr = "1.0" if k == 0 else (x if k == 1 else (f"{x} * {x}" if k == 2 else f"_pow({x}, {k})"))
+        elif isinstance(node, ir.Call):
+            args = [self.term(a) for a in node.args]
+            if node.func == "abs":
+                expr = f"abs({args[0]})"
+            elif node.func == "sqrt":
+                expr = f"_sqrt({args[0]})"
+            elif node.func in ("min", "max"):
+                fn = "_fmin" if node.func == "min" else "_fmax"
+                expr = args[0]
+                for a in args[1:]:
+                    expr = f"{fn}({expr}, {a})"
+            else:
+                fn = self.functions.get(node.func)
+                if fn is None:
+                    self.diags.error("E232", f"extern '{node.func}' has no implementation for the online monitor",
+                                     node.span, f"register one on floats: doc.register('{node.func}', fn, "
+                                                f"backend='online') (a numpy one is used if it takes floats)")
+                    fn = _missing
+                name = f"_ext_{node.func}"
+                self.ns[name] = _float_result(fn)
+                expr = f"{name}({', '.join(args)})"
+        else:  # pragma: no cover - every core term class is handled
+            raise TypeError(f"no online rule for {type(node).__name__}")
+        kids = [self.terms[c] for c in node.children() if c in self.terms]
+        if not isinstance(node, ir.Call) or node.func in ("abs", "sqrt", "min", "max"):
+            if all(_is_literal(c) for c in kids):
+                # A sub-term of numbers and params: fold it now (the same float operations as per sample).
+                code = _literal(eval(expr, dict(self.ns)))
+                self.terms[node] = code
+                return code
+        self.term_lines.append(f"{var} = {expr}")
+        self.term_nodes.append((node, var))
+        self.terms[node] = var
+        return var
+
+    # ---- formulas: one _Node each (shared sub-formulas once)
+    def node(self, f: ir.Formula) -> _Node:
+        if f in self.nodes:
+            return self.nodes[f]
+        sem = self.sem
+        if isinstance(f, ir.Predicate):
+            var = self.term(f.term)
+            if not var.isidentifier():  # a constant predicate: give it a local
+                v = self.fresh("t")
+                self.term_lines.append(f"{v} = {var}")
+                var = v
+            self.predicates.append(var)
+            n = _Node(f, "pred", var, 0, 0, [])
+        elif isinstance(f, ir.BoolConst):
+            var = self.fresh("t")
+            self.term_lines.append(f"{var} = {'INF' if f.value else '(-INF)'}")
+            n = _Node(f, "const", var, 0, 0, [])
+        elif isinstance(f, (ir.Not, ir.And, ir.Or, ir.Iff)):
+            kids = [self.node(c) for c in f.children() if isinstance(c, ir.Formula)]
+            lat = max(c.latency for c in kids)
+            kind = {ir.Not: "not", ir.And: "and", ir.Or: "or", ir.Iff: "iff"}[type(f)]
+            n = _Node(f, kind, self.fresh("v"), lat, lat, kids)
+        elif isinstance(f, ir.Temporal):
+            iv = f.interval
+            lo, hi = int(iv.lo), (None if iv.hi is None else int(iv.hi))
+            if isinstance(f, (ir.Until, ir.Since)):
+                kids = [self.node(f.lhs), self.node(f.rhs)]
+            else:
+                kids = [self.node(f.arg)]
+            lin = max(c.latency for c in kids)
+            if isinstance(f, (ir.Always, ir.Eventually)):
+                op = sem.future_window(lo, hi, isinstance(f, ir.Always))
+            elif isinstance(f, (ir.Historically, ir.Once)):
+                op = sem.past_window(lo, hi, isinstance(f, ir.Historically))
+            elif isinstance(f, ir.Until):
+                op = _until(lo, hi)
+            else:
+                op = _since(lo, hi, sem)
+            n = _Node(f, "temporal", self.fresh("v"), lin + op.delay, lin, kids, op)
+        else:  # pragma: no cover
+            raise TypeError(f"no online rule for {type(f).__name__}")
+        n.index = len(self.order)
+        self.nodes[f] = n
+        self.order.append(n)
+        return n
+
+    # ---- the per-sample function
+    def body(self, warm: bool) -> list[str]:
+        """Lines computing every sub-formula of this sample from the signal locals ``s0, s1, ...``;
+        ``warm`` adds the guards of the first samples (``j`` is the sample's index)."""
+        lines = list(self.term_lines)
+        if self.predicates:
+            total = " + ".join(self.predicates)
+            lines.append(f"_c = {total}")
+            values = "".join(self.signal_vars[x] + ", " for x in self.signals)
+            lines.append(f"if _c != _c: _nan_found(j, ({values}))")
+        emitted: set = set()
+
+        def aligned(child: _Node, target_latency: int, out: list) -> str:
+            d = target_latency - child.latency
+            if d == 0:
+                return child.var
+            key = (child.index, d)
+            name = self.delay_names[key]
+            var = f"{child.var}_d{d}"
+            if key not in emitted:
+                emitted.add(key)
+                if warm:
+                    out.append(f"if j >= {child.latency}: {name}.append({child.var})")
+                    out.append(f"if j >= {target_latency}: {var} = {name}.popleft()")
+                else:
+                    out.append(f"{name}.append({child.var})")
+                    out.append(f"{var} = {name}.popleft()")
+            return var
+
+        for n in self.order:
+            if n.kind in ("pred", "const"):
+                continue
+            body: list[str] = []
+            pre: list[str] = []
+            args = [aligned(c, n.in_latency, pre) for c in n.children]
+            if n.kind == "not":
+                body.append(f"{n.var} = -{args[0]}")
+            elif n.kind == "and":
+                body += self.sem.fold(n.var, args, "min")
+            elif n.kind == "or":
+                body += self.sem.fold(n.var, args, "max")
+            elif n.kind == "iff":
+                body += self.sem.iff_code(n.var, args[0], args[1])
+            else:
+                body.append(f"{n.var} = _push{n.index}({', '.join(args)})")
+            lines += pre
+            if warm and n.in_latency > 0:
+                lines.append(f"if j >= {n.in_latency}:")
+                lines += ["    " + b for b in body]
+            else:
+                lines += body
+        return lines
+
+    def program(self) -> str:
+        """Source of ``_factory()``, which returns the monitor's closures sharing one state:
+        ``update(t, vals)``, ``step(vals)``, ``run(columns)`` (a whole trace), ``state()``, ``close()``."""
+        sv = [self.signal_vars[s] for s in self.signals]
+        loads = [f"{v} = vals[{s!r}]" for s, v in zip(self.signals, sv)]
+        if sv:
+            loads += [f"_c = {' + '.join(sv)}", "if _c - _c != 0.0: _bad_input(vals, j)"]
+        top, lat = self.top.var, self.top.latency
+        steady, warm = self.body(False), self.body(True)
+
+        def block(lines, depth):
+            return ["    " * depth + ln for ln in [*lines, "pass"]]
+
+        out = ["def _factory():",
+               "    j = 0", "    t0 = 0.0", "    t_prev = None", "    closed = False",
+               "    def update(t, vals):",
+               "        nonlocal j, t0, t_prev",
+               "        if closed: _closed()",
+               "        if t is not None and t_prev is not None:",
+               "            _e = t - t_prev - DT",
+               "            if _e > TOL or _e < -TOL: _time_error(t, t_prev, j)",
+               "        try:",
+               *block(loads, 3),
+               *(block(steady, 3) if lat == 0 else [
+                   f"            if j >= {lat}:",
+                   *block(steady, 4),
+                   "            else:",
+                   *block(warm, 4),
+                   "                if t is not None:",
+                   "                    if t_prev is None: t0 = t",
+                   "                    t_prev = t",
+                   "                j += 1",
+                   "                return []"]),
+               "        except KeyError as exc:",
+               "            _missing_signal(exc, vals, j)",
+               "        except TypeError:",
+               "            _bad_input(vals, j)",
+               "            raise",
+               "        if t is not None:",
+               "            if t_prev is None: t0 = t",
+               "            t_prev = t",
+               f"        k = j - {lat}",
+               "        j += 1",
+               f"        return [(t0 + k * DT, {top})]",
+               "    def step(vals):",
+               "        nonlocal j",
+               "        if closed: _closed()",
+               "        try:",
+               *block(loads, 3),
+               *(block(steady, 3) if lat == 0 else [
+                   f"            if j >= {lat}:",
+                   *block(steady, 4),
+                   "            else:",
+                   *block(warm, 4),
+                   "                j += 1",
+                   "                return None"]),
+               "        except KeyError as exc:",
+               "            _missing_signal(exc, vals, j)",
+               "        except TypeError:",
+               "            _bad_input(vals, j)",
+               "            raise",
+               "        j += 1",
+               f"        return {top}",
+               "    def run(columns, out):",
+               "        nonlocal j",
+               "        append = out.append",
+               f"        for {', '.join(sv) + ',' if sv else '_'} in {'zip(*columns)' if sv else 'columns[0]'}:",
+               f"            if j >= {lat}:",
+               *block(steady, 4),
+               f"                append({top})",
+               "            else:",
+               *block(warm, 4),
+               "            j += 1",
+               "    def state():",
+               "        return j, t0, t_prev, closed",
+               "    def close():",
+               "        nonlocal closed",
+               "        closed = True",
+               "    return update, step, run, state, close",
+               ""]
+        return "\n".join(out)
+
+
+def _missing(*args):  # pragma: no cover - only reached after a reported E232
+    raise RuntimeError("extern without implementation")
+
+
+def _float_result(fn):
+    def call(*args):
+        return float(fn(*args))
+    return call
+
+
+def _unbounded_message(node: ir.Temporal) -> tuple[str, ir.Span, str]:
+    kw = node.keyword
+    dual = {"always": "historically", "eventually": "once", "until": "since"}[kw]
+    example = {"always": "always[0, 5] (...)", "eventually": "eventually[0, 5] (...)",
+               "until": "f until[0, 5] g"}[kw]
+    message = (f"'{kw}' without an upper bound cannot be monitored online: its value at time t depends on the "
+               f"whole future of the trace, so it would never become final before the trace ends")
+    help = (f"give it a bounded interval (e.g. {example}: final 5 s later), or look back with the past dual "
+            f"'{dual}' (final at once), or check the recorded trace offline with 'stlc check' without --online")
+    return message, node.span, help
+
+
+# =========================================================================== the monitor
+
+
+class OnlineMonitor:
+    """An incremental monitor of one spec: feed samples with :meth:`update`, end with :meth:`finish`.
+
+    ``latency`` (samples) is the spec's future horizon: the value at sample ``k`` is returned by the
+    update of sample ``k + latency``. ``params`` overrides param values in terms (interval bounds keep the
+    document's values, as offline); ``functions`` implements externs on floats (default: the document's
+    ``online`` implementations, else its ``numpy`` ones, called on floats).
+
+    The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
+    hot loop costs one plain call per sample:
+
+    * ``update(t, values) -> list[(time, robustness)]``: feed sample ``j`` (time ``t``, one value per
+      signal, a mapping); returns the values that became final with it: ``[]`` during the first
+      ``latency`` samples, then exactly one, for sample ``j - latency``, stamped ``t_0 + (j - latency) dt``.
+      Time stamps must advance by ``dt`` (E602); ``t = None`` skips the check (``t_0 = 0``).
+    * ``step(values) -> float | None``: the same without time stamps, returning the bare value.
+    """
+
+    def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(),
+                 params: Optional[Mapping[str, float]] = None,
+                 functions: Optional[Mapping[str, Callable]] = None):
+        self.doc = doc
+        self.name = name
+        self.dt = float(dt)
+        self.semantics = semantics
+        formula = doc.discretised(name, dt)
+        self.formula = formula
+        fns = {**doc.functions("numpy"), **doc.functions("online"), **(functions or {})}
+        diags = Collector()
+        comp = _Compiler(formula, semantics, doc.param_env(params), fns, diags)
+        diags.raise_if_any(SpecError, doc.sources)
+        self._comp = comp
+        self.signals: tuple[str, ...] = tuple(comp.signals)
+        self.latency: int = comp.top.latency
+        ns = dict(comp.ns)
+        ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
+                  _bad_input=self._bad_input, _nan_found=self._nan_found, DT=self.dt,
+                  TOL=TIME_TOLERANCE * self.dt)
+        for n in comp.order:
+            if n.op is not None:
+                ns[f"_push{n.index}"] = n.op.push
+        self._delays = {name: deque() for name in comp.delay_names.values()}
+        ns.update(self._delays)
+        self._source = comp.program()
+        exec(compile(self._source, f"<stlc.online {name}>", "exec"), ns)
+        self.update, self.step, self._run, self._state, self._close = ns["_factory"]()
+        self._finished = False
+
+    # ---- facts
+    @property
+    def latency_s(self) -> float:
+        """Seconds between a sample and the update at which its value is final."""
+        return self.latency * self.dt
+
+    @property
+    def samples(self) -> int:
+        """How many samples have been fed."""
+        return self._state()[0]
+
+    def time_of(self, k: int) -> float:
+        """The time stamp of sample ``k``: ``t_0 + k dt``."""
+        return self._state()[1] + k * self.dt
+
+    def finish(self) -> list[tuple[float, float]]:
+        """End the trace: the remaining ``min(latency, samples)`` values, windows clipped at the end,
+        as ``(time, robustness)`` pairs. Further updates are an error (E605)."""
+        if self._finished:
+            return []
+        self._finished = True
+        self._close()
+        n = self.samples
+        rest: dict[int, list] = {}
+        sem = self._comp.sem
+        for node in self._comp.order:
+            if node.kind in ("pred", "const"):
+                rest[node.index] = []
+                continue
+            lin = node.in_latency
+            inputs = []
+            for c in node.children:
+                d = lin - c.latency
+                vals = rest[c.index]
+                if d:
+                    vals = list(self._delays[self._comp.delay_names[(c.index, d)]]) + vals
+                inputs.append(vals)
+            if node.kind == "temporal":
+                push = node.op.push
+                out = []
+                for xs in zip(*inputs):
+                    v = push(*xs)
+                    if v is not None:
+                        out.append(v)
+                out.extend(node.op.finish())
+            elif node.kind == "not":
+                out = [-x for x in inputs[0]]
+            elif node.kind == "iff":
+                out = [sem.iff(x, y) for x, y in zip(*inputs)]
+            else:
+                fold = sem.combine("min" if node.kind == "and" else "max")
+                out = [fold(xs) for xs in zip(*inputs)]
+            rest[node.index] = out
+        top = self._comp.top
+        values = [] if top.kind in ("pred", "const") else rest[top.index]
+        first = max(0, n - self.latency)
+        return [(self.time_of(first + i), v) for i, v in enumerate(values)]
+
+    # ---- memory
+    def buffer_sizes(self) -> list[tuple[str, list[int], int]]:
+        """``(sub-formula, current buffer lengths, documented bound)`` for every temporal node and delay
+        line: the memory is ``O(window)`` per node whatever the length of the stream."""
+        from .printer import print_formula
+
+        out = []
+        for n in self._comp.order:
+            if n.op is not None:
+                out.append((print_formula(n.formula), n.op.sizes(), n.op.bound))
+        for (ci, d), name in self._comp.delay_names.items():
+            out.append((f"delay line of {print_formula(self._comp.order[ci].formula)} by {d}",
+                        [len(self._delays[name])], d))
+        return out
+
+    # ---- errors (off the fast path)
+    def _closed(self):
+        raise TraceError([Diagnostic("E605", f"the online monitor of '{self.name}' is finished: "
+                                             "no more samples can be fed", help="create a new monitor")])
+
+    def _time_error(self, t, prev, j):
+        step = t - prev
+        if step <= 0:
+            what = "does not advance" if step == 0 else "goes backwards"
+            msg = (f"time {what} at sample {j}: t = {t:g} s after t = {prev:g} s; time stamps must increase by "
+                   f"dt = {self.dt:g} s")
+        else:
+            gap = step / self.dt
+            msg = (f"time stamps must advance by dt = {self.dt:g} s, but sample {j} at t = {t:g} s comes "
+                   f"{step:g} s after the previous one ({gap:.6g} periods)")
+        raise TraceError([Diagnostic("E602", msg, help="feed every sample once, in order (resample the stream "
+                                                       "to a uniform period), or build the monitor with the "
+                                                       "stream's period dt")])
+
+    def _missing_signal(self, exc, values, j):
+        from .diagnostics import did_you_mean
+
+        name = exc.args[0] if exc.args else "?"
+        if name not in self.signals:  # a KeyError from inside an extern: not ours
+            raise exc
+        decl = self.doc.scope.signals.get(name)
+        raise TraceError([Diagnostic("E410", f"sample {j} has no value for signal '{name}' "
+                                             f"(spec '{self.name}' needs it)",
+                                     decl.span if decl is not None else ir.NOSPAN,
+                                     did_you_mean(name, values) or f"signals needed: {', '.join(self.signals)}")],
+                         self.doc.sources) from None
+
+    def _bad_input(self, values, j):
+        for s in self.signals:
+            v = values[s]
+            try:
+                ok = math.isfinite(v)
+            except TypeError:
+                raise TraceError([Diagnostic("E411", f"signal '{s}' is not numeric at sample {j}: {v!r}")]) \
+                    from None
+            if not ok:
+                raise TraceError([Diagnostic("E412", f"signal '{s}' is not finite (NaN or inf) at sample "
+                                                     f"{j} (t = {self.time_of(j):g} s)")])
+        # only an overflow of the finiteness check's sum: nothing is wrong
+
+    def _nan_found(self, k, values):
+        """A predicate is NaN at sample ``k``: find the innermost undefined term, as the offline monitor."""
+        comp = self._comp
+        env = {comp.signal_vars[s]: float(v) for s, v in zip(comp.signals, values)}
+        ns = dict(comp.ns)
+        for node, var in comp.term_nodes:
+            expr = next(line for line in comp.term_lines if line.startswith(var + " = "))
+            env[var] = eval(expr.split(" = ", 1)[1], ns, env)
+        for node, var in comp.term_nodes:
+            value = env[var]
+            if value != value:
+                kids = [c for c in node.children() if c in comp.terms]
+                if not any(self._value(env, comp.terms[c]) != self._value(env, comp.terms[c]) for c in kids):
+                    raise TraceError([Diagnostic(
+                        "E402", f"this term is undefined (NaN) at t = {self.time_of(k):g} s (sample {k})", node.span,
+                        "guard the operation, e.g. sqrt(max(x, 0)) or a denominator kept away from 0")],
+                        self.doc.sources)
+        # only inf + -inf in the check's sum: nothing is undefined
+
+    def _value(self, env, code):
+        return env[code] if code in env else float(eval(code, dict(self._comp.ns)))
+
+    def __repr__(self) -> str:
+        return (f"OnlineMonitor({self.name!r}, dt={self.dt:g}, latency={self.latency} samples, "
+                f"signals={list(self.signals)}, semantics={self.semantics})")
+
+
+def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
+                  check_horizon: bool = True, params: Optional[Mapping[str, float]] = None):
+    """Stream a whole recorded trace through :class:`OnlineMonitor` and return the robustness at every
+    sample (a numpy array), equal to the offline :meth:`stlc.Document.robustness` everywhere (the tail
+    comes from :meth:`OnlineMonitor.finish`). The trace is validated as offline (``check_horizon``: E403
+    on a trace shorter than the spec's horizon)."""
+    import numpy as np
+
+    arrays = doc.check_signals(name, signals, dt, check_horizon)
+    mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params)
+    n = len(next(iter(arrays.values())))
+    columns = [np.asarray(arrays[s], dtype=float).tolist() for s in mon.signals] or [range(n)]
+    out: list = []
+    mon._run(columns, out)
+    out.extend(v for _, v in mon.finish())
+    return np.asarray(out, dtype=float)
+
+
+# =========================================================================== early stopping
+
+
+class ViolationWatch:
+    """A sound early verdict for the specs a run checks at ``t = 0``.
+
+    The robustness at 0 of ``always[a, b] psi`` is ``min`` over ``k in [a, b]`` of ``psi(k)``; of a
+    conjunction, the ``min`` of its conjuncts. So every final value of ``psi`` inside the window is an
+    upper bound of the spec's robustness, and once one is negative the spec is violated whatever comes
+    next: :meth:`update` returns ``True`` then (and :attr:`reason` says where). Conjuncts of another form
+    are monitored whole (their value at 0 when final); a conjunct that cannot be monitored online (an
+    unbounded ``eventually``, say) is skipped: it can only fail at the end of the run, offline.
+
+    >>> import stlc
+    >>> doc = stlc.loads("signal x\\nspec s = always (x > 0)")
+    >>> watch = ViolationWatch(doc, "s", dt=0.1)
+    >>> [watch.update(0.1 * i, {"x": v}) for i, v in enumerate([1.0, 0.5, -0.2, 3.0])]
+    [False, False, True, True]
+    >>> watch.bound, watch.reason
+    (-0.2, "always (x > 0) is violated: x > 0 has robustness -0.2 at t = 0.2 s")
+    """
+
+    def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(), threshold: float = 0.0):
+        from .printer import print_formula
+
+        formula = doc.formula(name)
+        conjuncts = formula.args if isinstance(formula, ir.And) else (formula,)
+        self.dt = float(dt)
+        self.threshold = threshold
+        self.bound = INF           # an upper bound of rho(0) from the final values so far
+        self.violated = False
+        self.reason: Optional[str] = None
+        self.skipped: list[str] = []
+        self._parts = []           # (monitor, lo, hi, text, is_window)
+        for c in conjuncts:
+            text = print_formula(c)
+            if isinstance(c, ir.Always):
+                sub = _sub_document(doc, c.arg)
+                lo = _samples(c.interval.lo, dt)
+                hi = None if c.interval.hi is None else _samples(c.interval.hi, dt)
+                try:
+                    mon = OnlineMonitor(sub, "psi", dt, semantics=semantics)
+                except SpecError:
+                    self.skipped.append(text)
+                    continue
+                self._parts.append((mon, lo, hi, text, print_formula(c.arg)))
+            else:
+                sub = _sub_document(doc, c)
+                try:
+                    mon = OnlineMonitor(sub, "psi", dt, semantics=semantics)
+                except SpecError:
+                    self.skipped.append(text)
+                    continue
+                self._parts.append((mon, 0, 0, text, None))
+        self.signals = tuple(sorted({s for p in self._parts for s in p[0].signals}))
+
+    def update(self, t: Optional[float], values: Mapping[str, float]) -> bool:
+        """Feed one sample; ``True`` once the spec is certainly violated (robustness below threshold)."""
+        for mon, lo, hi, text, inner in self._parts:
+            for time, value in mon.update(t, values):
+                k = round((time - (mon._t0 or 0.0)) / self.dt)
+                if k < lo or (hi is not None and k > hi):
+                    continue
+                self._observe(value, time, text, inner)
+        return self.violated
+
+    def finish(self) -> bool:
+        for mon, lo, hi, text, inner in self._parts:
+            for time, value in mon.finish():
+                k = round((time - (mon._t0 or 0.0)) / self.dt)
+                if k < lo or (hi is not None and k > hi):
+                    continue
+                self._observe(value, time, text, inner)
+        return self.violated
+
+    def _observe(self, value, time, text, inner):
+        if value < self.bound:
+            self.bound = value
+        if not self.violated and value < self.threshold:
+            self.violated = True
+            if inner is None:
+                self.reason = f"{text} is violated at t = 0 (robustness {value:g})"
+            else:
+                self.reason = f"{text} is violated: {inner} has robustness {value:g} at t = {time:g} s"
+
+
+def early_stop(doc, name: str, dt: float, semantics: Semantics = Standard()) -> ViolationWatch:
+    """The simulator's hook: ``watch = early_stop(doc, name, dt)``; each sample ``if watch.update(t, values):
+    stop`` (see :class:`ViolationWatch`)."""
+    return ViolationWatch(doc, name, dt, semantics)
+
+
+def _samples(seconds: float, dt: float) -> int:
+    return int(round(seconds / dt))
+
+
+class _SubDocument:
+    """A document view whose only spec is one core sub-formula (for :class:`ViolationWatch`)."""
+
+    def __init__(self, doc, formula):
+        self._doc = doc
+        self._formula = formula
+        self.sources = doc.sources
+        self.scope = doc.scope
+
+    def discretised(self, name, dt):
+        from . import passes
+
+        diags = Collector()
+        out = passes.discretise(self._formula, dt, diags)
+        diags.raise_if_any(SpecError, self.sources)
+        return out
+
+    def functions(self, backend):
+        return self._doc.functions(backend)
+
+    def param_env(self, params=None):
+        return self._doc.param_env(params)
+
+
+def _sub_document(doc, formula):
+    return _SubDocument(doc, formula)

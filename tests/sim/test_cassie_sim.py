@@ -1,0 +1,103 @@
+"""Closed-loop tests on the MuJoCo Cassie model (skipped when the model cannot be loaded)."""
+import math
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.menagerie
+
+
+@pytest.fixture(scope="module")
+def model():
+    pytest.importorskip("mujoco")
+    pytest.importorskip("quadprog")
+    from stlc.sim.scene import ModelUnavailable, build_model
+
+    try:
+        return build_model()
+    except ModelUnavailable as exc:
+        pytest.skip(f"Cassie model unavailable: set MENAGERIE_ROOT to a MuJoCo Menagerie root ({exc})")
+
+
+def test_scene_contacts_gravity_and_plant(model):
+    import mujoco
+
+    floor = model.geom("floor")
+    assert floor.conaffinity[0] == 15 and floor.condim[0] == 3
+    assert np.allclose(model.opt.gravity, [0, 0, -9.81])
+    assert model.opt.timestep == pytest.approx(0.0005)
+    # the plant keeps its springs and closed chains
+    assert model.neq == 4 and all(model.eq_type == mujoco.mjtEq.mjEQ_CONNECT)
+    assert model.jnt_stiffness[model.joint("left-shin").id] == pytest.approx(1500)
+    assert model.jnt_stiffness[model.joint("right-heel-spring").id] == pytest.approx(1250)
+    assert model.body_subtreemass[1] == pytest.approx(33.31, abs=0.01)
+
+
+def test_reduced_model_projection_satisfies_the_loops(model):
+    """qdot = G v satisfies the four loop closures (J_eq G ~ 0) and keeps the springs rigid.
+
+    The residual is the least-squares error of each plantar loop's degenerate out-of-plane row: its
+    entries on the base rotation and hip roll/yaw are ~1e-3 in the model file (the rod's anchor is a
+    hair out of the four-bar's plane), which the two in-plane unknowns cannot cancel."""
+    import mujoco
+
+    from stlc.sim.wbc import WholeBodyController
+
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, 0)
+    mujoco.mj_forward(model, d)
+    wbc = WholeBodyController(model)
+    G = wbc._projection(d)
+    Jeq = d.efc_J[: 12 * model.nv].reshape(12, model.nv)
+    assert np.abs(Jeq @ G).max() < 5e-3
+    assert np.median(np.abs(Jeq @ G)) < 1e-12
+    assert np.abs(G[wbc.idx.spring_dof]).max() == 0.0
+
+
+def test_standing_holds_height_and_torque_limits(model):
+    from stlc.sim.run import SimConfig, simulate
+
+    r = simulate(SimConfig(speed=0.0, duration=0.05, settle=2.0, shift=0.1, check_spec=False), model=model)
+    assert not r.fell
+    assert r.qp_failures == 0
+    assert r.tracking["com_height_rms_m"] < 0.03
+
+
+@pytest.mark.slow
+def test_walk_10s_without_fall_and_spec_check(model):
+    from stlc.sim.run import SimConfig, simulate
+
+    r = simulate(SimConfig(speed=0.6, duration=10.0), model=model)
+    assert not r.fell, r.fall_reason
+    assert len(r.steps) >= 25
+    assert r.leg_contacts == 0
+    assert r.tracking["walk_speed_mps"] > 0.4
+    assert r.tracking["touchdown_error_mean_m"] < 0.03
+    tr = r.trace
+    dt = np.diff(tr["time"])
+    assert np.allclose(dt, dt[0], atol=1e-9)  # uniform sampling
+    assert tr["keyframe"].sum() == len(r.steps)
+    if r.check.get("verdict") is None:
+        pytest.skip(f"spec check unavailable: {r.check.get('note')}")
+    assert r.check["verdict"] is True, r.check
+
+
+@pytest.mark.slow
+def test_moderate_lateral_push_is_recovered(model):
+    from stlc.sim.run import Push, SimConfig, simulate
+
+    push = Push(force=100.0, direction_deg=90.0, phase=0.25, duration=0.1, after=2.0)
+    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False), model=model)
+    assert r.push_time is not None
+    assert not r.fell, r.fall_reason
+
+
+@pytest.mark.slow
+def test_large_push_is_detected_as_a_fall(model):
+    from stlc.sim.run import Push, SimConfig, simulate
+
+    push = Push(force=600.0, direction_deg=-90.0, phase=0.25, duration=0.1, after=2.0)
+    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False), model=model)
+    assert r.push_time is not None
+    assert r.fell and r.fall_time > r.push_time
+    assert r.fall_reason

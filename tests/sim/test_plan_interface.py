@@ -1,0 +1,130 @@
+"""Fast tests of the plan interface, the ALIP planner's mathematics, push parsing, the CLI's error
+handling and the spec-check guard.  No MuJoCo model needed."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from stlc.sim.planner import GRAVITY, ALIPPlanner, Plan, Planner, ReducedState
+from stlc.sim.run import TRACE_SIGNALS, Push, check_trace
+
+
+def _periodic_touchdown_state(pl: ALIPPlanner, side: int, mass=33.31) -> ReducedState:
+    """State right after touchdown on the nominal periodic orbit (LIP, no angular-momentum offset)."""
+    H, T, W, v = pl.com_height, pl.period, pl.width, pl.speed[0]
+    l = math.sqrt(GRAVITY / H)
+    # sagittal: symmetric orbit x_c(0) = -x_c(T), with velocity v at the switch
+    x0 = -v * math.tanh(l * T / 2) / l * 1.0 / math.tanh(l * T / 2) * math.sinh(l * T / 2) / math.cosh(l * T / 2)
+    # x(t) = a sinh(l (t - T/2)) has xd(0) = a l cosh(l T/2) = v  ->  a = v / (l cosh), x0 = -a sinh
+    a = v / (l * math.cosh(l * T / 2))
+    x0, vx0 = -a * math.sinh(l * T / 2), v
+    # lateral: y(t) = -side d cosh(l (t - T/2)), W = 2 d cosh(l T / 2)
+    d = W / (2 * math.cosh(l * T / 2))
+    y0 = -side * d * math.cosh(l * T / 2)
+    vy0 = side * d * l * math.sinh(l * T / 2)
+    foot = np.array([1.0, 0.5 * side * W])
+    com = np.array([foot[0] + x0, foot[1] + y0, H])
+    return ReducedState(t=0.0, com_pos=com, com_vel=np.array([vx0, vy0, 0.0]), stance_foot=foot, stance_side=side,
+                        t_in_step=0.0, mass=mass)
+
+
+def test_plan_and_state_are_frozen():
+    p = Plan(footholds=np.zeros((1, 2)), step_durations=np.array([0.35]), com_height=0.8, com_vel=np.zeros(2),
+             stance_side=1, t_plan=0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.com_height = 1.0
+    assert isinstance(ALIPPlanner(), Planner)
+    assert p.touchdown_time(0.1) == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+@pytest.mark.parametrize("speed", [0.0, 0.3, 0.6])
+def test_alip_keeps_the_periodic_orbit(side, speed):
+    """On the periodic orbit the ALIP foothold is the orbit's own next foothold: step length
+    2 a sinh(l T/2) forward and the step width W to the other side."""
+    pl = ALIPPlanner(speed=(speed, 0.0), com_height=0.8, period=0.35, width=0.32, center_y=None)
+    s = _periodic_touchdown_state(pl, side)
+    plan = pl.plan(s, 0.0)
+    l = pl.omega
+    a = speed / (l * math.cosh(l * pl.period / 2))
+    step = 2 * a * math.sinh(l * pl.period / 2)
+    assert plan.footholds[0][0] - s.stance_foot[0] == pytest.approx(step, abs=1e-9)
+    assert plan.footholds[0][1] - s.stance_foot[1] == pytest.approx(-side * pl.width, abs=1e-9)
+    # mid-step replans agree (the prediction is exact for the LIP)
+    tm = 0.2
+    ch, sh = math.cosh(l * tm), math.sinh(l * tm)
+    rel = s.com_pos[:2] - s.stance_foot
+    vel = s.com_vel[:2]
+    p2 = rel * ch + vel * sh / l
+    v2 = rel * l * sh + vel * ch
+    s2 = dataclasses.replace(s, com_pos=np.r_[s.stance_foot + p2, 0.8], com_vel=np.r_[v2, 0.0], t_in_step=tm)
+    assert np.allclose(pl.plan(s2, tm).footholds[0], plan.footholds[0], atol=1e-9)
+
+
+def test_alip_never_crosses_the_legs():
+    pl = ALIPPlanner(speed=(0.0, 0.0), center_y=None)
+    s = _periodic_touchdown_state(pl, side=1)
+    # a huge velocity toward the stance (left) side asks for a crossing step; it is clipped
+    s = dataclasses.replace(s, com_vel=np.array([0.0, 2.0, 0.0]))
+    f = pl.plan(s, 0.0).footholds[0]
+    assert s.stance_foot[1] - f[1] >= pl.min_width - 1e-12
+
+
+def test_push_parse():
+    p = Push.parse("120, 90, 0.25, 0.1")
+    assert (p.force, p.direction_deg, p.phase, p.duration) == (120.0, 90.0, 0.25, 0.1)
+    assert p.impulse == pytest.approx(12.0)
+    for bad in ("1,2,3", "a,b,c,d", "10,0,1.0,0.1", "10,0,0.5,0", "-5,0,0.5,0.1"):
+        with pytest.raises(ValueError):
+            Push.parse(bad)
+
+
+def test_cli_errors_exit_2_without_traceback(capsys):
+    import argparse
+
+    from stlc.sim import cli
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    cli.add_parser(sub)
+    for argv in (["sim", "--push", "1,2"], ["sim", "--duration", "-1"], ["sim", "--qp-rate", "700"],
+                 ["sim", "--video", "x.avi"]):
+        args = parser.parse_args(argv)
+        assert args.run(args) == 2
+        err = capsys.readouterr().err
+        assert "stlc sim: error:" in err and "Traceback" not in err
+
+
+def _synthetic_trace(n=300, dt=0.01):
+    t = np.arange(n) * dt
+    tr = {"time": t}
+    for k in TRACE_SIGNALS:
+        tr[k] = np.zeros(n)
+    tr["keyframe"][5::35] = 1.0
+    tr["sigma_x"][:] = 0.25  # apex speed 0.5 m/s
+    tr["sigma_y"][:] = -(3.5 * 0.13) ** 2
+    tr["stance"][:] = 1.0
+    tr["com_x"][:] = -0.1  # the apex lies ahead: CoM behind the stance foot, moving forward
+    tr["com_vx"][:] = 0.5
+    return tr
+
+
+def test_check_trace_guard():
+    res = check_trace(_synthetic_trace(), spec_file="does/not/exist.stl")
+    assert res["verdict"] is None and res["note"]
+    res = check_trace({"time": np.zeros(1)})
+    assert res["verdict"] is None
+
+
+def test_check_trace_with_the_language_core():
+    stlc = pytest.importorskip("stlc")
+    if not hasattr(stlc, "load"):
+        pytest.skip("stlc.load is not available yet")
+    res = check_trace(_synthetic_trace(), params={"w": 3.5})
+    if res["verdict"] is None:
+        pytest.skip(f"spec check unavailable: {res['note']}")
+    assert res["verdict"] is True and res["robustness"] > 0
+    bad = _synthetic_trace()
+    bad["foot_y"][:] = 5.0  # off the treadmill
+    assert check_trace(bad, params={"w": 3.5})["verdict"] is False
