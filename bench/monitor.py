@@ -7,6 +7,8 @@ For each formula and N, the full robustness signal (every sample) is computed by
 
 * ``stlc``: ``Document.robustness(name, signals, dt)``, the public API (parse and discretise are done
   once, outside the timing, as a user would load a spec once and monitor many traces);
+* ``stlc core``: the same without the API's per-call work (discretising the spec, validating the
+  signals): ``stlc.monitor.robustness_signal`` on the discretised formula, the monitor proper;
 * ``rtamt``: ``StlDiscreteTimeSpecification.evaluate`` (offline, discrete time), with the bounds written
   in samples and integer time stamps (period 1), which is the same semantics (checked below);
 * ``numpy``: a hand-written vectorised evaluation of the same formula (an independent van Herk /
@@ -33,6 +35,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 import stlc
+from stlc.monitor import robustness_signal
 
 DT = 0.01
 
@@ -163,8 +166,8 @@ def main(argv=None) -> int:
     print(f"python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}, "
           f"{platform.machine()}, dt = {DT} s; median / p95 over {args.repeat} runs "
           f"(rtamt {args.rtamt_repeat})\n")
-    header = ("| formula | N | stlc median | stlc p95 | hand numpy median | swv median | rtamt median | rtamt p95 "
-              "| rtamt / stlc | stlc / hand |")
+    header = ("| formula | N | stlc median | stlc p95 | stlc core median | hand numpy median | swv median "
+              "| rtamt median | rtamt p95 | rtamt / stlc | stlc / hand | stlc core / hand |")
     print(header)
     print("|" + "|".join(["---"] * (header.count("|") - 1)) + "|")
     notes = []
@@ -186,6 +189,8 @@ def main(argv=None) -> int:
                 swv_t = median_p95(timed(lambda: hand(x, y, window_swv), max(3, args.repeat // 3)))[0]
             stlc_t = median_p95(timed(lambda: doc.robustness("phi", signals, DT, check_horizon=False), args.repeat))
             hand_t = median_p95(timed(lambda: hand(x, y), args.repeat))
+            formula = doc.discretised("phi", DT)
+            core_t = median_p95(timed(lambda: robustness_signal(formula, signals, DT), args.repeat))
             rt = None
             if have_rtamt:
                 projected = None if rtamt_per_sample is None else rtamt_per_sample * n
@@ -202,9 +207,10 @@ def main(argv=None) -> int:
                     rtamt_per_sample = rt[0] / n
             ratio_rt = f"{rt[0] / stlc_t[0]:.0f}x" if rt else "—"
             ratio_hand = f"{stlc_t[0] / hand_t[0]:.2f}"
-            print(f"| {name} | {n:.0e} | {fmt_time(stlc_t[0])} | {fmt_time(stlc_t[1])} | {fmt_time(hand_t[0])} "
-                  f"| {fmt_time(swv_t)} | {fmt_time(rt[0] if rt else None)} | {fmt_time(rt[1] if rt else None)} "
-                  f"| {ratio_rt} | {ratio_hand} |", flush=True)
+            ratio_core = f"{core_t[0] / hand_t[0]:.2f}"
+            print(f"| {name} | {n:.0e} | {fmt_time(stlc_t[0])} | {fmt_time(stlc_t[1])} | {fmt_time(core_t[0])} "
+                  f"| {fmt_time(hand_t[0])} | {fmt_time(swv_t)} | {fmt_time(rt[0] if rt else None)} "
+                  f"| {fmt_time(rt[1] if rt else None)} | {ratio_rt} | {ratio_hand} | {ratio_core} |", flush=True)
     if not have_rtamt:
         notes.append("rtamt is not installed: its columns are empty (pip install rtamt)")
     print()

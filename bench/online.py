@@ -7,9 +7,11 @@ For each formula both monitors are fed the same synthetic trace one sample at a 
 would: stlc with ``OnlineMonitor.update(t, {signal: value})``, rtamt with
 ``StlDiscreteTimeSpecification.update(k, [(signal, value), ...])`` after ``pastify()`` (rtamt's online
 mode for bounded-future formulas; its period is 1 s so the bounds are written in samples, the same
-work). Reported: mean cost per sample over the whole stream (one timer around the loop), median and
-p95 of the individual updates (a timer around each call, so they include ~0.1 us of timer overhead),
-and rtamt's mean over the stlc mean.
+work). ``step(values)`` is stlc's variant without time stamps, returning the bare value (no list).
+Reported: mean cost per sample over the whole stream (one timer around the loop), median and
+p95 of the individual updates after the warm-up (a timer around each call, so they include ~0.1 us of
+timer overhead), and rtamt's mean over the stlc mean. Means are CPU time (``time.process_time``) so a
+busy machine does not inflate them; ``--wall`` uses wall-clock time.
 
 Formulas: the locomotion atoms of specs/loco/ (phi_foot, phi_riem, phi_keyframe as they are; phi_loco
 and phi_stable use unbounded ``always``/``eventually`` and are rejected online with E601 by design),
@@ -35,6 +37,9 @@ import stlc  # noqa: E402
 from stlc import ir  # noqa: E402
 
 LOCO = os.path.join(ROOT, "specs", "loco")
+#: CPU time of this process: on a shared machine wall-clock time also counts the time the process waits
+#: for a core, which says nothing about either monitor. (--wall switches to wall-clock time.)
+CLOCK = time.process_time
 DT = 0.005  # 200 Hz trace (the simulator's 2 kHz loop samples its trace every few ticks)
 
 LOCO_ONLINE = """
@@ -138,10 +143,18 @@ def time_stlc(doc, name, trace, repeats: int = 3):
     for _ in range(repeats):
         mon = doc.online(name, DT)
         update = mon.update
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         for t, row in zip(times, rows):
             update(t, row)
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (CLOCK() - t0) / n)
+    best_step = math.inf
+    for _ in range(repeats):
+        mon = doc.online(name, DT)
+        step = mon.step
+        t0 = CLOCK()
+        for row in rows:
+            step(row)
+        best_step = min(best_step, (CLOCK() - t0) / n)
     mon = doc.online(name, DT)
     update = mon.update
     per = []
@@ -152,7 +165,7 @@ def time_stlc(doc, name, trace, repeats: int = 3):
         per.append(clock() - a)
     # steady state only for the percentiles (the warm-up path has extra guards)
     steady = per[mon.latency:] or per
-    return best, statistics.median(steady) * 1e-9, float(np.percentile(steady, 95)) * 1e-9, mon
+    return best, statistics.median(steady) * 1e-9, float(np.percentile(steady, 95)) * 1e-9, best_step, mon
 
 
 def time_rtamt(text: str, signals: list[str], trace, n: int):
@@ -167,10 +180,10 @@ def time_rtamt(text: str, signals: list[str], trace, n: int):
     spec.pastify()
     cols = [trace[s][:n].tolist() for s in signals]
     rows = [list(zip(signals, vals)) for vals in zip(*cols)]
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for k, row in enumerate(rows):
         spec.update(k, row)
-    return (time.perf_counter() - t0) / n
+    return (CLOCK() - t0) / n
 
 
 def main(argv=None) -> int:
@@ -178,7 +191,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer samples")
     ap.add_argument("--samples", type=int, default=None, help="stlc samples per formula (default 20000)")
     ap.add_argument("--rtamt-samples", type=int, default=None, help="rtamt samples per formula (default 2000)")
+    ap.add_argument("--wall", action="store_true", help="time the means with wall-clock time instead of CPU time")
     args = ap.parse_args(argv)
+    global CLOCK
+    if args.wall:
+        CLOCK = time.perf_counter
     n = args.samples or (4000 if args.quick else 20000)
     n_rt = args.rtamt_samples or (500 if args.quick else 2000)
 
@@ -197,7 +214,7 @@ def main(argv=None) -> int:
     rows = []
     for doc, name, make in cases:
         trace = make(max(n, n_rt))
-        mean, med, p95, mon = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()})
+        mean, med, p95, step, mon = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()})
         formula = doc.discretised(name, DT)
         n_pred = sum(1 for x in _walk(formula) if isinstance(x, ir.Predicate))
         n_temp = sum(1 for x in _walk(formula) if isinstance(x, ir.Temporal))
@@ -208,18 +225,20 @@ def main(argv=None) -> int:
                 rt = time_rtamt(text, list(mon.signals), trace, n_rt)
             except Exception as exc:  # report, never hide: a formula rtamt cannot parse gets a note
                 print(f"rtamt failed on {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, rt))
+        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt))
 
+    clock = "wall-clock" if CLOCK is time.perf_counter else "CPU"
     print(f"stlc.online vs rtamt {_rtamt_version()} online (pastified, discrete time), dt = {DT} s, "
-          f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}\n")
-    print("| spec | predicates | temporal ops | latency (samples) | stlc mean us/sample | stlc median | "
-          "stlc p95 | rtamt mean us/sample | rtamt / stlc |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, n_pred, n_temp, lat, mean, med, p95, rt in rows:
+          f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}; means in "
+          f"{clock} time (best of 3 for stlc), median/p95 of per-update wall-clock times (steady state)\n")
+    print("| spec | predicates | temporal ops | latency (samples) | stlc update mean us/sample | median | p95 | "
+          "stlc step() mean | rtamt mean us/sample | rtamt / stlc update |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, n_pred, n_temp, lat, mean, med, p95, step, rt in rows:
         rts = f"{rt * 1e6:.1f}" if rt is not None else "n/a"
         ratio = f"{rt / mean:.0f}x" if rt is not None else "n/a"
         print(f"| {name} | {n_pred} | {n_temp} | {lat} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | "
-              f"{rts} | {ratio} |")
+              f"{step * 1e6:.2f} | {rts} | {ratio} |")
     print("\nphi_loco / phi_stable (unbounded always/eventually) online:")
     try:
         loco_doc.online("phi_loco", DT)

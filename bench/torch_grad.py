@@ -5,12 +5,14 @@
 
 Two specs, sample period 1 (bounds in samples), Standard (min/max) semantics:
 
-* ``window``: ``always[0, 100] ((x > 0) implies eventually[0, 20] (y < 1))``
-* ``until``:  ``(x > 0) until[0, 20] (y > 1)``
+* ``window``: ``always[0, 50] ((x > 0) implies eventually[0, 20] (y < 1))``
+* ``until``:  ``(x > 0) until[0, 20] ((x > 0) and (y > 1))``, which is what stlcg's and stljax's
+  ``Until(x > 0, y > 1, [0, 20])`` compute (they require ``x > 0`` at the switching sample too).
 
 Each implementation computes the robustness trace of a (batch, N) pair of signals and the gradient of
 ``sum_b rho_b(0)`` with respect to both signals. Timed: one forward + backward, repeated, median and
-p95 (compile/warm-up runs excluded). Peak memory: the peak resident set of a fresh worker process
+p95 (compile/warm-up runs excluded). One thread each (torch and XLA), so that the numbers do not
+depend on how busy the other cores are. Peak memory: the peak resident set of a fresh worker process
 during one forward + backward, above its resident set just before (``/proc/self/clear_refs`` resets
 the high-water mark), so it counts torch's and XLA's buffers alike.
 
@@ -43,10 +45,12 @@ import subprocess
 import sys
 import time
 
-WINDOW_T, WINDOW_W, UNTIL_W = 100, 20, 20
+WINDOW_T, WINDOW_W, UNTIL_W = 50, 20, 20
 SPECS = {
     "window": f"always[0, {WINDOW_T}] ((x > 0) implies eventually[0, {WINDOW_W}] (y < 1))",
-    "until": f"(x > 0) until[0, {UNTIL_W}] (y > 1)",
+    # stlcg's and stljax's until also require x > 0 at the sample where y > 1 (stlcg's overlap=True);
+    # stlc's does not, so stlc-torch evaluates the equivalent formula with (x > 0 and y > 1).
+    "until": f"(x > 0) until[0, {UNTIL_W}] ((x > 0) and (y > 1))",
 }
 IMPLS = ("stlc-torch", "stlcg-style", "stljax")
 MEMORY_BUDGET = 6 * 2 ** 30  # bytes of O(N^2) masks we let stljax allocate
@@ -274,17 +278,26 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     if impl == "stlc-torch" or impl == "stlcg-style":
         import torch
 
-        torch.set_num_threads(int(os.environ.get("BENCH_THREADS", torch.get_num_threads())))
+        torch.set_num_threads(1)
+    import gc
+
+    gc.collect()
+    ok = _reset_peak()
+    before = _rss_kib("VmRSS:")
     start = time.perf_counter()
-    rho0, *_ = run()  # warm-up
+    rho0, *_ = run()  # warm-up (for a very slow implementation, also the one timed run)
     first = time.perf_counter() - start
-    peak = measure_peak(run)
-    times = []
-    reps = reps if first * reps < TIME_BUDGET else max(1, int(TIME_BUDGET // max(first, 1e-9)))
-    for _ in range(reps):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
+    if first > TIME_BUDGET / 4:
+        peak = max(0, _rss_kib("VmHWM:") - before) / 1024 if ok else float("nan")
+        times = [first]
+    else:
+        peak = measure_peak(run)
+        reps = reps if first * reps < TIME_BUDGET else max(3, int(TIME_BUDGET // max(first, 1e-9)))
+        times = []
+        for _ in range(reps):
+            start = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - start)
     times.sort()
     p95 = times[min(len(times) - 1, math.ceil(0.95 * len(times)) - 1)]
     return {"median_s": statistics.median(times), "p95_s": p95, "reps": len(times), "peak_mib": peak,
@@ -293,8 +306,10 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
 
 def run_worker(args_list, timeout) -> dict:
     cmd = [sys.executable, __file__, "--worker", *map(str, args_list)]
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+               XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
         return {"skip": f"timed out after {timeout:.0f} s"}
     if proc.returncode != 0:
@@ -327,14 +342,18 @@ def main() -> None:
     import torch
 
     jax_ok = have_stljax()
-    print(f"# value + gradient of sum_b rho_b(0), batch {args.batch}, float32, CPU "
-          f"({torch.get_num_threads()} torch threads), torch {torch.__version__}")
+    versions = f"torch {torch.__version__}"
+    if jax_ok:
+        import jax
+
+        versions += f", jax {jax.__version__}, stljax {_version('stljax')}"
+    print(f"# value + gradient of sum_b rho_b(0), batch {args.batch}, float32, CPU, one thread; {versions}")
     if not jax_ok:
         print("# stljax: not importable (pip install stljax jax), its rows are skipped")
     for spec in args.specs:
         print(f"\n## `{SPECS[spec]}`\n")
-        print("| N | implementation | median (ms) | p95 (ms) | x stlc-torch | peak memory (MiB) | |drho(0)| |")
-        print("|---:|---|---:|---:|---:|---:|---:|")
+        print("| N | implementation | median (ms) | p95 (ms) | runs | x stlc-torch | peak memory (MiB) | |drho(0)| |")
+        print("|---:|---|---:|---:|---:|---:|---:|---:|")
         last_time: dict[str, tuple[int, float]] = {}
         for n in args.sizes:
             base = None
@@ -354,7 +373,7 @@ def main() -> None:
                     n0, t0 = last_time[impl]
                     power = 2 if (impl == "stlcg-style" and spec == "until") or impl == "stljax" else 1
                     guess = t0 * (n / n0) ** power
-                    if guess > TIME_BUDGET:
+                    if guess > 2 * TIME_BUDGET:
                         _print_row(n, impl, {"skip": f"skipped: ~{guess:.0f} s per run extrapolated "
                                                      f"(O(N^{power}) from N={n0})"}, base)
                         continue
@@ -366,13 +385,22 @@ def main() -> None:
                 _print_row(n, impl + note, row, base)
 
 
+def _version(dist: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "?"
+
+
 def _print_row(n, impl, row, base) -> None:
     if "skip" in row:
-        print(f"| {n} | {impl} | {row['skip']} | | | | |")
+        print(f"| {n} | {impl} | {row['skip']} | | | | | |", flush=True)
         return
     ratio = row["median_s"] / base["median_s"] if base else float("nan")
     diff = max(abs(a - b) for a, b in zip(row["rho0"], base["rho0"])) if base else float("nan")
-    print(f"| {n} | {impl} | {row['median_s'] * 1e3:.2f} | {row['p95_s'] * 1e3:.2f} | {ratio:.1f} | "
+    print(f"| {n} | {impl} | {row['median_s'] * 1e3:.2f} | {row['p95_s'] * 1e3:.2f} | {row['reps']} | {ratio:.1f} | "
           f"{row['peak_mib']:.1f} | {diff:.1e} |", flush=True)
 
 

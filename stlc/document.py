@@ -105,6 +105,8 @@ class Document:
         self.file = module.file if module is not None else "<string>"
         self._functions: dict[str, dict[str, Callable]] = {}
         self._core: dict[str, Optional[ir.Formula]] = {}
+        self._info: dict[str, SpecInfo] = {}
+        self._discrete: dict[tuple[str, float], ir.Formula] = {}
         if module is not None and not diags:
             elab = passes.Elaborator(scope, params, diags)
             for name in scope.specs:
@@ -141,6 +143,13 @@ class Document:
         return self._core[name]  # type: ignore[return-value]
 
     def info(self, name: str) -> SpecInfo:
+        cached = self._info.get(name)
+        if cached is not None:
+            return cached
+        self._info[name] = info = self._make_info(name)
+        return info
+
+    def _make_info(self, name: str) -> SpecInfo:
         f = self.formula(name)
         used = passes.signals_of(f)
         return SpecInfo(name, f, tuple(s for s in self.scope.signals if s in used),
@@ -149,12 +158,16 @@ class Document:
 
     def discretised(self, name: str, dt: float) -> ir.Formula:
         """The core formula with bounds in samples of ``dt`` (raises E304 if a bound does not divide)."""
+        key = (name, dt)
+        if key in self._discrete:
+            return self._discrete[key]
         diags = Collector()
         if not (dt > 0 and math.isfinite(dt)):
             diags.error("E305", f"the sampling period must be positive and finite, got {dt!r}", ir.Span(self.file))
             diags.raise_if_any(SpecError)
         out = passes.discretise(self.formula(name), dt, diags)
         diags.raise_if_any(SpecError, self.sources)
+        self._discrete[key] = out
         return out
 
     def horizon(self, name: str, dt: Optional[float] = None) -> float:

@@ -47,6 +47,10 @@ def _span() -> Span:
     return field(default=NOSPAN, compare=False, repr=False)
 
 
+def _cached() -> Optional[int]:
+    return field(default=None, init=False, compare=False, repr=False)
+
+
 class Node:
     """Base of every IR node."""
 
@@ -74,6 +78,7 @@ class Term(Node):
 class Const(Term):
     value: float
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,24 +87,28 @@ class Name(Term):
 
     name: str
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class SignalRef(Term):
     name: str
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class ParamRef(Term):
     name: str
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class Neg(Term):
     arg: Term
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +119,7 @@ class BinOp(Term):
     lhs: Term
     rhs: Term
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +129,7 @@ class Pow(Term):
     base: Term
     exponent: int
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,6 +139,7 @@ class Call(Term):
     func: str
     args: Tuple[Node, ...]
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 # --------------------------------------------------------------------------- formulas
@@ -141,6 +153,7 @@ class Formula(Node):
 class BoolConst(Formula):
     value: bool
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +164,7 @@ class Compare(Formula):
     lhs: Term
     rhs: Term
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,24 +173,28 @@ class Predicate(Formula):
 
     term: Term
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class Not(Formula):
     arg: Formula
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class And(Formula):
     args: Tuple[Formula, ...]
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class Or(Formula):
     args: Tuple[Formula, ...]
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -184,6 +202,7 @@ class Implies(Formula):
     lhs: Formula
     rhs: Formula
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +212,7 @@ class Iff(Formula):
     lhs: Formula
     rhs: Formula
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,6 +222,7 @@ class Apply(Node):
     func: str
     args: Tuple[Node, ...]
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 Bound = Union[Term, float, int, None]
@@ -218,6 +239,7 @@ class Interval(Node):
     lo: Bound
     hi: Bound
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
     @property
     def bounded(self) -> bool:
@@ -242,6 +264,7 @@ class Always(Temporal):
     arg: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "always"
     future = True
 
@@ -251,6 +274,7 @@ class Eventually(Temporal):
     arg: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "eventually"
     future = True
 
@@ -260,6 +284,7 @@ class Historically(Temporal):
     arg: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "historically"
     future = False
 
@@ -269,6 +294,7 @@ class Once(Temporal):
     arg: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "once"
     future = False
 
@@ -279,6 +305,7 @@ class Until(Temporal):
     rhs: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "until"
     future = True
 
@@ -289,6 +316,7 @@ class Since(Temporal):
     rhs: Formula
     interval: Interval = UNBOUNDED
     span: Span = _span()
+    _hash: Optional[int] = _cached()
     keyword = "since"
     future = False
 
@@ -300,6 +328,7 @@ class Since(Temporal):
 class SignalDecl(Node):
     name: str
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,6 +336,7 @@ class ParamDecl(Node):
     name: str
     value: Term
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -317,6 +347,7 @@ class Def(Node):
     params: Tuple[str, ...]
     body: Node
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -326,6 +357,7 @@ class Extern(Node):
     name: str
     params: Tuple[str, ...]
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -333,12 +365,14 @@ class SpecDecl(Node):
     name: str
     body: Formula
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
 class Import(Node):
     path: str
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,6 +382,7 @@ class Module(Node):
     items: Tuple[Node, ...]
     file: str = "<string>"
     span: Span = _span()
+    _hash: Optional[int] = _cached()
 
 
 def is_formula(node: Node) -> bool:
@@ -361,3 +396,35 @@ def replace_span(node: Node, span: Span) -> Node:
 
 
 INF = math.inf
+
+
+def _cached_hash(self) -> int:
+    # Nodes are immutable, so the structural hash is computed once: memo tables keyed by nodes
+    # (the lowering's sharing, set walks) would otherwise re-hash whole sub-trees at every lookup.
+    h = self._hash
+    if h is None:
+        h = hash((type(self).__name__, *(getattr(self, f.name) for f in _compared_fields(type(self)))))
+        object.__setattr__(self, "_hash", h)
+    return h
+
+
+def _compared_fields(cls):
+    import dataclasses
+
+    cached = _FIELDS.get(cls)
+    if cached is None:
+        cached = _FIELDS[cls] = tuple(f for f in dataclasses.fields(cls) if f.compare)
+    return cached
+
+
+_FIELDS: dict = {}
+
+
+def _install_hash(cls) -> None:
+    for sub in cls.__subclasses__():
+        if "__dataclass_fields__" in sub.__dict__:
+            sub.__hash__ = _cached_hash
+        _install_hash(sub)
+
+
+_install_hash(Node)

@@ -57,9 +57,13 @@ per temporal node, plain Python floats and :class:`collections.deque`, no numpy 
   ``O(1)`` plus one ``O(L)`` pass every ``L`` samples, four buffers of at most ``L`` floats. ``[a, b]`` with
   ``a > 0`` is ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))``. At the trace end the open block is closed
   by a clipped backward pass, which is what the offline ``min(max g, U)`` gives there.
-* Boolean connectives, predicates and terms are generated as straight-line Python source for the whole
-  formula (one function per monitor, a local variable per sub-formula, ``a if a < b else b`` for min):
-  the per-sample cost is a few dozen bytecodes per node rather than a numpy call.
+* Predicates, terms (constant sub-terms folded), connectives, delay lines and the bounded min/max wedges
+  are generated as straight-line Python source for the whole formula (one closure per monitor, a local
+  per sub-formula, ``if b < a: a = b`` for min); ``until``/``since`` and the log-sum-exp windows are
+  closures it calls. The per-sample cost is a few bytecodes per node, no numpy call and no allocation
+  but the returned list. The offline float operations are reproduced one for one (``x / 0`` and ``sqrt``
+  of a negative as numpy, NaN-propagating ``min``/``max`` in terms), so the standard-semantics values are
+  bit-identical to :mod:`stlc.monitor`; a NaN term is E402 at the sample where it appears.
 
 Semantics: :class:`stlc.Standard` everywhere. :class:`stlc.LogSumExp` for the connectives, the windows
 (a two-stack sliding log-sum-exp, exact up to rounding) and ``since``; its smooth ``until`` is defined
@@ -250,6 +254,91 @@ def _past_extremum(a: int, b: Optional[int], is_min: bool) -> _Op:
             return vals[0]
 
     return _Op(push, _no_outputs, lambda: [len(vals), len(delay)], max(width + 1, a), 0)
+
+
+class _InlineWedge:
+    """A bounded ``min``/``max`` window (standard semantics) whose per-sample code is generated inline
+    into the monitor's step function (no call per sample); the same wedge as :func:`_future_extremum`
+    / :func:`_past_extremum`, indexed by the global sample number ``j`` (input index + ``lin``).
+
+    ``push``/``finish`` are the same algorithm in Python, for :meth:`OnlineMonitor.finish`, which first
+    sets ``count`` to the number of inputs the generated code has pushed."""
+
+    def __init__(self, a: int, b: int, is_min: bool, future: bool):
+        self.a, self.b, self.is_min, self.future = a, b, is_min, future
+        self.lin = 0
+        self.count = 0
+        self.V: deque = deque()
+        self.I: deque = deque()
+        self.D: deque = deque()   # past windows with a > 0: the last a inputs
+        self.ident = INF if is_min else -INF
+        self.delay = b if future else 0
+        self.bound = (b - a + 1) if future else max(b - a + 1, a)
+
+    def sizes(self) -> list[int]:
+        return [len(self.V), len(self.D)]
+
+    def lines(self, p: str, x: str, out: str) -> list[str]:
+        """Source for input ``x`` at sample ``j``, output into ``out``; ``p`` prefixes the deque names."""
+        cmp = ">=" if self.is_min else "<="
+        V, I, D = f"{p}V", f"{p}I", f"{p}D"
+
+        def wedge(v):
+            return [f"while {V} and {V}[-1] {cmp} {v}:", f"    {V}.pop()", f"    {I}.pop()",
+                    f"{V}.append({v})", f"{I}.append(j)",
+                    f"_s = j - {self.b - self.a}",
+                    f"while {I}[0] < _s:", f"    {I}.popleft()", f"    {V}.popleft()",
+                    f"{out} = {V}[0]"]
+
+        if self.future or not self.a:
+            return wedge(x)
+        return [f"{D}.append({x})",
+                f"if len({D}) > {self.a}:",
+                f"    _xin = {D}.popleft()",
+                *["    " + ln for ln in wedge("_xin")],
+                "else:",
+                f"    {out} = {_literal(self.ident)}"]
+
+    def push(self, x):
+        j = self.lin + self.count
+        self.count += 1
+        V, I = self.V, self.I
+        if not self.future and self.a:
+            self.D.append(x)
+            if len(self.D) <= self.a:
+                return self.ident
+            x = self.D.popleft()
+        if self.is_min:
+            while V and V[-1] >= x:
+                V.pop()
+                I.pop()
+        else:
+            while V and V[-1] <= x:
+                V.pop()
+                I.pop()
+        V.append(x)
+        I.append(j)
+        s = j - (self.b - self.a)
+        while I[0] < s:
+            I.popleft()
+            V.popleft()
+        if self.future and j - self.lin - self.b < 0:
+            return None
+        return V[0]
+
+    def finish(self) -> list:
+        if not self.future:
+            return []
+        out = []
+        V, I = self.V, self.I
+        m = self.count
+        for k in range(max(0, m - self.b), m):
+            start = self.lin + k + self.a
+            while I and I[0] < start:
+                I.popleft()
+                V.popleft()
+            out.append(V[0] if V else self.ident)
+        return out
 
 
 def _until_window(w: int) -> _Op:
@@ -564,7 +653,7 @@ class _SemanticsCode:
                 return -disj2(-x, -y)
 
             def iff(x, y):
-                d = x - y
+                d = 0.0 if x == y else x - y   # the lowering's ``difference``: 0 for equal infinities
                 return -disj2(d, -d)
 
             self.conj2, self.disj2, self.iff2 = conj2, disj2, iff
@@ -842,7 +931,11 @@ class _Compiler:
             else:
                 kids = [self.node(f.arg)]
             lin = max(c.latency for c in kids)
-            if isinstance(f, (ir.Always, ir.Eventually)):
+            if sem.exact and isinstance(f, (ir.Always, ir.Eventually, ir.Historically, ir.Once)) \
+                    and hi is not None:
+                op = _InlineWedge(lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future)
+                op.lin = lin
+            elif isinstance(f, (ir.Always, ir.Eventually)):
                 op = sem.future_window(lo, hi, isinstance(f, ir.Always))
             elif isinstance(f, (ir.Historically, ir.Once)):
                 op = sem.past_window(lo, hi, isinstance(f, ir.Historically))
@@ -902,7 +995,14 @@ class _Compiler:
             elif n.kind == "iff":
                 body += self.sem.iff_code(n.var, args[0], args[1])
             else:
-                body.append(f"{n.var} = _push{n.index}({', '.join(args)})")
+                if isinstance(n.op, _InlineWedge):
+                    arg = args[0]
+                    if not arg.isidentifier():
+                        body.append(f"_x{n.index} = {arg}")
+                        arg = f"_x{n.index}"
+                    body += n.op.lines(f"_w{n.index}", arg, n.var)
+                else:
+                    body.append(f"{n.var} = _push{n.index}({', '.join(args)})")
             lines += pre
             if warm and n.in_latency > 0:
                 lines.append(f"if j >= {n.in_latency}:")
@@ -929,9 +1029,14 @@ class _Compiler:
                "    def update(t, vals):",
                "        nonlocal j, t0, t_prev",
                "        if closed: _closed()",
-               "        if t is not None and t_prev is not None:",
-               "            _e = t - t_prev - DT",
-               "            if _e > TOL or _e < -TOL: _time_error(t, t_prev, j)",
+               "        prev = t_prev",
+               "        if t is not None:",
+               "            if prev is not None:",
+               "                _e = t - prev",
+               "                if _e > STEP_HI or _e < STEP_LO: _time_error(t, prev, j)",
+               "            else:",
+               "                t0 = t - j * DT",
+               "            t_prev = t",
                "        try:",
                *block(loads, 3),
                *(block(steady, 3) if lat == 0 else [
@@ -939,19 +1044,18 @@ class _Compiler:
                    *block(steady, 4),
                    "            else:",
                    *block(warm, 4),
-                   "                if t is not None:",
-                   "                    if t_prev is None: t0 = t",
-                   "                    t_prev = t",
                    "                j += 1",
                    "                return []"]),
                "        except KeyError as exc:",
+               "            t_prev = prev",
                "            _missing_signal(exc, vals, j)",
                "        except TypeError:",
+               "            t_prev = prev",
                "            _bad_input(vals, j)",
                "            raise",
-               "        if t is not None:",
-               "            if t_prev is None: t0 = t",
-               "            t_prev = t",
+               "        except BaseException:",
+               "            t_prev = prev",
+               "            raise",
                f"        k = j - {lat}",
                "        j += 1",
                f"        return [(t0 + k * DT, {top})]",
@@ -1056,10 +1160,12 @@ class OnlineMonitor:
         ns = dict(comp.ns)
         ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
                   _bad_input=self._bad_input, _nan_found=self._nan_found, DT=self.dt,
-                  TOL=TIME_TOLERANCE * self.dt)
+                  STEP_HI=self.dt * (1 + TIME_TOLERANCE), STEP_LO=self.dt * (1 - TIME_TOLERANCE))
         for n in comp.order:
             if n.op is not None:
                 ns[f"_push{n.index}"] = n.op.push
+                if isinstance(n.op, _InlineWedge):
+                    ns.update({f"_w{n.index}V": n.op.V, f"_w{n.index}I": n.op.I, f"_w{n.index}D": n.op.D})
         self._delays = {name: deque() for name in comp.delay_names.values()}
         ns.update(self._delays)
         self._source = comp.program()
@@ -1105,6 +1211,8 @@ class OnlineMonitor:
                     vals = list(self._delays[self._comp.delay_names[(c.index, d)]]) + vals
                 inputs.append(vals)
             if node.kind == "temporal":
+                if isinstance(node.op, _InlineWedge):
+                    node.op.count = max(0, n - lin)
                 push = node.op.push
                 out = []
                 for xs in zip(*inputs):
@@ -1249,7 +1357,7 @@ class ViolationWatch:
     >>> [watch.update(0.1 * i, {"x": v}) for i, v in enumerate([1.0, 0.5, -0.2, 3.0])]
     [False, False, True, True]
     >>> watch.bound, watch.reason
-    (-0.2, "always (x > 0) is violated: x > 0 has robustness -0.2 at t = 0.2 s")
+    (-0.2, 'always (x >= 0) is violated: x >= 0 has robustness -0.2 at t = 0.2 s')
     """
 
     def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(), threshold: float = 0.0):
@@ -1263,7 +1371,8 @@ class ViolationWatch:
         self.violated = False
         self.reason: Optional[str] = None
         self.skipped: list[str] = []
-        self._parts = []           # (monitor, lo, hi, text, is_window)
+        self._parts = []           # [monitor, lo, hi, text, inner text or None]
+        self._j = 0
         for c in conjuncts:
             text = print_formula(c)
             if isinstance(c, ir.Always):
@@ -1275,7 +1384,7 @@ class ViolationWatch:
                 except SpecError:
                     self.skipped.append(text)
                     continue
-                self._parts.append((mon, lo, hi, text, print_formula(c.arg)))
+                self._parts.append([mon, lo, hi, text, print_formula(c.arg)])
             else:
                 sub = _sub_document(doc, c)
                 try:
@@ -1283,26 +1392,39 @@ class ViolationWatch:
                 except SpecError:
                     self.skipped.append(text)
                     continue
-                self._parts.append((mon, 0, 0, text, None))
+                self._parts.append([mon, 0, 0, text, None])
+        #: the signals :meth:`update` reads
         self.signals = tuple(sorted({s for p in self._parts for s in p[0].signals}))
 
     def update(self, t: Optional[float], values: Mapping[str, float]) -> bool:
         """Feed one sample; ``True`` once the spec is certainly violated (robustness below threshold)."""
-        for mon, lo, hi, text, inner in self._parts:
-            for time, value in mon.update(t, values):
-                k = round((time - (mon._t0 or 0.0)) / self.dt)
-                if k < lo or (hi is not None and k > hi):
-                    continue
-                self._observe(value, time, text, inner)
+        j = self._j
+        self._j = j + 1
+        for part in self._parts:
+            mon, lo, hi, text, inner = part
+            if mon is None:
+                continue
+            out = mon.update(t, values)
+            if out:
+                k = j - mon.latency
+                if k >= lo:
+                    self._observe(out[0][1], out[0][0], text, inner)
+                if hi is not None and k >= hi:
+                    part[0] = None   # every value in the window is final: this part is done
         return self.violated
 
     def finish(self) -> bool:
-        for mon, lo, hi, text, inner in self._parts:
-            for time, value in mon.finish():
-                k = round((time - (mon._t0 or 0.0)) / self.dt)
-                if k < lo or (hi is not None and k > hi):
-                    continue
-                self._observe(value, time, text, inner)
+        """End of the run: the last values (windows clipped at the end) are final too."""
+        n = self._j
+        for part in self._parts:
+            mon, lo, hi, text, inner = part
+            if mon is None:
+                continue
+            for i, (time, value) in enumerate(mon.finish()):
+                k = max(0, n - mon.latency) + i
+                if k >= lo and (hi is None or k <= hi):
+                    self._observe(value, time, text, inner)
+            part[0] = None
         return self.violated
 
     def _observe(self, value, time, text, inner):

@@ -358,7 +358,8 @@ class Elaborator:
         try:
             return evaluate_constant(term, self.param_values)
         except _NotConstant as exc:
-            self._fail("E302", f"{what} must be a number or a param, but it depends on the signal '{exc.args[0]}'",
+            kind = "the extern function" if exc.args[2] == "extern" else "the signal"
+            self._fail("E302", f"{what} must be a number or a param, but it depends on {kind} '{exc.args[0]}'",
                        exc.args[1] or node.span)
         except (ZeroDivisionError, ValueError, OverflowError) as exc:
             self._fail("E213", f"{what} cannot be evaluated: {exc}", node.span)
@@ -376,7 +377,7 @@ def evaluate_constant(term: ir.Node, params: Mapping[str, float]) -> float:
     if isinstance(term, ir.ParamRef):
         return float(params[term.name])
     if isinstance(term, ir.SignalRef):
-        raise _NotConstant(term.name, term.span)
+        raise _NotConstant(term.name, term.span, "signal")
     if isinstance(term, ir.Neg):
         return -evaluate_constant(term.arg, params)
     if isinstance(term, ir.BinOp):
@@ -394,7 +395,7 @@ def evaluate_constant(term: ir.Node, params: Mapping[str, float]) -> float:
             return math.sqrt(args[0])
         return {"abs": lambda: abs(args[0]), "min": lambda: min(args), "max": lambda: max(args)}[term.func]()
     if isinstance(term, ir.Call):
-        raise _NotConstant(term.func, term.span)
+        raise _NotConstant(term.func, term.span, "extern")
     raise TypeError(type(term).__name__)
 
 

@@ -192,7 +192,7 @@ def format_source(text: str, file: str = "<string>") -> str:
             out.append("")
         out.append(body)
         previous_last = last
-    return "\n".join(out) + "\n"
+    return "\n".join(out) + "\n" if out else ""
 
 
 def _comments(text: str) -> list[tuple[int, str]]:

@@ -72,7 +72,7 @@ def _read_csv(p: Path) -> Trace:
 
     file = str(p)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8-sig")  # spreadsheets often start a CSV with a byte-order mark
     except (OSError, UnicodeDecodeError) as exc:
         raise TraceError([Diagnostic("E420", f"cannot read {file}: {exc}", ir.Span(file))]) from None
     lines = text.splitlines()
@@ -84,8 +84,12 @@ def _read_csv(p: Path) -> Trace:
     header_line, header = numbered[0]
     header = [h.strip() for h in header]
     if "time" not in header:
+        hint = f"columns: {', '.join(header)}"
+        for sep, word in ((";", "';'"), ("\t", "tabs")):
+            if len(header) == 1 and sep in header[0]:
+                hint = f"the file seems to be separated by {word}: stlc reads comma-separated values"
         raise TraceError([Diagnostic("E423", "the trace has no 'time' column", ir.Span(file, header_line, 1, 0, 1),
-                                     f"columns: {', '.join(header)}")])
+                                     hint)])
     dupes = {h for h in header if header.count(h) > 1}
     diags = Collector()
     for h in sorted(dupes):

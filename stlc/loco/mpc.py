@@ -40,8 +40,9 @@ receding horizon a planner that maximises it alone keeps postponing the good ste
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
 (sigma_ref = (v_apex^2, -w^2 d_apex^2), a parameter) removes that without touching the spec.
 
-Solver: IPOPT (exact Hessian, MUMPS), warm-started from the shifted previous primal-dual solution,
-``mu_init`` 1e-4; the NLP functions can be compiled to C (``codegen=True``). A solve that fails
+Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
+previous solution (IPOPT also from the shifted multipliers), ``mu_init`` 1e-4; the NLP's functions are
+compiled to C (``codegen=True``, cached on disk). A solve that fails
 (IPOPT's status, or a non-finite value) is retried once with the robustness constraint released
 (rho_min = -inf, still maximising rho), then the shifted previous plan is used, then the ALIP step.
 Every outcome is counted in ``stats``; a command is never NaN.
@@ -125,6 +126,9 @@ class MpcConfig:
     # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
     semantics: str = "lse:50"      # or "standard"
     codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
+    solver: str = "fatrop"         # or "ipopt" (both ship with casadi)
+    mu_init: float = 1e-4          # initial barrier parameter (small: the start is warm)
+    bound_push: float = 0.0        # FATROP's bound push (0: its default)
     max_iter: int = 40
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
@@ -196,6 +200,7 @@ class StlMpc:
         w = g.w
         ops = casadi_ops()
         nz = S + S * N * 2
+        self._nz_pending = nz
         z = ca.SX.sym("z", nz)
         P = ca.SX.sym("P", 12)
         x0, t_step0, side0, foot0, sigma_ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
@@ -285,29 +290,15 @@ class StlMpc:
         J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking - c.w_rho * rho
 
         nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
-        opts = {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
-            "ipopt.tol": c.tol,
-            "ipopt.acceptable_tol": 10 * c.tol,
-            "ipopt.acceptable_iter": 2,
-            "ipopt.max_iter": c.max_iter,
-            "ipopt.hessian_approximation": "exact",
-        }
+        opts = self._solver_options(len(g_list))
         self.nlp = nlp
-        self.solver = ca.nlpsol("stl_mpc", "ipopt", nlp, opts)
+        self.solver = ca.nlpsol("stl_mpc", c.solver, nlp, opts)
         self.codegen_path = None
         if c.codegen:
             so = compile_nlp(self.solver)
             if so is not None:
                 # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
-                self.solver = ca.nlpsol("stl_mpc", "ipopt", so, opts)
+                self.solver = ca.nlpsol("stl_mpc", c.solver, so, opts)
                 self.codegen_path = so
         self._lbg = np.array(lbg, dtype=float)
         self._ubg = np.array(ubg, dtype=float)
@@ -317,6 +308,40 @@ class StlMpc:
         self._rho_fn = ca.Function("rho", [z, P], [rho])
         self._signals_fn = ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])])
         self.signal_names = tuple(sig)
+
+    def _solver_options(self, ng: int) -> dict:
+        c = self.cfg
+        if c.solver == "fatrop":
+            # FATROP on the NLP as one dense stage (no dynamics: single shooting): its Riccati
+            # recursion degenerates to one dense KKT solve with BLASFEO, much cheaper per iteration
+            # than IPOPT + MUMPS on a problem this small (0.3 vs 0.8 ms in a probe).
+            return {
+                "print_time": False,
+                "structure_detection": "manual", "N": 1, "nx": [0, 0], "nu": [self._nz_pending, 0], "ng": [ng, 0],
+                "fatrop.print_level": 0,
+                "fatrop.mu_init": c.mu_init,
+                "fatrop.tol": c.tol,
+                "fatrop.tol_acceptable": 10 * c.tol,
+                "fatrop.max_iter": c.max_iter,
+                **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
+            }
+        if c.solver == "ipopt":
+            return {
+                "print_time": False,
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.mu_init": c.mu_init,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6,
+                "ipopt.tol": c.tol,
+                "ipopt.acceptable_tol": 10 * c.tol,
+                "ipopt.acceptable_iter": 2,
+                "ipopt.max_iter": c.max_iter,
+                "ipopt.hessian_approximation": "exact",
+            }
+        raise ValueError(f"unknown solver {c.solver!r}: use 'fatrop' or 'ipopt'")
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
@@ -409,7 +434,7 @@ class StlMpc:
                 continue
             st = self.solver.stats()
             zs = np.asarray(out["x"]).ravel()
-            ok = st.get("success", False) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
+            ok = bool(st.get("success", False)) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
             if ok and np.all(np.isfinite(zs)):
                 status, sol = attempt, (zs, out, st)
                 break

@@ -1,4 +1,4 @@
-"""``stlc sim``: run Cassie in MuJoCo under the whole-body controller and a planner.
+"""stlc sim: run Cassie in MuJoCo under the whole-body controller and a planner.
 
     stlc sim --planner alip|stl-mpc --speed V --push F,DIR_DEG,PHASE,DURATION --duration T
              [--video out.mp4] [--json] [--out DIR]
@@ -31,8 +31,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "of a left-leg stance, duration [s]")
     p.add_argument("--push-after", type=float, default=3.0, metavar="S",
                    help="earliest walking time of the push [s] (default 3)")
-    p.add_argument("--duration", type=float, default=10.0, metavar="T", help="walking time [s] (after 2.1 s of "
-                   "settling and weight shift)")
+    p.add_argument("--duration", type=float, default=10.0, metavar="T", help="walking time [s] (after about 2.2 s "
+                   "of settling and weight shift)")
     p.add_argument("--video", metavar="PATH", default=None, help="write an offscreen video (.mp4 or .gif)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", metavar="DIR", default="sim_out", help="output directory (default sim_out)")

@@ -31,9 +31,12 @@ Lateral: the same on (y_c, -L_x) with  L_x^des = +/- (1/2) m H W l tanh(l T / 2)
 the desired angular momentum at the end of the next step: + when the next stance foot is the left one
 (the CoM then moves right at the end of that step), - for a right stance.  W is the step width; the
 brief's probe needed W >= 0.3 m to keep the feet apart.  Footholds are clipped to a kinematic box
-relative to the stance foot; v_y = v_y,des - k (y_com - y_centre) (clipped) keeps the gait on the
-treadmill's centre line (ALIP alone regulates only velocity).  The lateral clip keeps at least ``min_width`` between the feet, which is
-why ALIP never crosses its legs (and what the STL-MPC can improve on).
+relative to the stance foot.  Two slow outer loops (ALIP alone regulates only the step-switch
+velocity, and does so with a steady error on the real robot): v_x = v_des + I with
+I += k_i (v_des - v_x at each step switch) removes the drift that model error leaves (``switch_ki = 0``
+gives pure ALIP); v_y = v_y,des - k (y_com - y_centre) (clipped) keeps the gait on the treadmill's
+centre line.  The lateral clip keeps at least ``min_width`` between the feet, which is why ALIP never
+crosses its legs (and what the STL-MPC can improve on).
 """
 from __future__ import annotations
 
@@ -108,6 +111,12 @@ class ALIPPlanner:
     center_y: Optional[float] = 0.0  # lateral line to stay on (treadmill centre); None: no centring
     center_gain: float = 0.6  # [1/s]: lateral velocity command -k (y - center_y), clipped
     center_vmax: float = 0.15
+    switch_ki: float = 0.3  # integral gain on the step-switch velocity error (0: pure ALIP)
+    switch_imax: float = 0.25
+
+    def __post_init__(self):
+        self._last_side = None
+        self._v_int = 0.0
 
     @property
     def omega(self) -> float:
@@ -140,7 +149,15 @@ class ALIPPlanner:
             # ALIP regulates velocity, not position: without this the gait drifts sideways off the
             # treadmill after a lateral push.  A slow proportional velocity command re-centres it.
             vy += float(np.clip(-self.center_gain * (state.com_pos[1] - self.center_y), -self.center_vmax, self.center_vmax))
-        Ly_des = m * H * self.speed[0]
+        if self._last_side is not None and state.stance_side != self._last_side and self.switch_ki > 0:
+            # first replan after a touchdown: the CoM velocity now is the step-switch velocity that
+            # L_y^des = m H v_des asked for.  Model error (the real centre of pressure is not exactly the
+            # pivot, swing-leg momentum, springs) leaves a steady offset (+-0.05-0.1 m/s stepping in
+            # place); a slow integral on it removes the drift.
+            self._v_int = float(np.clip(self._v_int + self.switch_ki * (self.speed[0] - state.com_vel[0]),
+                                        -self.switch_imax, self.switch_imax))
+        self._last_side = state.stance_side
+        Ly_des = m * H * (self.speed[0] + self._v_int)
         Lx_des = next_stance * 0.5 * m * H * self.width * l * np.tanh(l * T / 2.0) - m * H * vy
         xc_plus = (Ly_des - cT * Lye) / (mHl * sT)
         yc_plus = (-Lx_des - cT * nLxe) / (mHl * sT)

@@ -3,11 +3,13 @@
 Timeline of a run (all simulated time):
   [0, settle)            double support; the home keyframe has unloaded springs, so the robot first
                          sinks (pelvis 1.006 m -> ~0.92 m) while the WBC holds the CoM over the feet.
-  [settle, settle+shift) double support weight shift: the CoM follows a quintic in y that ends over the
-                         feet's midline moving toward the left foot with the velocity and acceleration
-                         of a periodic LIP orbit, v = (W/2) l tanh(l T/2), a = -l^2 W/2, so the first
-                         left stance starts on the orbit ALIP expects.
-  [settle+shift, end)    walking: the right foot lifts first; the planner is called at ``rate_hz``;
+  [settle, settle+shift) double support lean: a rest-to-rest quintic moves the CoM ~2 cm toward the
+                         right foot.
+  launch (<= 0.6 s)      double support: the CoM falls toward the midline as a LIP about a centre of
+                         pressure on the right foot; the lean was chosen by orbital energy so that it
+                         reaches the midline with the periodic orbit's lateral velocity
+                         v1 = (W/2) l tanh(l T/2), i.e. the first left stance starts on the orbit ALIP expects.
+  walking (``duration``) the right foot lifts first; the planner is called at ``rate_hz``;
                          the swing foot follows a min-jerk path to ``plan.footholds[0]`` with a
                          clearance bump, and touchdown is declared from the swing foot's *normal contact
                          force* (> ``touchdown_force`` after half the planned step), never from the clock:
@@ -97,7 +99,7 @@ class SimConfig:
     period: float = 0.35
     width: float = 0.32
     swing_height: float = 0.09
-    qp_every: int = 2  # QP at 1 kHz under the 2 kHz damping layer; 1 = QP at 2 kHz
+    qp_every: int = 4  # QP at 500 Hz under the 2 kHz damping layer; 2 = 1 kHz, 1 = 2 kHz
     planner_rate: float = 30.0
     trace_dt: float = 0.01
     touchdown_force: float = 40.0

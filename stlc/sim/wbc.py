@@ -37,8 +37,8 @@ weak joint posture term (keeps hip yaw and the null space of the line feet tame)
 constraint is soft (large weight w_c, with velocity damping K_c) so that a touchdown that is a little
 off never makes the QP infeasible.  tau is then evaluated from the affine map above.
 
-Rates.  The QP is solved every ``qp_every`` physics steps (default: every step, 2 kHz; ``qp_every=2``
-is 1 kHz).  Between solves, and on top of every solve, a 2 kHz motor-side damping layer adds
+Rates.  The QP is solved every ``qp_every`` physics steps (1: 2 kHz, 2: 1 kHz; the closed loop's
+default is 4, i.e. 500 Hz, because one solve costs ~0.4 ms in Python).  Between solves, and on top of every solve, a 2 kHz motor-side damping layer adds
     tau += -D (qdot_m - qdot_m^pred),   qdot_m^pred = qdot_m(t_qp) + vdot_m (t - t_qp),
 i.e. damping of the deviation from the QP's own predicted motor velocity.  The brief's probe found the
 feet flapping at 7-10 Hz without such a layer; damping toward the predicted velocity (not toward zero)
@@ -166,16 +166,6 @@ class WbcCommand:
     com_xy_feedback: bool = True  # False: horizontal CoM gets only the feed-forward com_acc (LIP)
 
 
-def _rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle) of a rotation matrix (log map), robust near 0."""
-    c = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    ang = np.arccos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if ang < 1e-6:
-        return 0.5 * w
-    return w * (ang / (2.0 * np.sin(ang)))
-
-
 def _orientation_error(quat, yaw: float) -> np.ndarray:
     """World-frame rotation vector of q_des * q^-1, q_des = yaw about z (roll = pitch = 0).
 
@@ -197,11 +187,6 @@ def _orientation_error(quat, yaw: float) -> np.ndarray:
     return np.array([k * ex, k * ey, k * ez])
 
 
-def _yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 class WholeBodyController:
     """Inverse-dynamics QP (see the module docstring) plus a 2 kHz motor damping layer.
 
@@ -213,6 +198,11 @@ class WholeBodyController:
     def __init__(self, model, gains: WbcGains | None = None, qp_every: int = 1):
         import quadprog  # noqa: F401  (fail early with a clear ImportError)
 
+        import mujoco
+
+        if model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE:
+            raise ValueError("the whole-body controller reads dense constraint Jacobians: build the model "
+                             "with stlc.sim.scene.build_model() (option jacobian = dense)")
         self.m = model
         self.idx = CassieIndex(model)
         self.g = gains or WbcGains()
@@ -282,7 +272,8 @@ class WholeBodyController:
 
         The achilles ball's spin dof (an exact null column of J_eq) is dropped, which leaves a full
         column rank least-squares problem per leg (6 rows, 5 unknowns; one plantar row is redundant):
-        qd_d = -(A_d^T A_d)^{-1} A_d^T A_i v, solved by Cholesky-free ``np.linalg.solve`` on 10x10.
+        qd_d = -(A_d^T A_d)^{-1} A_d^T A_i v, solved with LAPACK's Cholesky ``dposv`` on 10x10
+        (A_d^T A_d has condition ~200: smallest singular value of A_d 0.038, largest 0.50).
         """
         Jeq = data.efc_J[: 12 * self.m.nv].reshape(12, self.m.nv)
         Ad = Jeq[:, self._dep_used]
@@ -291,9 +282,6 @@ class WholeBodyController:
         _, X, info = self._dposv(AtA, rhs, overwrite_a=1, overwrite_b=1)  # LAPACK Cholesky solve
         if info != 0:  # singular loop Jacobian (should not happen): fall back to a pseudo-inverse
             X = np.linalg.pinv(Ad, rcond=1e-6) @ Jeq[:, self.idx.ind_dof]
-            X = -X
-            self._G[self._dep_used] = X
-            return self._G
         self._G[self._dep_used] = -X
         return self._G
 

@@ -60,12 +60,12 @@ HAND = {
     "ev_lo_unb": "eventually[2, inf] (y > 0)",
     "hist": "historically[1, 2] (x > -1)",
     "once_unb": "once (y > 1)",
-    "until": "(x > 0) until[1, 3] (y > 1)",
-    "until_unb": "(x > 0) until (y > 1)",
-    "since": "(x > 0) since[0, 2] (y > 1)",
-    "since_unb": "(x > 0) since[1, inf] (y > 1)",
-    "implies": "always[0, 3] ((x > 0) implies eventually[0, 2] (y < 1))",
-    "iff": "(x > 0) iff (y > 0)",
+    "until_b": "(x > 0) until[1, 3] (y > 1)",
+    "until_u": "(x > 0) until (y > 1)",
+    "since_b": "(x > 0) since[0, 2] (y > 1)",
+    "since_u": "(x > 0) since[1, inf] (y > 1)",
+    "respond": "always[0, 3] ((x > 0) implies eventually[0, 2] (y < 1))",
+    "equiv": "(x > 0) iff (y > 0)",
     "consts": "(true and x > 0) or (false until y > 0)",
     "terms": "abs(x - y) ^ 2 / (1 + z ^ 2) <= sqrt(max(z, 0)) + min(x, y) * c",
     "nested": "always[0, 4] (eventually[1, 2] (x > c) or historically[0, 1] (y < -c))",
@@ -335,10 +335,10 @@ def test_broadcast_batch_and_stacked_input():
     x = torch.randn(4, 12, dtype=torch.float64)
     y = torch.randn(12, dtype=torch.float64)
     z = torch.zeros(12, dtype=torch.float64)
-    rho = torch_rho(doc, "implies", {"x": x, "y": y, "z": z})
+    rho = torch_rho(doc, "respond", {"x": x, "y": y, "z": z})
     assert rho.shape == (4, 12)
     stacked = torch.stack([x, y.expand(4, 12), z.expand(4, 12)], -1)  # (batch, time, signal)
-    torch.testing.assert_close(torch_rho(doc, "implies", stacked), rho)
+    torch.testing.assert_close(torch_rho(doc, "respond", stacked), rho)
 
 
 @pytest.mark.parametrize("semantics", [Standard(), LogSumExp(3.0)], ids=str)
@@ -355,9 +355,9 @@ def test_float32_works(semantics):
 
 def test_numpy_in_numpy_out_through_document():
     doc = hand_doc()
-    got = doc.robustness("implies", HAND_TRACE, 1.0, backend="torch")
+    got = doc.robustness("respond", HAND_TRACE, 1.0, backend="torch")
     assert isinstance(got, np.ndarray) and got.dtype == np.float64 and got.shape == (8,)
-    np.testing.assert_allclose(got, doc.robustness("implies", HAND_TRACE, 1.0), **TOL)
+    np.testing.assert_allclose(got, doc.robustness("respond", HAND_TRACE, 1.0), **TOL)
 
 
 def test_extern_function():
@@ -398,3 +398,19 @@ def test_cli_check_through_torch():
                             "examples/reach_avoid.csv"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     robust = [line.split("at t")[0] for line in proc.stdout.splitlines()]
     assert robust == [line.split("at t")[0] for line in numpy.stdout.splitlines() if "decided by" not in line]
+
+
+@pytest.mark.parametrize("future", [True, False])
+@pytest.mark.parametrize("k", [0.5, 10.0])
+def test_moebius_scan_with_infinite_operands_equals_the_loop(future, k):
+    """Infinite operands (true, false, empty windows) get finite stand-ins that act exactly like them."""
+    gen = torch.Generator().manual_seed(3)
+    f = torch.randn(3, 400, dtype=torch.float64, generator=gen)
+    g = torch.randn(3, 400, dtype=torch.float64, generator=gen) - 1
+    for t, p in ((f, 0.1), (g, 0.1)):
+        t[torch.rand(t.shape, generator=gen) < p] = math.inf
+        t[torch.rand(t.shape, generator=gen) < p] = -math.inf
+    f[0, 100:150], g[1, -40:] = math.inf, -math.inf  # long runs of each
+    f[2, :], g[2, 200:] = -math.inf, math.inf
+    loop = TorchOps(400, torch.float64).recurrence(f, g, LogSumExp(k), future)
+    torch.testing.assert_close(smooth_until_scan(f, g, k, future), loop, rtol=1e-9, atol=1e-9)

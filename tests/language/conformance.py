@@ -312,6 +312,19 @@ def numpy_robustness(semantics=None):
     return run
 
 
+def backend_robustness(backend: str, semantics=None, **options):
+    """An installed backend (``Document.robustness(..., backend=...)``) as a callable for :func:`check_row`;
+    its result is converted to floats (casadi DM, torch tensor, ... via ``numpy.asarray``)."""
+    import stlc
+
+    sem = semantics or stlc.Standard()
+
+    def run(doc, name, signals, dt):
+        return doc.robustness(name, signals, dt, semantics=sem, backend=backend, **options)
+
+    return run
+
+
 def _flatten(a):
     try:
         import numpy as np

@@ -118,7 +118,7 @@ CASES = [
     # ---- E1xx syntax
     case("E101-missing-bracket", {SPEC: "signal x\nspec a = always[0, 1 (x > 0)\n"}, COMPILE),
     case("E101-missing-paren-at-eof", {SPEC: "signal x\nspec a = always[0, 1] (x > 0\n"}, COMPILE),
-    case("E101-keyword-as-name", {SPEC: "signal always\n"}, COMPILE),
+    case("E202-keyword-as-name", {SPEC: "signal always\n"}, COMPILE),
     case("E101-missing-equals", {SPEC: "signal x\nspec a always (x > 0)\n"}, COMPILE),
     case("E101-unexpected-character", {SPEC: "signal x\nspec a = x > 0 @ 1\n"}, COMPILE),
     case("E101-empty-interval-bound", {SPEC: "signal x\nspec a = always[, 1] (x > 0)\n"}, COMPILE),
@@ -188,7 +188,8 @@ CASES = [
     case("E421-non-numeric", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,  abc\n0.2,1,1\n"}, CHECK),
     case("E421-empty-field", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,,1\n0.2,1,1\n"}, CHECK),
     case("E422-non-uniform", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,1\n0.2,1,1\n0.35,1,1\n0.4,1,1\n"}, CHECK),
-    case("E422-three-rows", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,1\n0.3,1,1\n"}, CHECK),
+    case("E422-bad-last-step", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,1\n0.2,1,1\n0.4,1,1\n"}, CHECK),
+    case("E422-repeated-time", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,1\n0.1,1,1\n0.2,1,1\n0.3,1,1\n"}, CHECK),
     case("E422-decreasing", {SPEC: OK, "t.csv": "time,x,y\n0.2,1,1\n0.1,1,1\n0,1,1\n"}, CHECK),
     case("E423-no-time-column", {SPEC: OK, "t.csv": "t,x,y\n0,1,1\n0.1,1,1\n"}, CHECK),
     case("E424-duplicate-column", {SPEC: OK, "t.csv": "time,x,y,x\n0,1,1,1\n0.1,1,1,1\n"}, CHECK),
@@ -261,7 +262,7 @@ def test_api_trace_diagnostics(name, signals, code):
 
 def test_every_error_code_in_the_brief_has_a_case():
     have = {p.id.split("-")[0] for p in CASES} | {"E411", "E413", "E414"}
-    brief = {"E101", "E102", "E201", "E204", "E205", "E206", "E207", "E208", "E209", "E210", "E211", "E212",
+    brief = {"E101", "E102", "E201", "E202", "E204", "E205", "E206", "E207", "E208", "E209", "E210", "E211", "E212",
              "E213", "E220", "E221", "E230", "E301", "E302", "E303", "E304", "E305", "E403", "E410", "E412",
              "E413", "E414", "E420", "E421", "E422", "E423", "E424", "E425"}
     assert brief <= have, sorted(brief - have)
@@ -299,13 +300,13 @@ def test_recursive_macro_reports_one_note(tmp_path):
 
 
 def test_non_uniform_time_blames_the_wrong_step(tmp_path):
-    # Bug B9: the period was the mean step, so a correct step was blamed.
+    # Bug B9: the period was the mean step (0.4 / 3), so the first, correct, step was blamed.
     (tmp_path / SPEC).write_text(OK)
-    (tmp_path / "t.csv").write_text("time,x,y\n0,1,1\n0.1,1,1\n0.3,1,1\n")
+    (tmp_path / "t.csv").write_text("time,x,y\n0,1,1\n0.1,1,1\n0.2,1,1\n0.4,1,1\n")
     rc, out, err = run_cli(CHECK, tmp_path)
     assert rc == 2 and "error[E422]" in err
-    assert err.startswith("t.csv:4:"), err                   # the row t = 0.3 ends the bad step
-    assert "0.1 to t = 0.3" in err and "period is 0.1 s" in err, err
+    assert err.startswith("t.csv:5:"), err                   # the row t = 0.4 ends the bad step
+    assert "0.2 to t = 0.4" in err and "period is 0.1 s" in err, err
 
 
 def test_param_cycle_reported_once(tmp_path):
@@ -325,3 +326,49 @@ def test_caret_underlines_the_whole_offending_token(tmp_path):
     assert lines[1] == "    spec a = always[1.0, 0.5] (x > 0)"
     assert lines[2] == "                   ^~~~~~~~~~"
     assert lines[3] == "  help: did you mean [0.5, 1]?"
+
+
+def test_csv_with_byte_order_mark_is_read(tmp_path):
+    # Bug B12: the BOM made the first column '\ufefftime'.
+    (tmp_path / SPEC).write_text(OK)
+    (tmp_path / "t.csv").write_bytes("\ufefftime,x,y\n0,1,1\n0.1,1,1\n0.2,1,1\n0.3,1,1\n0.4,1,1\n0.5,1,1\n"
+                                     .encode("utf-8"))
+    rc, out, err = run_cli(CHECK, tmp_path)
+    assert rc == 0, err
+
+
+def test_semicolon_csv_gets_a_hint(tmp_path):
+    # B13: say what is wrong with a ';'-separated file.
+    (tmp_path / SPEC).write_text(OK)
+    (tmp_path / "t.csv").write_text("time;x;y\n0;1;1\n0.1;1;1\n")
+    rc, out, err = run_cli(CHECK, tmp_path)
+    assert rc == 2 and "error[E423]" in err
+    assert "';'" in err or "semicolon" in err, err
+
+
+def test_fmt_of_empty_file_is_empty(tmp_path):
+    # B14: an empty file formatted to "\n", so 'stlc fmt --check' rejected it.
+    (tmp_path / "e.stl").write_text("")
+    rc, out, err = run_cli(["fmt", "--check", "e.stl"], tmp_path)
+    assert rc == 0, out
+
+
+def test_extern_in_bound_is_not_called_a_signal(tmp_path):
+    # B15: "depends on the signal 'f'" for an extern function.
+    (tmp_path / SPEC).write_text("signal x\nextern def f(a)\nspec s = always[0, f(1)] (x > 0)\n")
+    rc, out, err = run_cli(COMPILE, tmp_path)
+    assert rc == 2 and "error[E302]" in err
+    assert "signal 'f'" not in err and "extern" in err, err
+
+
+def test_extern_functions_are_called_on_numpy_arrays():
+    doc = stlc.loads("signal x, y\nextern def dist(a, b)\nspec s = always[0, 1] (dist(x, y) > 1)\n", "e.stl")
+    with pytest.raises(stlc.SpecError) as exc:
+        doc.robustness("s", {"x": [0.0, 3.0, 0.0], "y": [0.0, 4.0, 1.0]}, 1.0)
+    assert exc.value.codes == ["E232"]
+    doc.register("dist", lambda a, b: np.hypot(a, b))
+    # dist - 1 = [-1, 4, 0]; min over [k, k+1]: [-1, 0, 0]
+    np.testing.assert_array_equal(doc.robustness("s", {"x": [0.0, 3.0, 0.0], "y": [0.0, 4.0, 1.0]}, 1.0), [-1, 0, 0])
+    with pytest.raises(stlc.SpecError) as exc:
+        doc.register("dits", abs)
+    assert exc.value.codes == ["E231"] and "did you mean 'dist'" in exc.value.render()

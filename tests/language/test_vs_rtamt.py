@@ -7,6 +7,10 @@ The values must agree at every sample to 1e-9.
 Known, documented differences (genuine, not bugs of stlc), kept out of the generator:
 * rtamt's parser has no interval ``[a, inf)`` with ``a > 0`` ("Bound inf not declared", or "Bound None
   not declared" for until/since); only ``[0, inf)`` is written, as the bare operator.
+* ``iff`` of two equal infinities: rtamt computes ``-|inf - inf|`` = NaN (e.g. ``once[1,1] p iff
+  once[1,1] p`` at sample 0, where both windows are empty: -inf and -inf); stlc defines it as 0
+  (stlc/semantics.py). Where rtamt gives NaN, stlc must give exactly 0 (see ``rtamt_robustness``).
+  Found by a 3000-example run of the property test below.
 * rtamt 0.4.10 crashes on a one-sample trace (``UnboundLocalError: duration`` in evaluate), so traces
   have at least two samples here; one-sample traces are in the conformance table.
 * rtamt has no unary minus, ``/`` between terms needs care, no ``true``/``false`` literals: those are
@@ -34,7 +38,8 @@ def rtamt_robustness(formula, trace):
     spec.parse()
     n = len(trace["x"])
     data = {"time": list(range(n)), **{s: list(map(float, v)) for s, v in trace.items()}}
-    return [float(v) for _, v in spec.evaluate(data)]
+    # rtamt's only NaN is -|inf - inf| in iff (documented above): stlc's convention is 0 there.
+    return [0.0 if math.isnan(v) else float(v) for _, v in spec.evaluate(data)]
 
 
 def stlc_robustness(formula, trace, dt=1.0):
@@ -48,6 +53,17 @@ def test_numpy_monitor_equals_rtamt(formula, trace):
     expected = rtamt_robustness(formula, trace)
     actual = stlc_robustness(formula, trace)
     assert_close(actual, expected, 1e-9, context=to_stlc(formula))
+
+
+def test_iff_of_equal_infinities_rtamt_nan_stlc_zero():
+    spec = rtamt.StlDiscreteTimeSpecification()
+    spec.declare_var("x", "float")
+    spec.spec = "(once[1,1](x < 0)) iff (once[1,1](x < 0))"
+    spec.parse()
+    theirs = [v for _, v in spec.evaluate({"time": [0, 1], "x": [-3.0, -3.0]})]
+    assert math.isnan(theirs[0]) and theirs[1] == 0          # rtamt: NaN at the empty window
+    doc = stlc.loads("signal x\nspec phi = once[1, 1] (x < 0) iff once[1, 1] (x < 0)\n")
+    assert list(doc.robustness("phi", {"x": [-3.0, -3.0]}, 1.0)) == [0.0, 0.0]
 
 
 @pytest.mark.parametrize("text", [

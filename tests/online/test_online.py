@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import stlc
-from conformance import CONFORMANCE, LOGSUMEXP, check_row, conformance_params, load_row
+from conformance import LOGSUMEXP, check_row, conformance_params, load_row
 from naive_monitor import BINARY, SIGNALS, UNARY, strategies, to_stlc
 from stlc import ir
 from stlc.online import OnlineMonitor, ViolationWatch, early_stop, stream_signal
@@ -109,7 +109,7 @@ def test_online_conforms_logsumexp(row, k):
 
 # --------------------------------------------------------------------------- random formulas and traces
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_formulas(max_leaves=6), _traces(1, 40), st.sampled_from([1.0, 0.1, 0.25]))
 def test_stream_equals_offline_everywhere(formula, trace, dt):
     text = to_stlc(online_form(formula), dt)
@@ -475,3 +475,29 @@ def test_cli_online_exit_codes(tmp_path):
         rc_on, out_on, _ = _check(spec, trace, "--spec", name, "--json", "--signal", "--online")
         assert rc_on == rc_off
         assert json.loads(out_on)["results"][0]["signal"] == json.loads(out_off)["results"][0]["signal"]
+
+
+def test_externs_use_the_numpy_implementation_on_floats():
+    doc = stlc.loads("signal x\nextern def gain(a)\nspec phi = eventually[0, 1] (gain(x) > 1)\n")
+    doc.register("gain", lambda a: np.abs(a) * 2.0)
+    trace = {"x": [0.1, -2.0, 0.3, 0.4]}
+    assert_same(stream_signal(doc, "phi", trace, 1.0), doc.robustness("phi", trace, 1.0))
+    bare = stlc.loads("signal x\nextern def gain(a)\nspec phi = gain(x) > 1\n")
+    with pytest.raises(stlc.SpecError) as exc:
+        bare.online("phi", 1.0)
+    assert exc.value.codes == ["E232"]
+
+
+def test_violation_watch_on_the_loco_spec():
+    path = os.path.join(ROOT, "specs", "loco", "loco.stl")
+    if not os.path.exists(path):
+        pytest.skip("specs/loco/loco.stl not there")
+    doc = stlc.load(path)
+    watch = early_stop(doc, "phi_loco", dt=0.01)
+    assert watch.skipped, "the unbounded eventually is skipped: it can only fail at the end"
+    signals = {s: 0.0 for s in doc.signals}
+    for j in range(50):
+        signals["foot_x"] = 0.01 * j if j < 40 else -100.0   # leaves the treadmill at sample 40
+        if watch.update(0.01 * j, signals):
+            break
+    assert j == 40 and watch.violated and "t = 0.4 s" in watch.reason

@@ -101,3 +101,27 @@ def test_large_push_is_detected_as_a_fall(model):
     assert r.push_time is not None
     assert r.fell and r.fall_time > r.push_time
     assert r.fall_reason
+
+
+@pytest.mark.slow
+def test_cli_writes_trace_plots_and_result(model, tmp_path, capsys):
+    import argparse
+    import csv
+    import json
+
+    from stlc.sim import cli
+
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers())
+    out = tmp_path / "out"
+    args = parser.parse_args(["sim", "--speed", "0.3", "--duration", "1.0", "--out", str(out), "--json", "--quiet"])
+    rc = args.run(args)
+    res = json.loads(capsys.readouterr().out)
+    assert rc in (0, 1) and res["fell"] is False
+    for f in ("trace.csv", "com.png", "footholds.png", "result.json"):
+        assert (out / f).exists()
+    with open(out / "trace.csv") as fh:
+        header = next(csv.reader(fh))
+    from stlc.sim.run import TRACE_SIGNALS
+
+    assert header[0] == "time" and set(TRACE_SIGNALS) <= set(header)

@@ -128,3 +128,32 @@ def test_check_trace_with_the_language_core():
     bad = _synthetic_trace()
     bad["foot_y"][:] = 5.0  # off the treadmill
     assert check_trace(bad, params={"w": 3.5})["verdict"] is False
+
+
+def test_orientation_error_is_the_log_map():
+    """_orientation_error(q, yaw) is the world-frame rotation vector of R_des R^T."""
+    from scipy.spatial.transform import Rotation
+
+    from stlc.sim.wbc import _orientation_error
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        rv = rng.normal(size=3) * 0.5
+        yaw = rng.uniform(-1, 1)
+        R = Rotation.from_rotvec(rv)
+        q = R.as_quat()  # x, y, z, w
+        e = _orientation_error(np.array([q[3], q[0], q[1], q[2]]), yaw)
+        expect = (Rotation.from_euler("z", yaw) * R.inv()).as_rotvec()
+        assert np.allclose(e, expect, atol=1e-9)
+
+
+def test_alip_switch_integral_removes_a_velocity_offset():
+    """The step-switch integral raises the commanded L_y when the measured switch velocity lags."""
+    pl = ALIPPlanner(speed=(0.3, 0.0), center_y=None, switch_ki=0.5)
+    s = _periodic_touchdown_state(pl, side=1)
+    f0 = pl.plan(s, 0.0).footholds[0]
+    slow = dataclasses.replace(s, stance_side=-1, stance_foot=np.array([f0[0], f0[1]]),
+                               com_pos=np.r_[f0 + (s.com_pos[:2] - s.stance_foot) * [1, -1], 0.8],
+                               com_vel=np.array([0.2, -s.com_vel[1], 0.0]))
+    pl.plan(slow, 0.35)
+    assert pl._v_int == pytest.approx(0.5 * (0.3 - 0.2))

@@ -128,7 +128,7 @@ def robustness(doc, name: str, signals: Mapping[str, Any], dt: float, *, semanti
     symbols = {s: ca.SX.sym(s, n) for s in columns}
     rho = lower(doc, name, symbols, n, dt, semantics, {k: _number(v) for k, v in env.items()})
     f = ca.Function("rho", list(symbols.values()), [rho])
-    return np.asarray(f(*columns.values()), dtype=float).reshape(-1)
+    return np.asarray(f.call(list(columns.values()))[0], dtype=float).reshape(-1)
 
 
 def _number(v):

@@ -23,11 +23,13 @@ node (negations pushed to the atoms first)  becomes
 The lower bound ``L`` uses log-sum-exp with sharpness ``k`` and is *sound*: ``L <= rho`` exactly, so
 ``g >= 0`` implies that the exact (``Standard``) robustness is at least ``r``. Conjunctions inside it are
 ``min_k`` (``min - log(m)/k <= min_k <= min``), disjunctions ``max_k - log(m)/k`` (``max - log(m)/k <=
-. <= max``) flat over their ``m`` arguments or window samples, ``until``'s recurrence takes
-``log(2)/k`` off at each step; every rule is monotone, so bounds of bounds stay bounds. The price is
-conservatism: at most ``log(m)/k`` per disjunctive level (for ``until`` ``log(2)/k`` per sample of the
-recurrence), so take ``k`` large enough for the margins of your problem (``k = 50`` gives ``0.09`` for
-``m = 100``). With no disjunctive node the encoding is exact.
+. <= max``) flat over their ``m`` arguments or window samples. ``until``'s core recurrence
+``W(t) = max_k(g_t, min_k(f_t, W(t+1)))`` satisfies ``W(t) <= U(t) + log(m_t)/k`` with ``m_t`` the samples
+from ``t`` to the end (induction on ``e^{kW}``: each step adds at most one term ``e^{kg}``), so
+``W - log(m_t)/k`` is the bound (``since`` mirrored). Every rule is monotone, so bounds of bounds stay
+bounds. The price is conservatism: at most ``log(m)/k`` per disjunctive level, so take ``k`` large
+enough for the margins of your problem (``k = 50`` gives ``0.09`` for ``m = 100``). With no
+disjunctive node the encoding is exact.
 
 Auxiliary variables: none are needed by this encoding; ``aux`` is returned (empty) so that a caller
 can add it to the decision vector unconditionally should a later encoding introduce some.
@@ -100,6 +102,13 @@ class SmoothLowerBound(Semantics):
             first, last = (np.zeros(n, dtype=int) if hi is None else np.maximum(t - hi, 0)), t - lo
         count = np.maximum(last - first + 1, 1)
         return ops.sub(value, ca.DM(np.log(count) / self.k))
+
+    def until_scan(self, ops, f, g, future):
+        """The unbounded core of until/since: the plain smooth recurrence minus ``log(m_t)/k``."""
+        w = ops.recurrence(f, g, self._lse(), future)
+        t = np.arange(ops.n)
+        count = ops.n - t if future else t + 1
+        return ops.sub(w, ca.DM(np.log(count) / self.k))
 
     def iff(self, ops, a, b):  # pragma: no cover - rejected before lowering
         raise TypeError("iff has no one-sided smooth bound")

@@ -44,7 +44,7 @@ import numpy as np
 
 from stlc.lowering import ArrayOps, Lowering
 from stlc.monitor import NumpyOps
-from stlc.semantics import Semantics, Standard
+from stlc.semantics import LogSumExp, Semantics, Standard
 
 INF = math.inf
 BIG = 1e200  # stands for +inf inside a graph; leaves room for the sharpness k up to ~1e100
@@ -263,6 +263,10 @@ class CasadiOps(ArrayOps):
         return self._wrap(out, ref)
 
     def until_scan(self, f, g, semantics: Semantics, future: bool):
+        # a semantics may bring its own rule (the epigraph's sound lower bound does)
+        own = getattr(semantics, "until_scan", None)
+        if own is not None:
+            return own(self, f, g, future)
         return self.recurrence(f, g, semantics, future)
 
     def recurrence(self, f, g, semantics: Semantics, future: bool):
@@ -371,7 +375,30 @@ def _van_herk(ops: CasadiOps, expr, length: int, kind: str):
 
 
 class CasadiLowering(Lowering):
-    """The shared lowering with casadi's array API; ``lower_formula`` returns the ``n x 1`` signal."""
+    """The shared lowering with casadi's array API; ``lower_formula`` returns the ``n x 1`` signal.
+
+    One rule differs: under :class:`LogSumExp` an ``and``/``or`` of ``m`` arguments is aggregated flat,
+    ``-(1/k) logsumexp(-k x_1, ..., -k x_m)``, instead of as nested pairs. The value is the same (log-sum-exp
+    is associative; the pairs' ``-(1/k)`` and ``-k`` cancel) to rounding, with about half the nodes.
+    """
+
+    def _flat(self, node, sign: float):
+        if type(self.semantics) is not LogSumExp or len(node.args) < 3:
+            return None
+        ops, k = self.ops, self.semantics.k
+        out = None
+        for a in node.args:
+            term = ops.mul(self.lower(a), sign * k)
+            out = term if out is None else ops.logaddexp(out, term)
+        return ops.mul(out, sign / k)
+
+    def lower_And(self, node):
+        out = self._flat(node, -1.0)
+        return super().lower_And(node) if out is None else out
+
+    def lower_Or(self, node):
+        out = self._flat(node, 1.0)
+        return super().lower_Or(node) if out is None else out
 
     def lower_formula(self, node) -> Any:
         return self.ops.finalize(self.lower(node))

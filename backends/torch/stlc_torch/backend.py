@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import weakref
 from typing import Any, Mapping, Optional, Sequence
 
 from stlc.diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
@@ -55,8 +56,7 @@ class TorchBackend:
         from .ops import TorchOps
 
         semantics = semantics if semantics is not None else Standard()
-        formula = doc.discretised(name, dt)
-        info = doc.info(name)
+        formula, info, horizon = _compiled(doc, name, dt)
 
         if isinstance(signals, torch.Tensor):
             signals = _split_stacked(signals, list(signal_order or doc.signals))
@@ -68,8 +68,8 @@ class TorchBackend:
             tensors = {s: torch.as_tensor(np.asarray(arrays[s], dtype=float), dtype=dtype, device=device)
                        for s in info.signals}
         else:
-            tensors, n, dtype, device = _check_tensors(doc, name, info, signals, dt, check_horizon,
-                                                       dtype, device)
+            tensors, n, dtype, device = _check_tensors(doc, name, info, horizon, signals, dt,
+                                                       check_horizon, dtype, device)
 
         ops = TorchOps(n, dtype, device)
         env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
@@ -104,7 +104,20 @@ def _length(arrays: Mapping[str, Any], needed: Sequence[str]) -> int:
     return 1
 
 
-def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
+_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _compiled(doc, name: str, dt: float):
+    """The discretised formula, the spec's info and its horizon in samples, computed once per document,
+    spec and ``dt``: a training loop calls ``robustness`` thousands of times on one spec."""
+    per_doc = _CACHE.setdefault(doc, {})
+    key = (name, float(dt))
+    if key not in per_doc:
+        per_doc[key] = (doc.discretised(name, dt), doc.info(name), doc.horizon(name, dt))
+    return per_doc[key]
+
+
+def _check_tensors(doc, name, info, hor, signals, dt, check_horizon, dtype, device):
     """Validate tensor signals as :meth:`stlc.Document.check_signals` validates numpy ones (without
     looking at their values, which would cost a device sync)."""
     import torch
@@ -152,7 +165,6 @@ def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
     if n == 0:
         raise TraceError([Diagnostic("E414", "the trace is empty")])
     if check_horizon:
-        hor = doc.horizon(name, dt)
         if math.isfinite(hor) and n < hor + 1:
             raise TraceError([Diagnostic(
                 "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "

@@ -29,9 +29,9 @@ Every kernel is vectorised over time and uses ``O(n)`` memory whatever the windo
   kept in log space (each entry of a product is a ``logaddexp``) and normalised so the ``(2,2)`` entry
   is 1; with ``U = -inf`` past the trace (``z = 0``) the answer is ``U_k = log(M_12 / M_22) / k``.
   ``O(n log n)`` work in ``log n`` vectorised steps instead of ``n`` sequential ones. It runs in
-  float64 (entries of long products grow like ``n k |g - f|``) and only where ``f`` and ``g`` are
-  finite; with infinite operands (``true``, ``false``, empty windows at the trace's end) it falls back
-  to the plain loop :meth:`TorchOps.recurrence`.
+  float64 (entries of long products grow like ``n k |g - f|``). Infinite operands (``true``,
+  ``false``, empty windows at the trace's end) get finite stand-ins that act exactly like them (see
+  :func:`_finite_stand_ins`); :meth:`TorchOps.recurrence` is the plain loop, kept as the reference.
 
 Infinite robustness values never produce NaN gradients here: ``logaddexp`` is written so both
 arguments may be the same infinity, and ``logcumsumexp``'s NaN gradient at infinite entries is
@@ -40,6 +40,7 @@ replaced by 0 (those entries are constants or padding; no signal reaches them).
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Optional
 
 import torch
@@ -163,10 +164,7 @@ class TorchOps(ArrayOps):
     def until_scan(self, f, g, semantics: Semantics, future: bool):
         if isinstance(semantics, LogSumExp):
             f, g = torch.broadcast_tensors(self.broadcast(f), self.broadcast(g))
-            # One host sync per until: the Moebius scan needs finite operands.
-            if bool(torch.isfinite(f).all()) and bool(torch.isfinite(g).all()):
-                return smooth_until_scan(f, g, semantics.k, future).to(self.dtype)
-            return self.recurrence(f, g, semantics, future)
+            return smooth_until_scan(f, g, semantics.k, future).to(self.dtype)
         return super().until_scan(f, g, semantics, future)
 
     def recurrence(self, f, g, semantics, future):
@@ -236,20 +234,22 @@ def block_window(x: torch.Tensor, w: int, kind: str, identity: float) -> torch.T
 
 
 def smooth_until_scan(f: torch.Tensor, g: torch.Tensor, k: float, future: bool) -> torch.Tensor:
-    """Unbounded smooth ``f until g`` (``future``) or ``f since g`` for finite ``f``, ``g`` under
+    """Unbounded smooth ``f until g`` (``future``) or ``f since g`` under
     :class:`~stlc.semantics.LogSumExp` (``k``): the Moebius-map scan of the module docstring.
 
     A map is kept as ``(p, q, r) = log(M_11, M_12, M_21) - log M_22``. The scan composes
     ``M^{(2s)}_i = M^{(s)}_i M^{(s)}_{i+s}`` (``i-s`` for ``since``), padding with the identity
-    ``(0, -inf, -inf)`` past the trace; all entries of the left factor stay finite.
+    ``(0, -inf, -inf)`` past the trace; all entries of the left factor stay finite. Infinite operands
+    are first replaced by finite stand-ins (:func:`_finite_stand_ins`) and infinite results restored.
     """
     work = torch.float64 if f.dtype in (torch.float16, torch.bfloat16, torch.float32) else f.dtype
-    kf, kg = f.to(work) * k, g.to(work) * k
+    n = f.shape[-1]
+    f, g, top, bottom = _finite_stand_ins(f.to(work), g.to(work), k, n)
+    kf, kg = f * k, g * k
     zero = torch.zeros((), dtype=work, device=f.device)
     p = torch.logaddexp(kg - kf, zero)
     q = kg
     r = -kf
-    n = f.shape[-1]
     step = 1 if future else -1
 
     def shifted(t: torch.Tensor, s: int, fill: float) -> torch.Tensor:
@@ -266,4 +266,27 @@ def smooth_until_scan(f: torch.Tensor, g: torch.Tensor, k: float, future: bool) 
         c21 = torch.logaddexp(r + p2, r2)
         p, q, r = c11 - c22, c12 - c22, c21 - c22
         size *= 2
-    return q / k
+    u = q / k
+    inf = torch.full((), INF, dtype=work, device=u.device)
+    return torch.where(u >= top, inf, torch.where(u <= bottom, -inf, u))
+
+
+def _finite_stand_ins(f: torch.Tensor, g: torch.Tensor, k: float, n: int):
+    """Replace the infinite entries of ``f`` and ``g`` by finite values that act exactly like them.
+
+    With ``A``/``B`` the largest/smallest finite entry of the trace (or 0) and ``d = (log(n+1) + 60)/k``,
+    every finite robustness of the until lies in ``[B - log(n)/k, A + log(n)/k]``, strictly inside
+    ``(B - d, A + d)``. ``g = +inf`` becomes ``A + 2d`` (its results stay ``>= A + 2d``), ``f = +inf``
+    becomes ``A + 4d`` (``conj`` with it is the identity on every value below ``A + 3d`` to a relative
+    ``e^-60``), and symmetrically ``f = -inf`` becomes ``B - 2d``, ``g = -inf`` becomes ``B - 4d``. The
+    results ``>= A + d`` are then ``+inf`` and those ``<= B - d`` are ``-inf``, as in the exact recurrence;
+    the others are unchanged to rounding. No host synchronisation is needed.
+    """
+    zero = torch.zeros((), dtype=f.dtype, device=f.device)
+    finite_f, finite_g = torch.where(torch.isfinite(f), f, zero), torch.where(torch.isfinite(g), g, zero)
+    top = torch.maximum(finite_f.amax(-1, keepdim=True), finite_g.amax(-1, keepdim=True)).detach()
+    bottom = torch.minimum(finite_f.amin(-1, keepdim=True), finite_g.amin(-1, keepdim=True)).detach()
+    d = (math.log(n + 1) + 60.0) / k
+    f = torch.where(f == INF, top + 4 * d, torch.where(f == -INF, bottom - 2 * d, f))
+    g = torch.where(g == INF, top + 2 * d, torch.where(g == -INF, bottom - 4 * d, g))
+    return f, g, top + d, bottom - d
