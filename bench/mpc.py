@@ -53,9 +53,9 @@ def row(name, stats, recovered):
     wall = np.asarray(stats["solve_times"]) * 1e3
     cpu = np.asarray(stats["solve_cpu_times"]) * 1e3
     n = stats["ticks"]
-    conv = stats.get("solved", n) + stats.get("relaxed", 0)
+    conv = stats.get("solved", n) + stats.get("solved_backup", 0) + stats.get("relaxed", 0)
     fb = stats.get("fallback_shift", 0) + stats.get("fallback_alip", 0)
-    return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('relaxed', 0):>7} {fb:>8} "
+    return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('solved_backup', 0):>6} {stats.get('relaxed', 0):>7} {fb:>8} "
             f"{100.0 * conv / n:>6.1f}% {np.median(wall):>7.2f} {np.percentile(wall, 95):>7.2f} {wall.max():>7.2f} "
             f"{np.median(cpu):>7.2f} {np.percentile(cpu, 95):>7.2f} {'yes' if recovered else 'no':>9}")
 
@@ -69,12 +69,13 @@ def main(argv=None):
 
     gait = Gait()
     doc = load_loco_spec(gait)
-    variants = [("stl-mpc (C codegen)", dict(codegen=True))]
+    variants = [("fatrop+ipopt, C", dict(codegen=True)),
+                ("ipopt only, C", dict(codegen=True, solver="ipopt", backup_solver=None))]
     if not a.no_vm:
-        variants.append(("stl-mpc (SX VM)", dict(codegen=False)))
+        variants.append(("fatrop+ipopt, SX VM", dict(codegen=False)))
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f}")
-    hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'relaxed':>7} {'fallback':>8} {'conv':>7} "
+    hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'conv':>7} "
            f"{'med ms':>7} {'p95 ms':>7} {'max ms':>7} {'cpu med':>7} {'cpu p95':>7} {'recovered':>9}")
     print(hdr)
     print("-" * len(hdr))

@@ -7,7 +7,8 @@ For each formula both monitors are fed the same synthetic trace one sample at a 
 would: stlc with ``OnlineMonitor.update(t, {signal: value})``, rtamt with
 ``StlDiscreteTimeSpecification.update(k, [(signal, value), ...])`` after ``pastify()`` (rtamt's online
 mode for bounded-future formulas; its period is 1 s so the bounds are written in samples, the same
-work). ``step(values)`` is stlc's variant without time stamps, returning the bare value (no list).
+work). ``step(values)`` is stlc's variant without time stamps, returning the bare value (no list);
+``realtime=True`` is the de-amortised monitor (worst-case O(1) per update, stlc.online_realtime).
 Reported: mean cost per sample over the whole stream (one timer around the loop), median and
 p95 of the individual updates after the warm-up (a timer around each call, so they include ~0.1 us of
 timer overhead), and rtamt's mean over the stlc mean. Means are CPU time (``time.process_time``) so a
@@ -133,15 +134,15 @@ def rtamt_formula(f, params) -> str:
 
 # --------------------------------------------------------------------------- timing
 
-def time_stlc(doc, name, trace, repeats: int = 3):
+def time_stlc(doc, name, trace, repeats: int = 3, realtime: bool = False):
     n = len(next(iter(trace.values())))
-    mon = doc.online(name, DT)
+    mon = doc.online(name, DT, realtime=realtime)
     names = list(mon.signals)
     rows = [dict(zip(names, vals)) for vals in zip(*(trace[s].tolist() for s in names))]
     times = [i * DT for i in range(n)]
     best = math.inf
     for _ in range(repeats):
-        mon = doc.online(name, DT)
+        mon = doc.online(name, DT, realtime=realtime)
         update = mon.update
         t0 = CLOCK()
         for t, row in zip(times, rows):
@@ -215,6 +216,7 @@ def main(argv=None) -> int:
     for doc, name, make in cases:
         trace = make(max(n, n_rt))
         mean, med, p95, step, mon = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()})
+        rt_mean = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()}, repeats=1, realtime=True)[0]
         formula = doc.discretised(name, DT)
         n_pred = sum(1 for x in _walk(formula) if isinstance(x, ir.Predicate))
         n_temp = sum(1 for x in _walk(formula) if isinstance(x, ir.Temporal))
@@ -225,20 +227,20 @@ def main(argv=None) -> int:
                 rt = time_rtamt(text, list(mon.signals), trace, n_rt)
             except Exception as exc:  # report, never hide: a formula rtamt cannot parse gets a note
                 print(f"rtamt failed on {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt))
+        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt_mean, rt))
 
     clock = "wall-clock" if CLOCK is time.perf_counter else "CPU"
     print(f"stlc.online vs rtamt {_rtamt_version()} online (pastified, discrete time), dt = {DT} s, "
           f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}; means in "
           f"{clock} time (best of 3 for stlc), median/p95 of per-update wall-clock times (steady state)\n")
     print("| spec | predicates | temporal ops | latency (samples) | stlc update mean us/sample | median | p95 | "
-          "stlc step() mean | rtamt mean us/sample | rtamt / stlc update |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, n_pred, n_temp, lat, mean, med, p95, step, rt in rows:
+          "stlc step() mean | stlc realtime=True mean | rtamt mean us/sample | rtamt / stlc update |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, n_pred, n_temp, lat, mean, med, p95, step, rt_mean, rt in rows:
         rts = f"{rt * 1e6:.1f}" if rt is not None else "n/a"
         ratio = f"{rt / mean:.0f}x" if rt is not None else "n/a"
         print(f"| {name} | {n_pred} | {n_temp} | {lat} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | "
-              f"{step * 1e6:.2f} | {rts} | {ratio} |")
+              f"{step * 1e6:.2f} | {rt_mean * 1e6:.2f} | {rts} | {ratio} |")
     print("\nphi_loco / phi_stable (unbounded always/eventually) online:")
     try:
         loco_doc.online("phi_loco", DT)

@@ -11,10 +11,11 @@ Two specs, sample period 1 (bounds in samples), Standard (min/max) semantics:
 
 Each implementation computes the robustness trace of a (batch, N) pair of signals and the gradient of
 ``sum_b rho_b(0)`` with respect to both signals. Timed: one forward + backward, repeated, median and
-p95 (compile/warm-up runs excluded). One thread each (torch and XLA), so that the numbers do not
-depend on how busy the other cores are. Peak memory: the peak resident set of a fresh worker process
-during one forward + backward, above its resident set just before (``/proc/self/clear_refs`` resets
-the high-water mark), so it counts torch's and XLA's buffers alike.
+p95 (compile/warm-up runs excluded; a run that takes more than 15 s is timed once). One thread each (torch and XLA), so that the numbers do not
+depend on how busy the other cores are. Peak memory: the peak resident set of a worker process during one forward + backward (after a
+warm-up run), above its resident set just before (``/proc/self/clear_refs`` resets the high-water
+mark), with glibc told to map every buffer over 64 KiB separately so that the resident set follows the
+live buffers; it counts torch's and XLA's buffers alike.
 
 Peers:
 
@@ -24,10 +25,11 @@ Peers:
   ``b x b`` matrix product; ``until`` over ``[a, b]`` as a Python loop over end times, each running an
   unbounded-``always`` cell over the whole prefix (``O(N^2)`` cell steps). Not the stlcg package.
 * **stljax**: the ``stljax`` package (``stljax.formula``; ``pip install stljax`` needs jax) when it
-  imports, jit-compiled, ``jax.vmap`` over the batch (``jax.lax.map``, one trace at a time, where the
-  vmapped masks would not fit in memory). Its windows build ``N x N`` masks (``O(N^2)`` time and
-  memory) and its bounded ``until`` ``w`` such masks. A configuration whose masks alone would exceed
-  the memory budget is skipped and says so.
+  imports, jit-compiled, ``jax.vmap`` over the batch. Its windows build ``N x N`` masks (``O(N^2)``
+  time and memory) and its bounded ``until`` ``w`` such masks. A configuration whose masks alone
+  would exceed the memory budget (6 GiB) is skipped and says so. (``jax.lax.map`` over the batch does
+  not help: the backward pass keeps every trace's masks; for the window spec at N = 1e4 it took 160 s
+  and 14 GiB.)
 
 A configuration that would take too long (extrapolated from the previous size) is skipped and says so.
 ``|drho(0)|`` is the largest difference from stlc-torch's robustness at t = 0 (all three agree there:
@@ -53,7 +55,7 @@ SPECS = {
     "until": f"(x > 0) until[0, {UNTIL_W}] ((x > 0) and (y > 1))",
 }
 IMPLS = ("stlc-torch", "stlcg-style", "stljax")
-MEMORY_BUDGET = 6 * 2 ** 30  # bytes of O(N^2) masks we let stljax allocate
+MEMORY_BUDGET = 6 * 2 ** 30  # bytes of O(N^2) masks we let stljax allocate for the whole batch
 TIME_BUDGET = 60.0           # seconds one timed forward+backward may be extrapolated to take
 
 
@@ -274,11 +276,14 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     elif impl == "stlcg-style":
         run = stlcg_runner(spec, x, y)
     else:
-        run = stljax_runner(spec, x, y, mode)
+        run = stljax_runner(spec, x, y, mode.replace("+memory", ""))
     if impl == "stlc-torch" or impl == "stlcg-style":
         import torch
 
         torch.set_num_threads(1)
+    if mode.endswith("memory"):
+        run()  # warm-up: lazy initialisation is not the formula's memory
+        return {"peak_mib": measure_peak(run)}
     import gc
 
     gc.collect()
@@ -287,11 +292,12 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     start = time.perf_counter()
     rho0, *_ = run()  # warm-up (for a very slow implementation, also the one timed run)
     first = time.perf_counter() - start
+    # A fresh process's first run allocates from a clean heap, so its peak counts; the separate memory
+    # run (see main) replaces it when there is time for one.
+    peak = max(0, _rss_kib("VmHWM:") - before) / 1024 if ok else float("nan")
     if first > TIME_BUDGET / 4:
-        peak = max(0, _rss_kib("VmHWM:") - before) / 1024 if ok else float("nan")
         times = [first]
     else:
-        peak = measure_peak(run)
         reps = reps if first * reps < TIME_BUDGET else max(3, int(TIME_BUDGET // max(first, 1e-9)))
         times = []
         for _ in range(reps):
@@ -304,10 +310,15 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
             "rho0": np.asarray(rho0, dtype=float).reshape(-1).tolist()}
 
 
-def run_worker(args_list, timeout) -> dict:
+def run_worker(args_list, timeout, memory: bool = False) -> dict:
     cmd = [sys.executable, __file__, "--worker", *map(str, args_list)]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    if memory:
+        # Every buffer over 64 KiB gets its own mapping, returned to the system when freed, so the
+        # resident set follows the live buffers (glibc would otherwise keep freed ones in its heap and
+        # a second run would look free). Only for the memory run: it slows allocation a little.
+        env.update(MALLOC_MMAP_THRESHOLD_="65536", MALLOC_TRIM_THRESHOLD_="65536")
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
@@ -358,17 +369,16 @@ def main() -> None:
         for n in args.sizes:
             base = None
             for impl in IMPLS:
-                mode, note = "-", ""
+                mode = "plain"
                 if impl == "stljax":
                     if not jax_ok:
                         continue
-                    need = stljax_mask_bytes(spec, n)
-                    mode = "vmap" if need * args.batch <= MEMORY_BUDGET else "map"
+                    need = stljax_mask_bytes(spec, n) * args.batch
+                    mode = "vmap"
                     if need > MEMORY_BUDGET:
-                        row = {"skip": f"skipped: its O(N^2) masks need ~{need / 2 ** 30:.0f} GiB per trace"}
+                        row = {"skip": f"skipped: its O(N^2) masks need ~{need / 2 ** 30:.0f} GiB for the batch"}
                         _print_row(n, impl, row, base)
                         continue
-                    note = "" if mode == "vmap" else " (lax.map)"
                 if impl in last_time:
                     n0, t0 = last_time[impl]
                     power = 2 if (impl == "stlcg-style" and spec == "until") or impl == "stljax" else 1
@@ -378,11 +388,14 @@ def main() -> None:
                                                      f"(O(N^{power}) from N={n0})"}, base)
                         continue
                 row = run_worker([impl, spec, n, args.batch, args.reps, mode], timeout=20 * TIME_BUDGET)
+                if "skip" not in row and row["reps"] > 1:
+                    memory = run_worker([impl, spec, n, args.batch, 1, mode + "+memory"], 20 * TIME_BUDGET, True)
+                    row["peak_mib"] = memory.get("peak_mib", row["peak_mib"])
                 if "skip" not in row:
                     last_time[impl] = (n, row["median_s"])
                     if impl == "stlc-torch":
                         base = row
-                _print_row(n, impl + note, row, base)
+                _print_row(n, impl, row, base)
 
 
 def _version(dist: str) -> str:

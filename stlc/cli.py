@@ -125,9 +125,10 @@ def _semantics(text: str):
 
 
 def _json_number(x: float):
+    """JSON has no infinities: +-inf are written as the strings "inf" and "-inf"."""
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
-    return float(x)
+    return float(x) + 0.0
 
 
 def run_check(args) -> int:
@@ -166,7 +167,7 @@ def run_check(args) -> int:
             lowering = None
         else:
             formula, rho, lowering = doc.evaluate(name, signals, trace.dt, semantics)
-        r0 = float(rho[0])
+        r0 = float(rho[0]) + 0.0
         result.update(robustness=r0, satisfied=bool(r0 >= 0))
         if lowering is not None and semantics.exact:
             c = culprit(formula, 0, lowering)

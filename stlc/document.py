@@ -204,7 +204,7 @@ class Document:
             from .backend import get_backend
 
             return get_backend(backend).robustness(self, name, signals, dt, semantics=semantics,
-                                                   params=params, **options)
+                                                   params=params, check_horizon=check_horizon, **options)
         from .monitor import robustness_signal
 
         formula = self.discretised(name, dt)

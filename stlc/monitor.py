@@ -151,7 +151,7 @@ def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt
     lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt)
     with np.errstate(invalid="ignore", over="ignore"):
         rho = np.asarray(lowering.lower(formula), dtype=float)
-    rho = np.broadcast_to(rho, (n,)).copy()
+    rho = np.broadcast_to(rho, (n,)) + 0.0  # a copy, and no -0.0 from 'not' of a zero
     if lowering.nan_diagnostics:
         raise TraceError(lowering.nan_diagnostics, sources)
     bad = np.flatnonzero(np.isnan(rho))
@@ -173,9 +173,11 @@ class Culprit:
         from .printer import print_formula
 
         where = f"t = {self.sample * dt:g} s"
+        text = print_formula(self.node, dt)
         if isinstance(self.node, ir.Temporal):
-            return f"{print_formula(self.node)} has an empty window at {where} (the trace ends)"
-        return f"{print_formula(self.node)} at {where} (robustness {self.value:g})"
+            why = "the trace ends" if self.node.future else "before the trace starts"
+            return f"{text} has an empty window at {where} ({why})"
+        return f"{text} at {where} (robustness {self.value + 0.0:g})"
 
 
 def culprit(node: ir.Node, k: int, lowering: Lowering) -> Optional[Culprit]:

@@ -27,8 +27,8 @@ without ``[a, b]``) has no finite latency: its value at ``t`` depends on the who
 nothing would ever be final before the trace ends. The monitor rejects it when it is built, with error
 E601 at the operator and what to write instead (a bounded interval, the past dual, or an offline check).
 
-Algorithms (``w = b - a + 1`` samples per window; every update is ``O(1)`` amortised, memory ``O(w)``
-per temporal node, plain Python floats and :class:`collections.deque`, no numpy on the per-sample path)
+Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O(1)`` amortised, memory
+``O(b)`` per temporal node, plain Python floats and :class:`collections.deque`, no numpy per sample)
 -----------------------------------------------------------------------------------------------------
 
 * ``always/eventually[a, b]`` (future) and ``historically/once[a, b]`` (past): Lemire's monotone wedge,
@@ -45,7 +45,7 @@ per temporal node, plain Python floats and :class:`collections.deque`, no numpy 
   ``[0, b-a]`` value delayed by ``a``.
 * ``f until[a, b] g``: the same identity holds, but the unbounded until is a *backward* recurrence (it
   reads the whole future), so online it is replaced by a van Herk / Gil-Werman block scheme. Cut time into
-  blocks of ``L = w = b - a + 1`` samples. For ``k`` in block ``B = [s, e]`` the window ``[k, k+b-a]``
+  blocks of ``L = b - a + 1`` samples. For ``k`` in block ``B = [s, e]`` the window ``[k, k+b-a]``
   covers the tail ``[k, e]`` of ``B`` and a head ``[e+1, k+b-a]`` of the next block, and
 
   .. math:: (f\,U_{[0,b-a]}\,g)(k) = \max\big(S(k),\ \min(F(k), P(k+b-a))\big)
@@ -57,6 +57,11 @@ per temporal node, plain Python floats and :class:`collections.deque`, no numpy 
   ``O(1)`` plus one ``O(L)`` pass every ``L`` samples, four buffers of at most ``L`` floats. ``[a, b]`` with
   ``a > 0`` is ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))``. At the trace end the open block is closed
   by a clipped backward pass, which is what the offline ``min(max g, U)`` gives there.
+
+  Worst case, not amortised: the block pass makes one update in ``L`` cost ``O(L)`` (about 0.13 us per
+  sample of the window: ~40 us for ``L = 300``, ~270 us for a 1 s window at 2 kHz); a wedge pops ``O(L)``
+  values after a monotone run of ``L`` samples. A de-amortised until (blocks of ``L/2`` whose backward
+  pass is spread over the next block, so every update composes at most four clamp maps) would bound it.
 * Predicates, terms (constant sub-terms folded), connectives, delay lines and the bounded min/max wedges
   are generated as straight-line Python source for the whole formula (one closure per monitor, a local
   per sub-formula, ``if b < a: a = b`` for min); ``until``/``since`` and the log-sum-exp windows are
@@ -415,13 +420,20 @@ def _until_window(w: int) -> _Op:
     return _Op(push, finish, sizes, L, w)
 
 
-def _until(a: int, b: int) -> _Op:
+def _until(a: int, b: int, realtime: bool = False) -> _Op:
     """``f until[a, b] g`` = ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))`` (standard semantics)."""
     w = b - a
+    if realtime:
+        from . import online_realtime as rt
+
+        window = rt.until_window
+        held = rt.future_window(0, a - 1, _min2, INF) if a else None
+    else:
+        window = _until_window
+        held = _future_extremum(0, a - 1, True) if a else None
     if a == 0:
-        return _until_window(w)
-    held = _future_extremum(0, a - 1, True)
-    core = _until_window(w)
+        return window(w)
+    core = window(w)
     held_push, core_push = held.push, core.push
     buf: deque = deque()
     j = 0
@@ -634,8 +646,9 @@ class _SemanticsCode:
 
     exact = True
 
-    def __init__(self, semantics: Semantics):
+    def __init__(self, semantics: Semantics, realtime: bool = False):
         self.semantics = semantics
+        self.realtime = realtime
         self.helpers: dict[str, Any] = {}
         if isinstance(semantics, Standard):
             self.exact = True
@@ -700,17 +713,40 @@ class _SemanticsCode:
 
     # ---- temporal operators
     def future_window(self, a, b, is_min):
+        if self.realtime:
+            return self._realtime_window(a, b, is_min, True)
         if self.exact:
             return _future_extremum(a, b, is_min)
         return _lse_window(a, b, is_min, self.k, True)
 
     def past_window(self, a, b, is_min):
+        if self.realtime and b is not None:
+            return self._realtime_window(a, b, is_min, False)
         if self.exact:
             return _past_extremum(a, b, is_min)
         return _lse_window(a, b, is_min, self.k, False)
 
+    def _realtime_window(self, a, b, is_min, future):
+        from . import online_realtime as rt
+
+        make = rt.future_window if future else rt.past_window
+        if self.exact:
+            return make(a, b, _min2 if is_min else _max2, INF if is_min else -INF)
+        kk = self.k
+        scale = -kk if is_min else kk
+        inv = -1.0 / kk if is_min else 1.0 / kk
+        return make(a, b, _logaddexp, -INF, lambda x: x * scale, lambda v: v * inv)
+
 
 # =========================================================================== term helpers
+
+
+def _min2(x, y):
+    return x if x < y else y
+
+
+def _max2(x, y):
+    return x if x > y else y
 
 
 def _div0(x, y):
@@ -776,8 +812,9 @@ class _Node:
 
 class _Compiler:
     def __init__(self, formula: ir.Formula, semantics: Semantics, params: Mapping[str, float],
-                 functions: Mapping[str, Callable], diags: Collector):
-        self.sem = _SemanticsCode(semantics)
+                 functions: Mapping[str, Callable], diags: Collector, realtime: bool = False):
+        self.sem = _SemanticsCode(semantics, realtime)
+        self.realtime = realtime
         self.params = dict(params)
         self.functions = dict(functions)
         self.diags = diags
@@ -931,8 +968,8 @@ class _Compiler:
             else:
                 kids = [self.node(f.arg)]
             lin = max(c.latency for c in kids)
-            if sem.exact and isinstance(f, (ir.Always, ir.Eventually, ir.Historically, ir.Once)) \
-                    and hi is not None:
+            if sem.exact and not self.realtime and hi is not None \
+                    and isinstance(f, (ir.Always, ir.Eventually, ir.Historically, ir.Once)):
                 op = _InlineWedge(lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future)
                 op.lin = lin
             elif isinstance(f, (ir.Always, ir.Eventually)):
@@ -940,7 +977,7 @@ class _Compiler:
             elif isinstance(f, (ir.Historically, ir.Once)):
                 op = sem.past_window(lo, hi, isinstance(f, ir.Historically))
             elif isinstance(f, ir.Until):
-                op = _until(lo, hi)
+                op = _until(lo, hi, self.realtime)
             else:
                 op = _since(lo, hi, sem)
             n = _Node(f, "temporal", self.fresh("v"), lin + op.delay, lin, kids, op)
@@ -1123,13 +1160,28 @@ def _unbounded_message(node: ir.Temporal) -> tuple[str, ir.Span, str]:
 # =========================================================================== the monitor
 
 
+_UPDATE_DOC = """update(t, values) -> list[(time, robustness)]
+
+Feed the next sample (time ``t`` in seconds, ``values`` a mapping signal -> number). Returns the values
+that became final with it: ``[]`` during the first ``latency`` samples, then exactly one, for the sample
+``latency`` samples back, stamped with its time ``t_0 + k dt``. Time stamps must advance by ``dt`` (E602);
+``t = None`` skips the check. A failed update (E410/E411/E412/E402/E602) consumes nothing."""
+
+_STEP_DOC = """step(values) -> float | None
+
+:meth:`update` without time stamps: the robustness that became final with this sample (of the sample
+``latency`` back), or ``None`` during the warm-up."""
+
+
 class OnlineMonitor:
     """An incremental monitor of one spec: feed samples with :meth:`update`, end with :meth:`finish`.
 
     ``latency`` (samples) is the spec's future horizon: the value at sample ``k`` is returned by the
     update of sample ``k + latency``. ``params`` overrides param values in terms (interval bounds keep the
     document's values, as offline); ``functions`` implements externs on floats (default: the document's
-    ``online`` implementations, else its ``numpy`` ones, called on floats).
+    ``online`` implementations, else its ``numpy`` ones, called on floats). ``realtime=True`` bounds the
+    cost of *every* update, not just the average (:mod:`stlc.online_realtime`: de-amortised windows and
+    until, about 2x the average cost per temporal operator; same values).
 
     The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
     hot loop costs one plain call per sample:
@@ -1143,8 +1195,9 @@ class OnlineMonitor:
 
     def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(),
                  params: Optional[Mapping[str, float]] = None,
-                 functions: Optional[Mapping[str, Callable]] = None):
+                 functions: Optional[Mapping[str, Callable]] = None, realtime: bool = False):
         self.doc = doc
+        self.realtime = realtime
         self.name = name
         self.dt = float(dt)
         self.semantics = semantics
@@ -1152,7 +1205,7 @@ class OnlineMonitor:
         self.formula = formula
         fns = {**doc.functions("numpy"), **doc.functions("online"), **(functions or {})}
         diags = Collector()
-        comp = _Compiler(formula, semantics, doc.param_env(params), fns, diags)
+        comp = _Compiler(formula, semantics, doc.param_env(params), fns, diags, realtime)
         diags.raise_if_any(SpecError, doc.sources)
         self._comp = comp
         self.signals: tuple[str, ...] = tuple(comp.signals)
@@ -1171,6 +1224,8 @@ class OnlineMonitor:
         self._source = comp.program()
         exec(compile(self._source, f"<stlc.online {name}>", "exec"), ns)
         self.update, self.step, self._run, self._state, self._close = ns["_factory"]()
+        self.update.__doc__ = _UPDATE_DOC
+        self.step.__doc__ = _STEP_DOC
         self._finished = False
 
     # ---- facts
@@ -1321,7 +1376,7 @@ class OnlineMonitor:
 
 
 def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
-                  check_horizon: bool = True, params: Optional[Mapping[str, float]] = None):
+                  check_horizon: bool = True, params: Optional[Mapping[str, float]] = None, **options):
     """Stream a whole recorded trace through :class:`OnlineMonitor` and return the robustness at every
     sample (a numpy array), equal to the offline :meth:`stlc.Document.robustness` everywhere (the tail
     comes from :meth:`OnlineMonitor.finish`). The trace is validated as offline (``check_horizon``: E403
@@ -1329,7 +1384,7 @@ def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semanti
     import numpy as np
 
     arrays = doc.check_signals(name, signals, dt, check_horizon)
-    mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params)
+    mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params, **options)
     n = len(next(iter(arrays.values())))
     columns = [np.asarray(arrays[s], dtype=float).tolist() for s in mon.signals] or [range(n)]
     out: list = []

@@ -129,7 +129,8 @@ def run_walk(args) -> int:
         print(f"  always phi_foot: {verdict.rho_foot:+.4f}")
         print("  phi_step at the keyframes after the push: " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
         if stats.get("solve_ms_median") is not None:
-            print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved']}, relaxed {stats['relaxed']}, "
+            print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "
+                  f"relaxed {stats['relaxed']}, "
                   f"fallbacks {stats['fallback_shift'] + stats['fallback_alip']}; solve median "
                   f"{stats['solve_ms_median']:.2f} ms, p95 {stats['solve_ms_p95']:.2f} ms")
         print(f"  wrote {trace_path}" + (f", {plot_path}" if plot_path else ""))

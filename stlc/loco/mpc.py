@@ -21,12 +21,15 @@ The signals of ``specs/loco/signals.stl`` are computed at each sample in world c
 robustness of ``phi_loco`` is compiled from the ``.stl`` files with the casadi backend on this
 sample axis with dt = 1 (the knot grid is not uniform in time: the durations are variables).
 That is sound because ``phi_loco`` uses only unbounded ``always``/``eventually``, which depend on
-the order of the samples and not on their times. ``keyframe`` is 1 on the first sample after each
+the order of the samples and not on their times. The NLP uses the smooth ``LogSumExp(50)``
+semantics (with the exact min/max IPOPT stalled at the kinks in a probe); its value is within
+log(m)/k of the exact robustness, and the tests re-check the plans with the exact numpy monitor. ``keyframe`` is 1 on the first sample after each
 predicted touchdown (the current state is excluded: the plan must recover a gait in the future).
 
 Constraints: rho(phi_loco) >= rho_min (rho_min = 0: correct by construction), footholds in the
 kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -side s_y in
-[-cross_max, width_max]), CoM within ``reach_mpc`` of the stance foot at every knot, and leg
+[-cross_max, width_max]), CoM within ``reach_mpc`` of the stance foot (checked at both ends of each
+step, which is exact because |p|^2 is convex in time along a LIPM orbit), and leg
 self-collision. Crossed-leg steps are allowed (``allow_cross``) with a conservative analytic
 stand-in for the learned collision network: the swing foot stays outside an ellipse around the
 stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot; this keeps it at least min(a, b) from the
@@ -34,18 +37,30 @@ stance foot, which is more than the simulator's contact distance, and forces cro
 front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
-      + w_ref sum_keyframes |sigma - sigma_ref|^2 - w_rho rho.
+      + w_ref sum_keyframes |sigma - sigma_ref|^2
+      + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho.
 The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
 receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
 (sigma_ref = (v_apex^2, -w^2 d_apex^2), a parameter) removes that without touching the spec.
+The ``phi_step`` term (the compiled robustness signal of ``specs/loco/loco.stl``'s one-step spec,
+read at each predicted keyframe) asks every keyframe of the horizon to be back in the region as
+early as possible: ``eventually`` over three steps is content with a recovery at the third step,
+while the push protocol asks for two.
 
 Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
-previous solution (IPOPT also from the shifted multipliers), ``mu_init`` 1e-4; the NLP's functions are
+previous solution (IPOPT also from the shifted multipliers; ``mu_init`` 1e-4 for IPOPT, 3e-4 for
+FATROP, whose multipliers start cold); the NLP's functions are
 compiled to C (``codegen=True``, cached on disk). A solve that fails
-(IPOPT's status, or a non-finite value) is retried once with the robustness constraint released
-(rho_min = -inf, still maximising rho), then the shifted previous plan is used, then the ALIP step.
+(the solver's status, or a non-finite value) is retried (see below), then the shifted previous plan
+is used, then the ALIP step.
 Every outcome is counted in ``stats``; a command is never NaN.
+
+The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
+("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
+IPOPT with the robustness constraint released ("relaxed": the spec is infeasible from this state
+within the horizon, e.g. right after a large push; the plan still maximises rho), the shifted previous
+plan ("fallback_shift"), the ALIP step ("fallback_alip").
 """
 
 from __future__ import annotations
@@ -115,6 +130,9 @@ class MpcConfig:
     w_T: float = 1.0               # duration regulariser weight [1/s^2]
     w_rho: float = 1.0             # robustness weight
     w_ref: float = 2.0             # keyframe orbital energies to the nominal gait's [s^4/m^4]
+    w_step: float = 1.0            # soft penalty on each keyframe outside phi_step (early recovery)
+    softplus_k: float = 20.0       # sharpness of that penalty [s/m]
+    step_spec_name: str = "phi_step"
     allow_cross: bool = True
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
     keepout_b: float = 0.12        # lateral semi-axis [m]
@@ -127,8 +145,11 @@ class MpcConfig:
     semantics: str = "lse:50"      # or "standard"
     codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
     solver: str = "fatrop"         # or "ipopt" (both ship with casadi)
-    mu_init: float = 1e-4          # initial barrier parameter (small: the start is warm)
-    bound_push: float = 0.0        # FATROP's bound push (0: its default)
+    backup_solver: Optional[str] = "ipopt"   # retried when the first fails (IPOPT warm-starts multipliers)
+    # FATROP has no multiplier warm start here; in a probe mu_init 3e-4 / bound_push 1e-4 gave the
+    # fewest iterations, while 1e-4 / 1e-4 and 1e-2 failed often (hence the IPOPT backup).
+    mu_init: float = 3e-4          # initial barrier parameter (small: the start is warm)
+    bound_push: float = 1e-4       # FATROP's bound push (0: its default)
     max_iter: int = 40
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
@@ -150,8 +171,9 @@ class MpcPlan:
     iterations: int = 0
 
 
-def spec_robustness(doc, spec_name: str, semantics: str) -> Callable:
-    """A builder signals -> casadi scalar rho at the first sample, from the compiled ``.stl`` files."""
+def spec_robustness(doc, spec_name: str, semantics: str, signal: bool = False) -> Callable:
+    """A builder signals -> casadi rho at the first sample (or, with ``signal``, at every sample),
+    from the compiled ``.stl`` files."""
     import stlc
 
     if semantics == "standard":
@@ -163,7 +185,7 @@ def spec_robustness(doc, spec_name: str, semantics: str) -> Callable:
 
     def build(signals: dict):
         rho = doc.robustness(spec_name, signals, 1.0, semantics=sem, backend="casadi")
-        return rho[0]
+        return rho if signal else rho[0]
 
     return build
 
@@ -175,7 +197,8 @@ class StlMpc:
     name = "stl-mpc"
 
     def __init__(self, gait: Gait | None = None, config: MpcConfig | None = None, *, doc=None,
-                 robustness: Callable | None = None, control_dt: float = 0.02):
+                 robustness: Callable | None = None, step_robustness: Callable | None = None,
+                 control_dt: float = 0.02):
         """``robustness``: signals dict -> casadi scalar; by default compiled from ``doc`` (or from
         ``specs/loco/loco.stl`` loaded with the gait's w)."""
         self.gait = gait or Gait()
@@ -187,12 +210,14 @@ class StlMpc:
 
                 doc = load_loco_spec(self.gait)
             robustness = spec_robustness(doc, self.cfg.spec_name, self.cfg.semantics)
-        self._build(robustness)
+            if step_robustness is None and self.cfg.step_spec_name:
+                step_robustness = spec_robustness(doc, self.cfg.step_spec_name, self.cfg.semantics, signal=True)
+        self._build(robustness, step_robustness)
         self.fallback = AlipFootPlacement(self.gait, control_dt)
         self.reset()
 
     # ------------------------------------------------------------------ problem construction
-    def _build(self, robustness: Callable) -> None:
+    def _build(self, robustness: Callable, step_robustness: Callable | None = None) -> None:
         import casadi as ca
 
         g, c = self.gait, self.cfg
@@ -273,6 +298,15 @@ class StlMpc:
 
         signals = {n: ca.vertcat(*v) for n, v in sig.items()}
         rho = robustness(signals)
+        # early recovery: the compiled robustness *signal* of the one-step spec (phi_step: a keyframe
+        # in the region), read at the keyframe samples; violations are penalised softly (softplus)
+        early = 0
+        if step_robustness is not None and c.w_step > 0:
+            rho_step = step_robustness(signals)
+            kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
+            ks = c.softplus_k
+            for i in kf_idx:
+                early += ca.log(1 + ca.exp(-ks * rho_step[i])) / ks
         self._rho_index = len(g_list)
         con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
         # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)
@@ -287,19 +321,25 @@ class StlMpc:
         self._shift_g = np.array(shift, dtype=int)
 
         dur = [t_step0 + T[0]] + T[1:]
-        J = c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking - c.w_rho * rho
+        J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
+             + c.w_step * early - c.w_rho * rho)
 
         nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
-        opts = self._solver_options(len(g_list))
         self.nlp = nlp
-        self.solver = ca.nlpsol("stl_mpc", c.solver, nlp, opts)
-        self.codegen_path = None
-        if c.codegen:
-            so = compile_nlp(self.solver)
-            if so is not None:
-                # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
-                self.solver = ca.nlpsol("stl_mpc", c.solver, so, opts)
-                self.codegen_path = so
+        self.solvers = {}
+        self.codegen_paths = {}
+        for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
+            opts = self._solver_options(name, len(g_list))
+            solver = ca.nlpsol("stl_mpc_" + name, name, nlp, opts)
+            if c.codegen:
+                so = compile_nlp(solver)
+                if so is not None:
+                    # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
+                    solver = ca.nlpsol("stl_mpc_" + name, name, so, opts)
+                    self.codegen_paths[name] = so
+            self.solvers[name] = solver
+        self.solver = self.solvers[c.solver]
+        self.codegen_path = self.codegen_paths.get(c.solver)
         self._lbg = np.array(lbg, dtype=float)
         self._ubg = np.array(ubg, dtype=float)
         self._nz, self._ng = nz, len(g_list)
@@ -309,9 +349,9 @@ class StlMpc:
         self._signals_fn = ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])])
         self.signal_names = tuple(sig)
 
-    def _solver_options(self, ng: int) -> dict:
+    def _solver_options(self, name: str, ng: int) -> dict:
         c = self.cfg
-        if c.solver == "fatrop":
+        if name == "fatrop":
             # FATROP on the NLP as one dense stage (no dynamics: single shooting): its Riccati
             # recursion degenerates to one dense KKT solve with BLASFEO, much cheaper per iteration
             # than IPOPT + MUMPS on a problem this small (0.3 vs 0.8 ms in a probe).
@@ -322,15 +362,16 @@ class StlMpc:
                 "fatrop.mu_init": c.mu_init,
                 "fatrop.tol": c.tol,
                 "fatrop.tol_acceptable": 10 * c.tol,
-                "fatrop.max_iter": c.max_iter,
+                # most warm solves converge in < 20 iterations; a failing one costs max_iter of them
+                "fatrop.max_iter": min(c.max_iter, 25),
                 **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
             }
-        if c.solver == "ipopt":
+        if name == "ipopt":
             return {
                 "print_time": False,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
-                "ipopt.mu_init": c.mu_init,
+                "ipopt.mu_init": 1e-4,
                 "ipopt.warm_start_init_point": "yes",
                 "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6,
@@ -338,14 +379,14 @@ class StlMpc:
                 "ipopt.tol": c.tol,
                 "ipopt.acceptable_tol": 10 * c.tol,
                 "ipopt.acceptable_iter": 2,
-                "ipopt.max_iter": c.max_iter,
+                "ipopt.max_iter": min(c.max_iter, 30),
                 "ipopt.hessian_approximation": "exact",
             }
-        raise ValueError(f"unknown solver {c.solver!r}: use 'fatrop' or 'ipopt'")
+        raise ValueError(f"unknown solver {name!r}: use 'fatrop' or 'ipopt'")
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
-        self.stats = {"ticks": 0, "solved": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
+        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
                       "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
@@ -421,7 +462,12 @@ class StlMpc:
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
         status, sol = None, None
-        for attempt, rho_lo in (("solved", c.rho_min), ("relaxed", -np.inf)):
+        attempts = [("solved", c.solver, c.rho_min)]
+        if c.backup_solver:
+            attempts.append(("solved_backup", c.backup_solver, c.rho_min))
+        attempts.append(("relaxed", c.backup_solver or c.solver, -np.inf))
+        for attempt, name, rho_lo in attempts:
+            solver = self.solvers[name]
             lbg = self._lbg.copy()
             lbg[self._rho_index] = rho_lo
             args = dict(x0=z0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=self._ubg)
@@ -429,10 +475,10 @@ class StlMpc:
                 args["lam_g0"] = self._lam_g
                 args["lam_x0"] = self._lam_x
             try:
-                out = self.solver(**args)
+                out = solver(**args)
             except RuntimeError:  # casadi raises on evaluation errors (e.g. NaN in a function)
                 continue
-            st = self.solver.stats()
+            st = solver.stats()
             zs = np.asarray(out["x"]).ravel()
             ok = bool(st.get("success", False)) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
             if ok and np.all(np.isfinite(zs)):

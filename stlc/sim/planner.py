@@ -14,8 +14,11 @@ walking and holds the last :class:`Plan` between calls.  Everything is in world 
   total duration of the *current* step measured from its touchdown (so the planned touchdown time is
   ``t_plan - state.t_in_step + step_durations[0]``), the rest are the durations of the following steps;
   ``com_height`` is the CoM height reference and ``com_vel`` (2,) the horizontal CoM velocity the plan
-  is aiming for.  The controller uses footholds[0], step_durations[0], com_height and com_vel; later
-  entries are information for logging and plotting.
+  is aiming for.  Optional ``swing_path`` (n, 3) rows ``(t, x, y)``: where the swing foot should be
+  horizontally at absolute time t until touchdown (the STL-MPC's knots: a path that keeps out of the
+  stance foot's collision ellipse when legs cross); without it the controller uses a min-jerk straight
+  line to ``footholds[0]``.  The controller uses footholds[0], step_durations[0], com_height and
+  swing_path; later entries are information for logging and plotting.
 
 ALIP foot placement (Gong & Grizzle; brief section 4)
 ----------------------------------------------------
@@ -75,6 +78,7 @@ class Plan:
     com_vel: np.ndarray  # (2,) horizontal CoM velocity aimed for
     stance_side: int  # stance side the plan was made for (+1 left, -1 right)
     t_plan: float  # time the plan was made
+    swing_path: Optional[np.ndarray] = None  # optional (n, 3): absolute time, world x, y of the swing foot
 
     def touchdown_time(self, t_in_step_at_plan: float) -> float:
         return self.t_plan - t_in_step_at_plan + float(self.step_durations[0])
@@ -193,7 +197,7 @@ class StlMpcPlanner:
     """
 
     def __init__(self, speed: float = 0.6, com_height: float = 0.80, period: float = 0.35, width: float = 0.32,
-                 rate_hz: float = 30.0, **mpc_options):
+                 rate_hz: float = 30.0, follow_swing_path: bool = True, **mpc_options):
         from dataclasses import replace
 
         from stlc.loco.lipm import Gait
@@ -204,6 +208,7 @@ class StlMpcPlanner:
         self.mpc = StlMpc(gait, MpcConfig(**mpc_options) if mpc_options else None, control_dt=1.0 / rate_hz)
         self.rate_hz = rate_hz
         self.speed = speed
+        self.follow_swing_path = follow_swing_path
 
     @property
     def stats(self) -> dict:
@@ -226,5 +231,13 @@ class StlMpcPlanner:
         else:
             footholds = (foot + np.asarray(cmd.foothold, dtype=float))[None, :]
             durs = np.array([state.t_in_step + float(cmd.t_remaining)])
+        # the swing-foot path of the plan: piecewise-constant velocities u_k over knot_dt from now
+        path = None
+        u = np.asarray(cmd.u_knots, dtype=float).reshape(-1, 2)
+        if self.follow_swing_path and len(u) > 1 and cmd.knot_dt > 0 and np.all(np.isfinite(u)):
+            pts = np.asarray(state.swing_foot, dtype=float) + np.vstack([np.zeros(2), np.cumsum(u * cmd.knot_dt, axis=0)])
+            pts[-1] = footholds[0]  # end exactly on the planned foothold
+            times = t + cmd.knot_dt * np.arange(len(pts))
+            path = np.column_stack([times, pts])
         return Plan(footholds=footholds, step_durations=durs, com_height=self.gait.H,
-                    com_vel=np.array([self.speed, 0.0]), stance_side=state.stance_side, t_plan=t)
+                    com_vel=np.array([self.speed, 0.0]), stance_side=state.stance_side, t_plan=t, swing_path=path)

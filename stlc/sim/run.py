@@ -102,7 +102,8 @@ class SimConfig:
     qp_every: int = 4  # QP at 500 Hz under the 2 kHz damping layer; 2 = 1 kHz, 1 = 2 kHz
     planner_rate: float = 30.0
     trace_dt: float = 0.01
-    touchdown_force: float = 40.0
+    touchdown_force: float = 40.0  # [N] swing-foot normal force that declares touchdown
+    touchdown_force_late: float = 5.0  # [N] the same once the planned step time has passed
     fall_height: float = 0.55
     fall_tilt: float = 0.7
     stop_on_fall: bool = True
@@ -190,7 +191,7 @@ class _SwingRef:
     """Swing-foot reference for both capsule end points.
 
     Horizontal: p(t) = p0 + (p1 - p0) b(t / (0.85 T)) (min-jerk, arrives a little early so the foot comes
-    down vertically).  Vertical: z(t) = z0 + (z1 - z0) b(t/T) + h 16 s^2 (1 - s)^2, s = t/T; z1 is a few
+    down vertically), or, when the plan has a ``swing_path``, that path (linear between its knots).  Vertical: z(t) = z0 + (z1 - z0) b(t/T) + h 16 s^2 (1 - s)^2, s = t/T; z1 is a few
     mm below the floor so the foot reaches it by T, and after T the reference keeps descending at
     ``v_down`` until the contact force declares touchdown.
     """
@@ -201,19 +202,33 @@ class _SwingRef:
         self.z_end = z_end
         self.v_down = v_down
 
-    def __call__(self, t: float, T: float, target_ends: np.ndarray):
+    def __call__(self, t: float, T: float, target_ends: np.ndarray, path=None, t_abs: float = 0.0, rel=None):
         pos = np.empty((2, 3))
         vel = np.zeros((2, 3))
         acc = np.zeros((2, 3))
-        Th = 0.85 * T
-        sh = min(max(t / Th, 0.0), 1.0)
-        b, db, ddb = _minjerk(sh)
-        if sh >= 1.0:
-            db = ddb = 0.0
-        dxy = target_ends[:, :2] - self.p0[:, :2]
-        pos[:, :2] = self.p0[:, :2] + dxy * b
-        vel[:, :2] = dxy * db / Th
-        acc[:, :2] = dxy * ddb / Th**2
+        if path is not None and len(path) >= 2 and t_abs < path[-1, 0]:
+            # follow the plan's horizontal path (linear between its knots, as the planner's model moves)
+            ts = path[:, 0]
+            x = np.interp(t_abs, ts, path[:, 1])
+            y = np.interp(t_abs, ts, path[:, 2])
+            i = min(max(int(np.searchsorted(ts, t_abs)) - 1, 0), len(ts) - 2)
+            dtk = max(ts[i + 1] - ts[i], 1e-6)
+            vx = (path[i + 1, 1] - path[i, 1]) / dtk
+            vy = (path[i + 1, 2] - path[i, 2]) / dtk
+            pos[:, 0] = x + rel[:, 0]
+            pos[:, 1] = y + rel[:, 1]
+            vel[:, 0] = vx
+            vel[:, 1] = vy
+        else:
+            Th = 0.85 * T
+            sh = min(max(t / Th, 0.0), 1.0)
+            b, db, ddb = _minjerk(sh)
+            if sh >= 1.0:
+                db = ddb = 0.0
+            dxy = target_ends[:, :2] - self.p0[:, :2]
+            pos[:, :2] = self.p0[:, :2] + dxy * b
+            vel[:, :2] = dxy * db / Th
+            acc[:, :2] = dxy * ddb / Th**2
         s = min(max(t / T, 0.0), 1.0)
         bz, dbz, ddbz = _minjerk(s)
         dz = self.z_end - self.p0[:, 2]
@@ -321,6 +336,7 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     push_time = None
     push_vec = np.zeros(3)
     push_end = -1.0
+    push_on = False
     leg_contacts = 0
     err_h, err_ori, td_err = [], [], []
     plan_times = []
@@ -416,7 +432,7 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 tgt_ends = rel_ends[swing].copy()
                 tgt_ends[:, :2] += target
                 tgt_ends[:, 2] = r
-                sp, sv, sa = swing_ref(t_in, T, tgt_ends)
+                sp, sv, sa = swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, rel_ends[swing])
                 cmd.contact = (stance == LEFT, stance == RIGHT)
                 cmd.swing_side = swing
                 cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = sp, sv, sa
@@ -433,10 +449,10 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 ang = math.radians(cfg.push.direction_deg)
                 push_vec = cfg.push.force * np.array([math.cos(ang), math.sin(ang), 0.0])
                 push_end = t + cfg.push.duration
-        if push_time is not None and t < push_end:
-            d.xfrc_applied[idx.pelvis, :3] = push_vec
-        else:
-            d.xfrc_applied[idx.pelvis, :3] = 0.0
+        pushing = push_time is not None and t < push_end
+        if pushing != push_on:  # write the external force only when it changes
+            d.xfrc_applied[idx.pelvis, :3] = push_vec if pushing else 0.0
+            push_on = pushing
 
         wbc.control(d, cmd)
         mujoco.mj_step2(m, d)
@@ -444,7 +460,12 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
         if swing_ref is not None:
             t_in = d.time - t_td
             swing = 1 - stance
-            if t_in > 0.5 * float(plan.step_durations[0]) and foot_normal_force(swing) > cfg.touchdown_force:
+            T_plan = float(plan.step_durations[0])
+            # contact force above the threshold after half the step; past the planned touchdown time
+            # any real contact counts (a foot landing on its toe alone can stay under the threshold
+            # while the reference keeps pushing it down)
+            if t_in > 0.5 * T_plan and foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan
+                                                                    else cfg.touchdown_force_late):
                 new_c = foot_pivot(swing)
                 steps.append({"time": d.time, "side": "left" if swing == LEFT else "right",
                               "x": float(new_c[0]), "y": float(new_c[1]),

@@ -227,6 +227,8 @@ class WholeBodyController:
         self.last_tau = np.zeros(model.nu)
         self.last_forces = np.zeros(0)
         self.last_vcom = np.zeros(3)
+        self._neg_tau_max = -self.idx.tau_max
+        self._inv_gear = 1.0 / self.idx.gear
         self.solve_times = None  # set to [] to record the wall time of every QP solve [s]
         # preallocated / precomputed pieces of the QP
         spin = [int(model.jnt_dofadr[model.joint(f"{s}-achilles-rod").id]) for s in SIDE_NAME]
@@ -302,8 +304,8 @@ class WholeBodyController:
         self._tick += 1
         qd_pred = self._qd_act0 + self._vd_act * (data.time - self._t_qp)
         tau = self._tau_qp - self.damping * (qd_act - qd_pred)
-        tau = np.minimum(np.maximum(tau, -idx.tau_max), idx.tau_max)
-        data.ctrl[:] = tau / idx.gear
+        tau = np.minimum(np.maximum(tau, self._neg_tau_max), idx.tau_max)
+        data.ctrl[:] = tau * self._inv_gear
         self.last_tau = tau
         return tau
 

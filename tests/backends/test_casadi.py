@@ -4,7 +4,6 @@ Functions, externs, the CLI cross-check, and the epigraph encoding in an NLP."""
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from stlc.semantics import LogSumExp, Standard  # noqa: E402
 from stlc_casadi import CasadiBackend  # noqa: E402
 from stlc_casadi.backend import compile_spec  # noqa: E402
 from stlc_casadi.epigraph import epigraph, negation_normal_form  # noqa: E402
-from stlc_casadi.ops import BIG, CasadiOps  # noqa: E402
+from stlc_casadi.ops import CasadiOps  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SIGNALS = ("x", "y", "z")
@@ -285,6 +284,22 @@ def test_derivatives_have_no_nan_at_empty_windows_and_constants(hand_doc):
             assert np.all(jac[np.isinf(value).ravel()] == 0)
 
 
+@settings(max_examples=40, deadline=None)
+@given(formulas(), traces(max_n=10), st.sampled_from([Standard(), LogSumExp(0.5), LogSumExp(20.0)]))
+def test_random_formulas_have_finite_derivatives(text, trace, semantics):
+    """Whatever the formula (empty windows, true/false, iff of infinities), the Jacobian is finite and
+    zero at the samples whose value is a known infinity."""
+    doc = stlc.loads(HEADER + f"spec s = {text}\n")
+    n = len(trace["x"])
+    syms = {s: ca.SX.sym(s, n) for s in SIGNALS}
+    X = ca.vertcat(*syms.values())
+    rho = casadi_rho(doc, "s", syms, semantics)
+    value, jac = (np.asarray(v, float) for v in ca.Function("f", [X], [rho, ca.jacobian(rho, X)])(
+        np.concatenate(list(trace.values()))))
+    assert not np.isnan(value).any() and np.all(np.isfinite(jac))
+    assert np.all(jac[np.isinf(value).ravel()] == 0)
+
+
 def test_no_infinity_inside_the_graph(hand_doc):
     """Infinities appear only as the output constants of empty windows, never inside an operation."""
     syms = {s: ca.SX.sym(s, 7) for s in SIGNALS}
@@ -404,6 +419,19 @@ def test_cli_check_backend_casadi(capsys):
         assert a["robustness"] == pytest.approx(b["robustness"], abs=1e-9)
 
 
+@pytest.mark.parametrize("extra, code", [([], 0), (["--param", "v_max=0.2"], 1)])
+def test_stlc_check_backend_casadi_exit_code(extra, code):
+    """The installed command line, end to end: the same verdict (exit status) as the numpy monitor."""
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "stlc", "check", str(ROOT / "specs" / "reach_avoid.stl"),
+            str(ROOT / "examples" / "reach_avoid.csv"), *extra]
+    ref = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
+    got = subprocess.run(args + ["--backend", "casadi"], capture_output=True, text=True, cwd=ROOT)
+    assert ref.returncode == got.returncode == code, got.stderr
+
+
 # ------------------------------------------------------------------------ externs and errors
 
 
@@ -498,3 +526,27 @@ def test_epigraph_in_ipopt_gives_a_satisfying_trajectory():
     # the same problem through the (non-smooth) exact expression holds the same constraint
     rho_expr = casadi_rho(doc, "mission", signals, dt=dt)[0]
     assert float(ca.Function("r", [u], [rho_expr])(sol["x"][: n - 1])) == pytest.approx(rho, abs=1e-9)
+
+
+def test_undefined_terms():
+    doc = stlc.loads(HEADER + "spec s = sqrt(x) > 0\nspec d = 1 / 0 > x\nspec p = 0 ^ -1 > x\n")
+    from stlc.diagnostics import TraceError
+
+    with pytest.raises(TraceError) as err:
+        casadi_rho(doc, "s", {"x": np.array([1.0, -1.0])})
+    assert err.value.codes == ["E402"] and "sample 1" in str(err.value)
+    for name in ("d", "p"):  # plain numbers follow IEEE (1/0 = inf), as numpy does
+        assert_same(casadi_rho(doc, name, {"x": np.array([1.0, 2.0])}), numpy_rho(doc, name, {"x": np.array([1.0, 2.0])}))
+
+
+@pytest.mark.parametrize("semantics", [Standard(), LogSumExp(3.0)], ids=str)
+def test_mx_signals_equal_numpy(hand_doc, semantics):
+    n = 7
+    rng = np.random.default_rng(11)
+    trace = {s: rng.normal(size=n) for s in SIGNALS}
+    syms = {s: ca.MX.sym(s, n) for s in SIGNALS}
+    for name in HAND:
+        rho = casadi_rho(hand_doc, name, syms, semantics)
+        assert isinstance(rho, ca.MX)
+        got = ca.Function("f", list(syms.values()), [rho])(*trace.values())
+        assert_same(got, numpy_rho(hand_doc, name, trace, semantics))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ def backend():
 
 def fixed(doc, sig, **options):
     """Robustness signal through the backend's numpy path (signals pinned, one MILP/LP)."""
+    options.setdefault("fixed_bounds", "range")
     return backend().robustness(doc, "s", sig, 1.0, check_horizon=False, **options)
 
 
@@ -321,6 +323,7 @@ def test_double_integrator_example_solves_and_rechecks(tmp_path):
     path = ROOT / "examples" / "double_integrator.py"
     module_spec = importlib.util.spec_from_file_location("double_integrator_example", path)
     module = importlib.util.module_from_spec(module_spec)
+    sys.modules[module_spec.name] = module   # dataclasses look their module up
     module_spec.loader.exec_module(module)
     result = module.solve()
     assert result.rho_monitor > 0

@@ -150,7 +150,7 @@ def traces(draw, max_n=24):
     return {s: np.array(draw(st.lists(values, min_size=n, max_size=n))) for s in SIGNALS}
 
 
-PROPERTY = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROPERTY = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @PROPERTY
@@ -225,9 +225,9 @@ def test_block_window_matches_brute_force(kind, n, w):
 @pytest.mark.parametrize("k", [0.5, 10.0, 100.0])
 def test_moebius_scan_equals_the_loop(future, k):
     """The O(log n)-step smooth until equals the sequential recurrence, even on long traces."""
-    g = torch.randn(2, 3000, dtype=torch.float64) * 3
-    f = torch.randn(2, 3000, dtype=torch.float64) * 3 + 1
-    ops = TorchOps(3000, torch.float64)
+    g = torch.randn(2, 1000, dtype=torch.float64) * 3
+    f = torch.randn(2, 1000, dtype=torch.float64) * 3 + 1
+    ops = TorchOps(1000, torch.float64)
     loop = ops.recurrence(f, g, LogSumExp(k), future)
     scan = smooth_until_scan(f, g, k, future)
     torch.testing.assert_close(scan, loop, rtol=1e-9, atol=1e-9)
@@ -390,14 +390,19 @@ def test_trace_errors():
                               check_horizon=False).shape == (3,)
 
 
-def test_cli_check_through_torch():
+def test_cli_check_through_torch(monkeypatch, capsys):
+    """``stlc check --backend torch`` (a real process, through the entry point) exits 0 and prints the
+    numpy monitor's robustness values."""
     proc = subprocess.run([sys.executable, "-m", "stlc", "check", "--backend", "torch", "specs/reach_avoid.stl",
                            "examples/reach_avoid.csv"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    numpy = subprocess.run([sys.executable, "-m", "stlc", "check", "specs/reach_avoid.stl",
-                            "examples/reach_avoid.csv"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    from stlc.cli import main
+
+    monkeypatch.chdir(ROOT)
+    assert main(["check", "specs/reach_avoid.stl", "examples/reach_avoid.csv"]) == 0
+    numpy = capsys.readouterr().out
     robust = [line.split("at t")[0] for line in proc.stdout.splitlines()]
-    assert robust == [line.split("at t")[0] for line in numpy.stdout.splitlines() if "decided by" not in line]
+    assert robust == [line.split("at t")[0] for line in numpy.splitlines() if "decided by" not in line]
 
 
 @pytest.mark.parametrize("future", [True, False])

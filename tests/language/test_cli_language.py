@@ -215,3 +215,40 @@ def test_version():
 def test_no_command_prints_help_and_exits_2():
     p = stlc(cwd=ROOT)
     assert p.returncode == 2 and "usage" in p.stdout.lower()
+
+
+def test_zero_robustness_is_not_printed_as_negative_zero(work):
+    # B16: -|0| and -(0) gave "-0" in the report.
+    (work / "z.stl").write_text("signal x\nspec a = x > 0 iff x > 0\nspec b = not (x >= 1)\n")
+    (work / "z.csv").write_text("time,x\n0,1\n0.1,1\n")
+    p = stlc("check", "z.stl", "z.csv", cwd=work)
+    assert "-0 " not in p.stdout and "-0)" not in p.stdout, p.stdout
+    p = stlc("check", "z.stl", "z.csv", "--json", "--signal", cwd=work)
+    assert "-0.0" not in p.stdout, p.stdout
+
+
+def test_culprit_text_shows_bounds_in_seconds(work):
+    # B17: Culprit.describe printed the discretised node without dt: "once[1, 2]" for once[0.1, 0.2].
+    (work / "p.stl").write_text("signal x\nspec a = once[0.1, 0.2] (x > 0)\n")
+    p = stlc("check", "p.stl", "t.csv", "--json", cwd=work)
+    culprit = json.loads(p.stdout)["results"][0]["culprit"]
+    assert culprit["formula"] == "once[0.1, 0.2] (x >= 0)"
+    assert culprit["text"].startswith("once[0.1, 0.2] (x >= 0)"), culprit["text"]
+
+
+def test_culprit_of_an_empty_past_window(work):
+    # B18: a past window is empty because the trace has not started, not because it ends.
+    (work / "p.stl").write_text("signal x\nspec a = once[0.1, 0.2] (x > 0)\n")
+    p = stlc("check", "p.stl", "t.csv", cwd=work)
+    assert p.returncode == 1
+    assert "the trace ends" not in p.stdout, p.stdout
+
+
+def test_one_row_trace_reports_too_short_not_e304(work):
+    # B23: a one-row trace has no period; the invented dt = 1 s gave a confusing E304.
+    (work / "one.stl").write_text("signal x\nspec a = always[0, 0.5] (x > 0)\nspec b = x > 0\n")
+    (work / "one.csv").write_text("time,x\n0,1\n")
+    p = stlc("check", "one.stl", "one.csv", "--spec", "b", cwd=work)
+    assert p.returncode == 0
+    p = stlc("check", "one.stl", "one.csv", "--spec", "a", cwd=work)
+    assert p.returncode == 2 and "E304" not in p.stderr and "E403" in p.stderr, p.stderr

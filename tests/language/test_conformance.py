@@ -68,3 +68,62 @@ def test_import_resolves_relative_to_the_file(tmp_path):
     (tmp_path / "main.stl").write_text('import "lib/common.stl"\nsignal x\nspec phi = always[0, 2] pos(x)\n')
     doc = stlc.load(tmp_path / "main.stl")
     np.testing.assert_allclose(doc.robustness("phi", {"x": [1.0, -2.0, 3.0, 0.5, -1.0]}, 1.0), [-2, -2, -1, -1, -1])
+
+
+@pytest.mark.parametrize("formula,horizon,history", [
+    ("x > 0", 0, 0),
+    ("always[0, 2] (x > 0)", 2, 0),
+    ("eventually[1, 3] (x > 0)", 3, 0),
+    ("always[0, 2] eventually[1, 3] (x > 0)", 5, 0),           # 2 + 3
+    ("(x > 0) until[1, 2] (y > 0)", 2, 0),
+    ("(x > 0) until[1, 2] eventually[0, 4] (y > 0)", 6, 0),     # 2 + max(0, 4)
+    ("historically[0, 5] (x > 0)", 0, 5),
+    ("always[0, 1] once[0, 2] (x > 0)", 1, 2),
+    ("once[1, 2] always[0, 3] (x > 0)", 3, 2),                 # a past operator adds nothing to the future
+    ("(x > 0) since[0, 4] (y > 0)", 0, 4),
+    ("eventually (x > 0)", math.inf, 0),
+    ("always[2, inf] (x > 0)", math.inf, 0),
+    ("historically (x > 0)", 0, math.inf),
+    ("x > 0 and always[0, 3] (y > 0) or eventually[0, 1] (x > 1)", 3, 0),
+    ("not always[0, 2] (x > 0) iff eventually[0, 4] (y > 0)", 4, 0),
+])
+def test_horizon_by_hand(formula, horizon, history):
+    doc = stlc.loads(f"signal x, y\nspec phi = {formula}\n")
+    assert doc.horizon("phi", 1.0) == horizon
+    assert doc.horizon("phi") == horizon          # seconds = samples at dt = 1
+    assert doc.info("phi").history == history
+    # at dt = 0.5 the sample counts double, the seconds stay
+    assert doc.horizon("phi", 0.5) == 2 * horizon
+    assert doc.info("phi").horizon == horizon
+
+
+def test_trace_exactly_as_long_as_the_horizon_is_accepted():
+    doc = stlc.loads("signal x\nspec phi = always[0, 0.3] (x > 0)\n")
+    doc.robustness("phi", {"x": [1.0] * 4}, 0.1)                  # 3 samples of horizon + the current one
+    with pytest.raises(stlc.TraceError) as exc:
+        doc.robustness("phi", {"x": [1.0] * 3}, 0.1)
+    assert exc.value.codes == ["E403"]
+
+
+def test_params_move_the_horizon():
+    doc = stlc.loads("signal x\nparam w = 1\nspec phi = always[0, w] (x > 0)\n")
+    assert doc.horizon("phi", 0.1) == 10
+    assert doc.with_params(w=2.5).horizon("phi", 0.1) == 25
+
+
+def test_every_core_node_class_has_a_lowering_rule():
+    from stlc.lowering import Lowering, core_node_classes
+    from stlc.monitor import NumpyLowering
+
+    for cls in core_node_classes():
+        assert any(hasattr(NumpyLowering, "lower_" + c.__name__) for c in cls.__mro__), cls
+
+
+def test_api_params_override_terms_not_bounds():
+    doc = stlc.loads("signal x\nparam c = 0\nspec phi = always[0, 1] (x > c)\n")
+    x = [1.0, -2.0, 3.0]
+    # c = 0.5 in the term: min over [k, k+1] of x - 0.5 = [-2.5, -2.5, 2.5]
+    np.testing.assert_allclose(doc.robustness("phi", {"x": x}, 1.0, params={"c": 0.5}), [-2.5, -2.5, 2.5])
+    with pytest.raises(stlc.SpecError) as exc:
+        doc.robustness("phi", {"x": x}, 1.0, params={"cc": 0.5})
+    assert exc.value.codes == ["E203"]

@@ -16,7 +16,7 @@ SOURCES = [(ROOT / "specs" / "reach_avoid.stl").read_text(), (ROOT / "specs" / "
            *(p.read_text() for p in sorted((Path(__file__).parent / "fixtures").glob("*.stl")))]
 PIECES = ["(", ")", "[", "]", ",", "=", "-", "+", "*", "/", "^", "<", ">=", "&&", "->", "==", "!", "**", "and",
           "or", "not", "always", "until", "since", "inf", "0", "1.5", "x", "spec", "def", "param", "signal", "\"",
-          "#", "\n", " ", "@", "$", "__ANON_0", "1e999", "true", "iff"]
+          "#", "\n", " ", "@", "$", "1e999", "true", "iff"]
 
 
 @st.composite

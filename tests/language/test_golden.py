@@ -372,3 +372,36 @@ def test_extern_functions_are_called_on_numpy_arrays():
     with pytest.raises(stlc.SpecError) as exc:
         doc.register("dits", abs)
     assert exc.value.codes == ["E231"] and "did you mean 'dist'" in exc.value.render()
+
+
+@pytest.mark.parametrize("n", [300, 2000])
+def test_long_conjunctions_do_not_crash(n, tmp_path):
+    # B20: a 300-term 'and' chain hit Python's recursion limit (traceback).
+    (tmp_path / SPEC).write_text("signal x\nspec a = " + " and ".join(f"x > {i}" for i in range(n)) + "\n")
+    rc, out, err = run_cli(COMPILE, tmp_path)
+    assert rc == 0, err[-500:]
+    assert out.startswith("spec a = x >= 0 and x >= 1 and")
+
+
+def test_huge_bound_is_a_diagnostic_not_a_crash(tmp_path):
+    # B21: x / dt overflowed to inf and round(inf) raised OverflowError.
+    (tmp_path / SPEC).write_text("signal x\nspec a = always[0, 1e307] (x > 0)\n")
+    rc, out, err = run_cli(["compile", SPEC, "--dt", "0.01"], tmp_path)
+    assert rc in (0, 2), err[-300:]
+    if rc == 2:
+        assert re.search(r"error\[E3\d\d\]", err), err
+        check_clean(err)
+
+
+@pytest.mark.parametrize("value", ["nan", "-nan"])
+def test_nan_param_is_a_diagnostic_not_a_crash(value, tmp_path):
+    # B22: a NaN bound reached round(nan) in discretise.
+    (tmp_path / SPEC).write_text("signal x, y\nparam w = 0.1\nspec a = always[0, w] (x > -2)\n")
+    (tmp_path / "t.csv").write_text(TRACE)
+    rc, out, err = run_cli([*CHECK, "--param", f"w={value}"], tmp_path)
+    assert rc == 2, (out, err[-300:])
+    assert re.search(r"error\[E\d{3}\]", err)
+    check_clean(err)
+    with pytest.raises(stlc.SpecError):
+        stlc.loads("signal x\nparam w = 1\nspec a = always[0, w] (x > 0)\n", params={"w": float("nan")}) \
+            .robustness("a", {"x": [1.0] * 20}, 0.1)

@@ -120,3 +120,30 @@ def test_spans_are_excluded_from_equality_and_hashing():
     a = parse_formula("always[0, 1] (x > 0)")
     b = parse_formula("   always [0,1](x>0)")
     assert a == b and hash(a) == hash(b) and a.span != b.span
+
+
+from naive_monitor import strategies as _naive_strategies, to_stlc as _to_stlc  # noqa: E402
+
+_, _core_formulas, _ = _naive_strategies()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_core_formulas())
+def test_printed_core_formula_elaborates_back_to_itself(formula):
+    # `stlc compile` prints the core formula; reading that text back must give the same core formula.
+    import stlc
+
+    doc = stlc.loads(f"signal x, y, z\nspec phi = {_to_stlc(formula)}\n")
+    core = doc.formula("phi")
+    text = print_formula(core)
+    again = stlc.loads(f"signal x, y, z\nspec phi = {text}\n").formula("phi")
+    assert again == core, text
+
+
+def test_implies_with_a_constant_lhs_folds():
+    # B19: `true implies p` kept Not(BoolConst(True)); `not true or p` folds it to false.
+    import stlc
+
+    a = stlc.loads("signal x\nspec phi = true implies x > 0\n").formula("phi")
+    b = stlc.loads("signal x\nspec phi = not true or x > 0\n").formula("phi")
+    assert a == b

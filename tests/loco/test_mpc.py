@@ -43,7 +43,7 @@ def test_plan_robustness_recomputed_by_the_numpy_monitor(mpc, doc, gait):
     mpc.reset()
     st = _nominal_state(gait, 0.1)
     plan = mpc.solve(st)
-    assert plan is not None and plan.status == "solved"
+    assert plan is not None and plan.status in ("solved", "solved_backup")
     sig = mpc.plan_signals(plan, st)
     n = len(sig["com_x"])
     assert n == 3 * (mpc.cfg.knots + 1) + 1
@@ -87,10 +87,10 @@ def test_failed_solves_are_counted_and_answered(gait, doc):
     cmds = [bad(st) for _ in range(3)]
     for c in cmds:
         assert np.all(np.isfinite(c.u_knots)) and np.isfinite(c.t_remaining) and c.t_remaining > 0
-        assert c.status in ("solved", "relaxed", "fallback_shift", "fallback_alip")
+        assert c.status in ("solved", "solved_backup", "relaxed", "fallback_shift", "fallback_alip")
     s = bad.stats
     assert s["ticks"] == 3
-    assert s["solved"] + s["relaxed"] + s["fallback_shift"] + s["fallback_alip"] == 3
+    assert s["solved"] + s["solved_backup"] + s["relaxed"] + s["fallback_shift"] + s["fallback_alip"] == 3
     assert s["fallback_alip"] >= 1 and len(s["solve_times"]) == 3
 
 
@@ -100,7 +100,7 @@ def test_closed_loop_nominal_walk(mpc, gait, doc):
     assert not r.fallen and v.success
     s = mpc.stats
     assert s["ticks"] > 50 and s["fallback_alip"] == 0
-    assert (s["solved"] + s["relaxed"]) / s["ticks"] >= 0.98
+    assert (s["solved"] + s["solved_backup"] + s["relaxed"]) / s["ticks"] >= 0.98
 
 
 def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):

@@ -119,6 +119,21 @@ def test_stream_equals_offline_everywhere(formula, trace, dt):
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_formulas(max_leaves=6), _traces(1, 40), st.sampled_from([1.0, 0.25]))
+def test_realtime_stream_equals_offline_everywhere(formula, trace, dt):
+    text = to_stlc(online_form(formula), dt)
+    doc = doc_of(text)
+    offline = doc.robustness("phi", trace, dt, check_horizon=False)
+    assert_same(stream_signal(doc, "phi", trace, dt, check_horizon=False, realtime=True), offline, context=text)
+    sem = stlc.LogSumExp(1.0)
+    smooth = doc_of(to_stlc(online_form(formula, smooth=True), dt))
+    np.testing.assert_allclose(
+        stream_signal(smooth, "phi", trace, dt, sem, check_horizon=False, realtime=True),
+        smooth.robustness("phi", trace, dt, semantics=sem, check_horizon=False),
+        rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=text)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_formulas(max_leaves=5), _traces(1, 30))
 def test_values_become_final_at_the_documented_latency(formula, trace):
     text = to_stlc(online_form(formula), 1.0)
@@ -154,14 +169,16 @@ def test_logsumexp_stream_equals_offline(formula, trace, k):
     "((x > 0) until[1, 4] (y > 0)) and once[2, 3] (x > y) or not (eventually[3, 3] (z > 0) iff (x > 1))",
     "(eventually[0, 2] (x > 0)) until[1, 3] (historically[0, 4] (y > 0))",
 ])
-def test_fixed_formulas_on_long_traces(text):
+@pytest.mark.parametrize("realtime", [False, True])
+def test_fixed_formulas_on_long_traces(text, realtime):
     # Long traces: many blocks of the until scheme, wedges that fill and drain, both ends clipped.
     rng = np.random.default_rng(abs(hash(text)) % 2 ** 32)
     doc = doc_of(text)
     for n in (1, 2, 3, 4, 5, 6, 7, 11, 12, 13, 50, 301):
         trace = {s: rng.integers(-3, 4, size=n).astype(float) for s in SIGNALS}  # many ties
         offline = doc.robustness("phi", trace, 1.0, check_horizon=False)
-        assert_same(stream_signal(doc, "phi", trace, 1.0, check_horizon=False), offline, context=f"{text} n={n}")
+        assert_same(stream_signal(doc, "phi", trace, 1.0, check_horizon=False, realtime=realtime), offline,
+                    context=f"{text} n={n}")
 
 
 def test_shared_subformula_with_two_delays():
@@ -388,9 +405,10 @@ def test_param_override_in_terms():
     ("once[5, 30] (x > 0)", 26), ("(x > 0) until[0, 30] (y > 0)", 31), ("(x > 0) since[0, 30] (y > 0)", 31),
     ("(x > 0) until[5, 30] (y > 0)", 26), ("(x > 0) since[5, 30] (y > 0)", 26), ("historically (x > 0)", 1),
 ])
-def test_memory_per_node_is_bounded_by_the_window(text, window):
+@pytest.mark.parametrize("realtime", [False, True])
+def test_memory_per_node_is_bounded_by_the_window(text, window, realtime):
     doc = doc_of(text)
-    mon = doc.online("phi", 1.0)
+    mon = doc.online("phi", 1.0, realtime=realtime)
     rng = np.random.default_rng(0)
     # a decreasing run then noise: the worst case for a min wedge is a monotone stretch
     xs = np.concatenate([np.linspace(10, -10, 3000), rng.standard_normal(7000)])
@@ -501,3 +519,44 @@ def test_violation_watch_on_the_loco_spec():
         if watch.update(0.01 * j, signals):
             break
     assert j == 40 and watch.violated and "t = 0.4 s" in watch.reason
+
+
+def test_finish_without_samples_and_twice():
+    mon = doc_of("(x > 0) until[1, 3] (y > 0) and eventually[0, 2] (z > 0)").online("phi", 1.0)
+    assert mon.finish() == [] and mon.finish() == []
+
+
+def test_a_failed_update_leaves_the_monitor_unchanged():
+    doc = doc_of("eventually[0, 2] (x > y)")
+    mon, ref = doc.online("phi", 0.5), doc.online("phi", 0.5)
+    for j, (x, y) in enumerate([(1.0, 0.0), (2.0, 1.0), (0.0, 3.0), (4.0, 0.5)]):
+        with pytest.raises(stlc.TraceError):
+            mon.update(0.5 * j, {"x": x})              # y missing: E410, nothing consumed
+        assert mon.update(0.5 * j, {"x": x, "y": y}) == ref.update(0.5 * j, {"x": x, "y": y})
+    assert mon.finish() == ref.finish()
+
+
+def test_realtime_bounds_the_work_of_every_update():
+    # A window of 1000 samples over a monotone run then a drop (the wedge's worst case: ~1000 pops in
+    # one update) and an until (a 1000-step block pass): the realtime monitor calls its operation a
+    # bounded number of times per update whatever the data.
+    from stlc import online_realtime as rt
+
+    calls = [0]
+
+    def counted_min(x, y):
+        calls[0] += 1
+        return x if x < y else y
+
+    push, _, _, _ = rt.sliding(1000, counted_min, math.inf)
+    worst = 0
+    for i in range(5000):
+        calls[0] = 0
+        push(float(i % 2500) if i < 4000 else -float(i))
+        worst = max(worst, calls[0])
+    assert worst <= 6
+    doc = doc_of("(x > 0) until[0, 999] (y > 0) and always[0, 999] (x > -1)")
+    rng = np.random.default_rng(0)
+    trace = {"x": np.concatenate([np.linspace(0, 5, 2500), rng.standard_normal(1500)]),
+             "y": rng.standard_normal(4000), "z": np.zeros(4000)}
+    assert_same(stream_signal(doc, "phi", trace, 1.0, realtime=True), doc.robustness("phi", trace, 1.0))

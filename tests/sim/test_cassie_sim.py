@@ -86,7 +86,8 @@ def test_walk_10s_without_fall_and_spec_check(model):
 def test_moderate_lateral_push_is_recovered(model):
     from stlc.sim.run import Push, SimConfig, simulate
 
-    push = Push(force=100.0, direction_deg=90.0, phase=0.25, duration=0.1, after=2.0)
+    # outward (to the right during a left stance): 10 N s; the measured limit is ~14 N s (README_sim.md)
+    push = Push(force=100.0, direction_deg=-90.0, phase=0.25, duration=0.1, after=2.0)
     r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False), model=model)
     assert r.push_time is not None
     assert not r.fell, r.fall_reason

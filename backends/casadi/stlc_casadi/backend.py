@@ -120,7 +120,8 @@ def robustness(doc, name: str, signals: Mapping[str, Any], dt: float, *, semanti
         raise TraceError([Diagnostic("E414", "the trace is empty")])
     sym = _symbol_type([*columns.values(), *env.values()])
     if sym is not None:
-        return lower(doc, name, columns, n, dt, semantics, env)
+        # in the symbols' type even where the value is constant (e.g. ``... or true``)
+        return sym(lower(doc, name, columns, n, dt, semantics, env))
     # numeric: the same graph over SX symbols, evaluated as a Function
     arrays = {s: np.asarray(c, dtype=float).reshape(-1) for s, c in columns.items()}
     if arrays:
@@ -128,7 +129,16 @@ def robustness(doc, name: str, signals: Mapping[str, Any], dt: float, *, semanti
     symbols = {s: ca.SX.sym(s, n) for s in columns}
     rho = lower(doc, name, symbols, n, dt, semantics, {k: _number(v) for k, v in env.items()})
     f = ca.Function("rho", list(symbols.values()), [rho])
-    return np.asarray(f.call(list(columns.values()))[0], dtype=float).reshape(-1)
+    out = np.asarray(f.call(list(columns.values()))[0], dtype=float).reshape(-1)
+    bad = np.flatnonzero(np.isnan(out))
+    if bad.size:
+        k = int(bad[0])
+        raise TraceError([Diagnostic("E402", f"the robustness of spec '{name}' is undefined (NaN) at t = {k * dt:g} s "
+                                             f"(sample {k}): a term is undefined there",
+                                     doc.scope.specs[name].span,
+                                     "the numpy monitor (stlc check without --backend) names the term; guard it, "
+                                     "e.g. sqrt(max(x, 0))")], doc.sources)
+    return out
 
 
 def _number(v):

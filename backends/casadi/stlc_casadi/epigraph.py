@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Optional
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -50,7 +50,7 @@ from stlc.backend import unsupported_error
 from stlc.semantics import LogSumExp, Semantics
 
 from .backend import as_column, extern_functions, _symbol_type
-from .ops import CasadiLowering, CasadiOps, Masked, _take
+from .ops import CasadiLowering, CasadiOps, _take
 
 
 class Epigraph(NamedTuple):

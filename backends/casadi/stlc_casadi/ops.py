@@ -88,9 +88,8 @@ class CasadiOps(ArrayOps):
 
     name = "casadi"
 
-    def __init__(self, n: int, sym=ca.SX):
+    def __init__(self, n: int):
         super().__init__(n)
-        self.sym = sym            # the symbol type of the step functions' callers (SX or MX)
         self._reference = NumpyOps(self.n)
         self._functions = _STEP_FUNCTIONS
 
@@ -187,13 +186,14 @@ class CasadiOps(ArrayOps):
         return self._elementwise(lambda x, y: x * y, np.multiply, a, b)
 
     def div(self, a, b):
-        return self._elementwise(lambda x, y: x / y, np.divide, a, b)
+        return self._elementwise(_numbers_with_numpy(lambda x, y: x / y, np.divide), np.divide, a, b)
 
     def neg(self, a):
         return self._elementwise(lambda x: -x, np.negative, a)
 
     def pow(self, a, k):
-        return self._elementwise(lambda x: x ** k, lambda x: np.power(x, k), a)
+        power = _numbers_with_numpy(lambda x: x ** k, lambda x: np.power(x, float(k)))
+        return self._elementwise(power, lambda x: np.power(x, float(k)), a)
 
     def abs(self, a):
         return self._elementwise(ca.fabs, np.abs, a)
@@ -282,6 +282,7 @@ class CasadiOps(ArrayOps):
                                              Standard(), future)
         key = ("until", semantics, n)
         if key not in self._functions:
+            _bound_cache()
             u, a, b = ca.SX.sym("u"), ca.SX.sym("f"), ca.SX.sym("g")
             plain = CasadiOps(1)
             step = ca.Function("until_step", [u, a, b],
@@ -297,10 +298,26 @@ class CasadiOps(ArrayOps):
     def _scan_function(self, kind: str, rows: int, steps: int) -> ca.Function:
         key = (kind, rows, steps)
         if key not in self._functions:
+            _bound_cache()
             u, v = ca.SX.sym("u", rows), ca.SX.sym("v", rows)
             op = {"min": ca.fmin, "max": ca.fmax, "lse": logaddexp}[kind]
             self._functions[key] = ca.Function(f"{kind}_step", [u, v], [op(u, v)]).mapaccum(f"{kind}_scan", steps)
         return self._functions[key]
+
+
+def _bound_cache(limit: int = 256) -> None:
+    if len(_STEP_FUNCTIONS) >= limit:
+        _STEP_FUNCTIONS.clear()
+
+
+def _numbers_with_numpy(symbolic, numeric):
+    """``symbolic`` on casadi values; on plain numbers ``numeric`` (IEEE: ``1/0 = inf``, not an exception)."""
+    def apply(*args):
+        if all(isinstance(a, (float, int)) for a in args):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                return float(numeric(*(float(a) for a in args)))
+        return symbolic(*args)
+    return apply
 
 
 def _identity_sentinel(kind: str) -> float:

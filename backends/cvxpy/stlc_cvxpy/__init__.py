@@ -57,16 +57,21 @@ class CvxpyBackend:
 
         formula = doc.discretised(name, dt)
         symbolic = any(isinstance(v, cp.Expression) for v in signals.values())
-        if not symbolic:
-            arrays = doc.check_signals(name, signals, dt, check_horizon)
-            return solve_fixed(formula, arrays, encoding=encoding, params=doc.param_env(params),
-                               functions=doc.functions("cvxpy"), **options)
-        info = doc.info(name)
-        _check_symbolic(doc, name, info, signals, dt, check_horizon)
-        used = {s: signals[s] for s in info.signals}
-        n = _length(signals)
-        return encode(formula, used, encoding=encoding, params=doc.param_env(params),
-                      functions=doc.functions("cvxpy"), n=n, **options)
+        try:
+            if not symbolic:
+                arrays = doc.check_signals(name, signals, dt, check_horizon)
+                return solve_fixed(formula, arrays, encoding=encoding, params=doc.param_env(params),
+                                   functions=doc.functions("cvxpy"), **options)
+            info = doc.info(name)
+            _check_symbolic(doc, name, info, signals, dt, check_horizon)
+            used = {s: signals[s] for s in info.signals}
+            n = _length(signals)
+            return encode(formula, used, encoding=encoding, params=doc.param_env(params),
+                          functions=doc.functions("cvxpy"), n=n, **options)
+        except BackendError as exc:
+            if exc.sources:
+                raise
+            raise BackendError(exc.diagnostics, doc.sources) from None   # render with the source line
 
 
 def _length(signals) -> int:
@@ -114,11 +119,16 @@ def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
 
 
 def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", params=(), functions=(),
-                polish: bool = True, solver_options: Mapping[str, Any] | None = None, **options):
+                fixed_bounds: str = "sample", polish: bool = True,
+                solver_options: Mapping[str, Any] | None = None, **options):
     """The optimum of the encoding with the signals pinned to ``arrays``, at every sample (numpy array).
 
-    Each signal becomes a cvxpy ``Variable`` constrained equal to its samples, bounded by the trace's
-    own range (so big-M is tight but no branch is decided by the bounds alone).
+    Each signal becomes a cvxpy ``Variable`` constrained equal to its samples. Its bounds (for big-M) are
+    ``fixed_bounds="sample"`` (default): the samples themselves, the tightest interval bounds there are,
+    which make every big-M relaxation exact and the MILP easy; or ``"range"``: the trace's overall
+    ``[min, max]``, which leaves the binaries to the solver (what the tests use to exercise the big-M
+    rows; with many samples its branch and bound grows quickly, because maximising the sum of
+    independent weakly-relaxed maxima is exponential for branch and bound).
     """
     import cvxpy as cp
     import numpy as np
@@ -127,22 +137,28 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
 
     from .encoding import encode
 
-    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items() if k != "__n__"}
+    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
     n = len(next(iter(arrays.values()))) if arrays else 1
+    arrays.pop("__n__", None)   # check_signals' marker of the length when the spec uses no signal
     variables = {k: cp.Variable(n, name=k) for k in arrays}
-    bounds = {k: (float(a.min()), float(a.max())) for k, a in arrays.items()}
+    if fixed_bounds == "sample":
+        bounds = {k: (a, a) for k, a in arrays.items()}
+    elif fixed_bounds == "range":
+        bounds = {k: (float(a.min()), float(a.max())) for k, a in arrays.items()}
+    else:
+        raise ValueError(f"fixed_bounds must be 'sample' or 'range', got {fixed_bounds!r}")
     bounds.update(options.pop("bounds", None) or {})
     enc = encode(formula, variables, encoding=encoding, params=params, functions=functions, bounds=bounds,
                  times="all", n=n, **options)
     pins = [variables[k] == arrays[k] for k in arrays]
-    exprs = [v for v in enc.values if isinstance(v, cp.Expression)]
-    out = np.array([np.nan if isinstance(v, cp.Expression) else v for v in enc.values], dtype=float)
-    if not exprs:
+    symbolic = [isinstance(v, cp.Expression) for v in enc.values]
+    out = np.array([np.nan if s else v for s, v in zip(symbolic, enc.values)], dtype=float)
+    if enc.vector is None:
         return out
     opts = {"mip_rel_gap": 0.0, "mip_abs_gap": 1e-10, "mip_feasibility_tolerance": 1e-9,
             "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
     opts.update(solver_options or {})
-    objective = cp.sum(cp.hstack(exprs))
+    objective = cp.sum(enc.vector)
     problem = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins])
     problem.solve(solver=cp.HIGHS, **opts)
     if problem.status not in ("optimal", "optimal_inaccurate"):
@@ -154,10 +170,7 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
         fixed = [enc.binaries == np.round(enc.binaries.value)]
         lp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins, *fixed])
         lp.solve(solver=cp.HIGHS, **{k: v for k, v in opts.items() if not k.startswith("mip")})
-    values = iter(float(e.value) for e in exprs)
-    for i, v in enumerate(enc.values):
-        if isinstance(v, cp.Expression):
-            out[i] = next(values)
+    out[np.array(symbolic)] = np.asarray(enc.vector.value, dtype=float).reshape(-1)
     return out
 
 

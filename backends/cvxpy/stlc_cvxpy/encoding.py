@@ -661,7 +661,8 @@ class Encoding:
       ``"exact"`` pins ``rho`` to the robustness at every feasible point.
     * ``values`` -- the same at each of ``times``.
     * ``constraints`` -- the cvxpy constraints that define them (at most two: inequalities, equalities).
-    * ``stats`` -- :class:`Stats`; ``aux``/``binaries`` the cvxpy variables (``None`` if unused).
+    * ``stats`` -- :class:`Stats`; ``aux``/``binaries`` the cvxpy variables (``None`` if unused);
+      ``vector`` the non-constant entries of ``values`` as one cvxpy vector (``None`` if there are none).
     """
 
     rho: Any
@@ -672,6 +673,7 @@ class Encoding:
     encoding: str
     aux: Any = None
     binaries: Any = None
+    vector: Any = None
 
     def problem(self, objective=None, constraints: Sequence = ()) -> cp.Problem:
         """``maximise rho + objective`` subject to the encoding and ``constraints``."""
@@ -737,7 +739,7 @@ def encode(formula: ir.Formula, signals: Mapping[str, Any], *, encoding: str = "
     rows = len(model.rows) + len(model.eqs)
     stats = Stats(model.n_aux + model.n_bin, model.n_bin, rows, len(model.atoms_used),
                   _time.perf_counter() - start)
-    return Encoding(out[0], tuple(out), times, constraints, stats, encoding, u, z)
+    return Encoding(out[0], tuple(out), times, constraints, stats, encoding, u, z, vector)
 
 
 def _signal_bounds(signals, given, n):
