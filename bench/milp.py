@@ -46,7 +46,7 @@ def in_workspace = in_box(px, 0, 10) and in_box(py, 0, 10)
 SPECS = {
     "reach_avoid": "always[0, T] (clear and in_workspace) and eventually[0, T] in_goal",
     "recurrence": "always[0, T] clear and always[0, T - w] (eventually[0, w] (px >= 5))",
-    "until": "always[0, T] in_workspace and (clear until[0, T] in_goal)",
+    "reach_until": "always[0, T] in_workspace and (clear until[0, T] in_goal)",
 }
 
 
@@ -76,7 +76,7 @@ def stlpy_spec(name: str, T: int, w: int):
         return (clear & workspace).always(0, T) & in_goal.eventually(0, T)
     if name == "recurrence":
         return clear.always(0, T) & ge(0, 5).eventually(0, w).always(0, T - w)
-    if name == "until":
+    if name == "reach_until":
         return workspace.always(0, T) & clear.until(in_goal, 0, T)
     raise KeyError(name)
 
@@ -182,6 +182,9 @@ def dynamics(n):
     return px, py, cons
 
 
+TIME_LIMIT = 60.0
+
+
 def run_stlc(name, T, w, solve):
     import cvxpy as cp
 
@@ -197,7 +200,7 @@ def run_stlc(name, T, w, solve):
         return counts, build, None, None
     problem = enc.problem(constraints=cons)
     t0 = time.perf_counter()
-    problem.solve(solver=cp.HIGHS)
+    problem.solve(solver=cp.HIGHS, time_limit=TIME_LIMIT)
     return counts, build, time.perf_counter() - t0, float(enc.rho.value) if problem.status == "optimal" else None
 
 
@@ -214,7 +217,7 @@ def run_stlpy(name, T, w, solve):
         return port.counts, build, None, None
     problem = cp.Problem(cp.Maximize(rho), [*enc_cons, *cons])
     t0 = time.perf_counter()
-    problem.solve(solver=cp.HIGHS)
+    problem.solve(solver=cp.HIGHS, time_limit=TIME_LIMIT)
     return port.counts, build, time.perf_counter() - t0, float(rho.value) if problem.status == "optimal" else None
 
 
@@ -231,7 +234,10 @@ def main(argv=None) -> int:
     parser.add_argument("--count-only", action="store_true", help="build and count, do not solve")
     parser.add_argument("--solve-limit", type=int, default=50,
                         help="solve only for T <= this (stlpy's encoding of long untils is slow)")
+    parser.add_argument("--time-limit", type=float, default=60.0, help="HiGHS time limit per solve (s)")
     args = parser.parse_args(argv)
+    global TIME_LIMIT
+    TIME_LIMIT = args.time_limit
 
     print("| spec | T | encoder | variables | binaries | constraints | build ms (med / p95) "
           "| solve ms (med / p95) | robustness |")
@@ -248,7 +254,7 @@ def main(argv=None) -> int:
                         solves.append(s * 1e3)
                         rho = r
                 sol = f"{statistics.median(solves):.0f} / {p95(solves):.0f}" if solves else "-"
-                rho_s = "-" if rho is None else f"{rho:.4f}"
+                rho_s = ("-" if not solves else "no optimum in the time limit") if rho is None else f"{rho:.4f}"
                 print(f"| {name} | {T} | {label} | {counts['variables']} | {counts['binaries']} | "
                       f"{counts['constraints']} | {statistics.median(builds):.1f} / {p95(builds):.1f} | {sol} | "
                       f"{rho_s} |", flush=True)

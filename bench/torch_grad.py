@@ -12,10 +12,9 @@ Two specs, sample period 1 (bounds in samples), Standard (min/max) semantics:
 Each implementation computes the robustness trace of a (batch, N) pair of signals and the gradient of
 ``sum_b rho_b(0)`` with respect to both signals. Timed: one forward + backward, repeated, median and
 p95 (compile/warm-up runs excluded; a run that takes more than 15 s is timed once). One thread each (torch and XLA), so that the numbers do not
-depend on how busy the other cores are. Peak memory: the peak resident set of a worker process during one forward + backward (after a
-warm-up run), above its resident set just before (``/proc/self/clear_refs`` resets the high-water
-mark), with glibc told to map every buffer over 64 KiB separately so that the resident set follows the
-live buffers; it counts torch's and XLA's buffers alike.
+depend on how busy the other cores are. Peak memory: the peak resident set of a fresh worker process during its first forward + backward
+(for stljax after jit compilation), above its resident set just before (``/proc/self/clear_refs``
+resets the high-water mark); it counts torch's and XLA's buffers alike.
 
 Peers:
 
@@ -77,19 +76,6 @@ def _reset_peak() -> bool:
         return True
     except OSError:
         return False
-
-
-def measure_peak(fn) -> float:
-    """Peak resident memory (MiB) of one call of ``fn`` above the resident memory just before it."""
-    import gc
-
-    gc.collect()
-    ok = _reset_peak()
-    before = _rss_kib("VmRSS:")
-    fn()
-    if not ok:
-        return float("nan")
-    return max(0, _rss_kib("VmHWM:") - before) / 1024
 
 
 # --------------------------------------------------------------------------- inputs
@@ -276,14 +262,11 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     elif impl == "stlcg-style":
         run = stlcg_runner(spec, x, y)
     else:
-        run = stljax_runner(spec, x, y, mode.replace("+memory", ""))
+        run = stljax_runner(spec, x, y, mode)
     if impl == "stlc-torch" or impl == "stlcg-style":
         import torch
 
         torch.set_num_threads(1)
-    if mode.endswith("memory"):
-        run()  # warm-up: lazy initialisation is not the formula's memory
-        return {"peak_mib": measure_peak(run)}
     import gc
 
     gc.collect()
@@ -292,8 +275,8 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     start = time.perf_counter()
     rho0, *_ = run()  # warm-up (for a very slow implementation, also the one timed run)
     first = time.perf_counter() - start
-    # A fresh process's first run allocates from a clean heap, so its peak counts; the separate memory
-    # run (see main) replaces it when there is time for one.
+    # Peak memory from the first run of a fresh process: its heap is clean, so every buffer it needs
+    # raises the resident set (a later run would reuse the heap that glibc kept and look almost free).
     peak = max(0, _rss_kib("VmHWM:") - before) / 1024 if ok else float("nan")
     if first > TIME_BUDGET / 4:
         times = [first]
@@ -310,15 +293,10 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
             "rho0": np.asarray(rho0, dtype=float).reshape(-1).tolist()}
 
 
-def run_worker(args_list, timeout, memory: bool = False) -> dict:
+def run_worker(args_list, timeout) -> dict:
     cmd = [sys.executable, __file__, "--worker", *map(str, args_list)]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
-    if memory:
-        # Every buffer over 64 KiB gets its own mapping, returned to the system when freed, so the
-        # resident set follows the live buffers (glibc would otherwise keep freed ones in its heap and
-        # a second run would look free). Only for the memory run: it slows allocation a little.
-        env.update(MALLOC_MMAP_THRESHOLD_="65536", MALLOC_TRIM_THRESHOLD_="65536")
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
@@ -388,9 +366,6 @@ def main() -> None:
                                                      f"(O(N^{power}) from N={n0})"}, base)
                         continue
                 row = run_worker([impl, spec, n, args.batch, args.reps, mode], timeout=20 * TIME_BUDGET)
-                if "skip" not in row and row["reps"] > 1:
-                    memory = run_worker([impl, spec, n, args.batch, 1, mode + "+memory"], 20 * TIME_BUDGET, True)
-                    row["peak_mib"] = memory.get("peak_mib", row["peak_mib"])
                 if "skip" not in row:
                     last_time[impl] = (n, row["median_s"])
                     if impl == "stlc-torch":

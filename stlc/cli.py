@@ -109,6 +109,8 @@ def parse_params(items: Sequence[str]) -> dict[str, float]:
             if not sep or not key.strip():
                 raise ValueError
             out[key.strip()] = float(value)
+            if not math.isfinite(out[key.strip()]):
+                raise ValueError
         except ValueError:
             raise SpecError([Diagnostic("E240", f"--param expects NAME=NUMBER, got {item!r}")]) from None
     return out
@@ -153,6 +155,14 @@ def run_check(args) -> int:
     trace = read_trace(args.trace)
     results = []
     for name in names:
+        if trace.n == 1 and doc.horizon(name) > 0:
+            # One row defines no sampling period, and no future at all.
+            from . import ir
+            from .diagnostics import Diagnostic
+
+            raise TraceError([Diagnostic("E403", f"the trace has a single sample but spec '{name}' looks "
+                                                 f"{doc.horizon(name):g} s ahead", ir.Span(args.trace),
+                                         "record a longer trace")])
         signals = {s: trace.signals[s] for s in trace.signals}
         result = {"spec": name}
         if args.online:

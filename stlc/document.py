@@ -32,6 +32,14 @@ def load(path: str | os.PathLike, params: Optional[Mapping[str, float]] = None) 
 
 def loads(text: str, file: str = "<string>", params: Optional[Mapping[str, float]] = None) -> "Document":
     """Load a spec from a string; imports resolve relative to ``file``'s folder."""
+    try:
+        return _loads(text, file, params)
+    except RecursionError:
+        raise SpecError([Diagnostic("E103", "the spec is nested too deeply to compile", ir.Span(file),
+                                    "name inner parts with 'def' to flatten it")]) from None
+
+
+def _loads(text: str, file: str, params: Optional[Mapping[str, float]]) -> "Document":
     sources: dict[str, str] = {file: text}
     diags = Collector()
     scope = passes.Scope()

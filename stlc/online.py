@@ -60,8 +60,9 @@ Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O
 
   Worst case, not amortised: the block pass makes one update in ``L`` cost ``O(L)`` (about 0.13 us per
   sample of the window: ~40 us for ``L = 300``, ~270 us for a 1 s window at 2 kHz); a wedge pops ``O(L)``
-  values after a monotone run of ``L`` samples. A de-amortised until (blocks of ``L/2`` whose backward
-  pass is spread over the next block, so every update composes at most four clamp maps) would bound it.
+  values after a monotone run of ``L`` samples. ``OnlineMonitor(..., realtime=True)`` bounds every
+  update instead (:mod:`stlc.online_realtime`: blocks of ``L/2`` whose backward pass is spread over the
+  next block, at most five ``min``/``max``/clamp-map operations per update and window).
 * Predicates, terms (constant sub-terms folded), connectives, delay lines and the bounded min/max wedges
   are generated as straight-line Python source for the whole formula (one closure per monitor, a local
   per sub-formula, ``if b < a: a = b`` for min); ``until``/``since`` and the log-sum-exp windows are
@@ -1181,7 +1182,7 @@ class OnlineMonitor:
     document's values, as offline); ``functions`` implements externs on floats (default: the document's
     ``online`` implementations, else its ``numpy`` ones, called on floats). ``realtime=True`` bounds the
     cost of *every* update, not just the average (:mod:`stlc.online_realtime`: de-amortised windows and
-    until, about 2x the average cost per temporal operator; same values).
+    until, 2-3x the average cost per temporal operator; the same values).
 
     The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
     hot loop costs one plain call per sample:

@@ -12,11 +12,13 @@ clamp maps of ``until``):
   the pass of a block ends ``L - 1`` inputs after the block does;
 * the window ``[i - W + 1, i]`` is the suffix of its first block from ``i - W + 1`` (a total if that is
   the block's start), the totals of the (at most one) blocks in between, and the prefix of the current
-  block: at most three ``op`` calls per query. Its first block's suffix at position ``p`` was computed
+  block: at most two ``op`` calls per query. Its first block's suffix at position ``p`` was computed
   at input ``e + L - 1 - p`` (``e`` the block's end), which is ``<= i`` exactly because ``W >= 2L - 1``.
 
-Each input therefore costs at most two backward steps, one prefix step and three combinations, whatever
-the data; memory is at most three complete blocks and the current one (``< 4L`` elements, ``2 W``).
+Each input therefore costs at most five ``op`` calls (two backward steps, one prefix step, two
+combinations), whatever the data; memory is the suffix arrays of the last three complete blocks, the raw
+elements of the (at most two) blocks whose pass is open and the current block: at most ``6L ~ 3W``
+elements, no buffer longer than ``L``. The average cost is 2-3x that of the amortised algorithms.
 
 ``until``: ``(f U[0, w] g)(k) = (h_k o h_{k+1} o ... o h_{k+w})(-inf)`` with the clamp maps
 ``h_i(u) = max(g_i, min(f_i, u))``, which compose in closed form,

@@ -280,12 +280,19 @@ class Elaborator:
         return Typed(ir.Predicate(term, node.span), BOOL)
 
     def visit_Not(self, node: ir.Not, bindings) -> Typed:
-        arg = self._bool(node.arg, bindings)
-        if isinstance(arg, ir.Not):
-            return Typed(arg.arg, BOOL)
-        if isinstance(arg, ir.BoolConst):
-            return Typed(ir.BoolConst(not arg.value, node.span), BOOL)
-        return Typed(ir.Not(arg, node.span), BOOL)
+        return Typed(_negate(self._bool(node.arg, bindings), node.span), BOOL)
+
+    def _operands(self, node):
+        """The operands of a chain ``a and b and c`` (left-nested by the parser), found without
+        recursion so that long conjunctions do not exhaust the stack."""
+        out, stack = [], [node]
+        while stack:
+            n = stack.pop()
+            if type(n) is type(node):
+                stack.extend(reversed(n.args))
+            else:
+                out.append(n)
+        return out
 
     def _nary(self, cls, node, args):
         flat: list[ir.Formula] = []
@@ -294,15 +301,14 @@ class Elaborator:
         return Typed(cls(tuple(flat), node.span), BOOL)
 
     def visit_And(self, node: ir.And, bindings) -> Typed:
-        return self._nary(ir.And, node, self._each(node.args, bindings, self._bool))
+        return self._nary(ir.And, node, self._each(self._operands(node), bindings, self._bool))
 
     def visit_Or(self, node: ir.Or, bindings) -> Typed:
-        return self._nary(ir.Or, node, self._each(node.args, bindings, self._bool))
+        return self._nary(ir.Or, node, self._each(self._operands(node), bindings, self._bool))
 
     def visit_Implies(self, node: ir.Implies, bindings) -> Typed:
         lhs, rhs = self._both(node.lhs, node.rhs, bindings, self._bool)
-        negated = lhs.arg if isinstance(lhs, ir.Not) else ir.Not(lhs, lhs.span)
-        return self._nary(ir.Or, node, [negated, rhs])
+        return self._nary(ir.Or, node, [_negate(lhs, lhs.span), rhs])
 
     def visit_Iff(self, node: ir.Iff, bindings) -> Typed:
         lhs, rhs = self._both(node.lhs, node.rhs, bindings, self._bool)
@@ -311,6 +317,8 @@ class Elaborator:
     def _interval(self, interval: ir.Interval, bindings) -> ir.Interval:
         lo = self._constant(interval.lo, bindings, "an interval bound") if interval.lo is not None else 0.0
         hi = self._constant(interval.hi, bindings, "an interval bound") if interval.hi is not None else None
+        if math.isnan(lo) or (hi is not None and math.isnan(hi)):
+            self._fail("E303", "an interval bound is not a number (NaN)", interval.span)
         if lo < 0 or (hi is not None and hi < 0):
             self._fail("E303", f"negative interval bound in [{_num(lo)}, {_num(hi)}]", interval.span,
                        "bounds are offsets in seconds from now: use a past operator (historically, once, since) "
@@ -397,6 +405,15 @@ def evaluate_constant(term: ir.Node, params: Mapping[str, float]) -> float:
     if isinstance(term, ir.Call):
         raise _NotConstant(term.func, term.span, "extern")
     raise TypeError(type(term).__name__)
+
+
+def _negate(f: ir.Formula, span: ir.Span) -> ir.Formula:
+    """``not f`` with ``not not g = g`` and constants folded (both exact under every semantics)."""
+    if isinstance(f, ir.Not):
+        return f.arg
+    if isinstance(f, ir.BoolConst):
+        return ir.BoolConst(not f.value, span)
+    return ir.Not(f, span)
 
 
 def _difference(a: ir.Term, b: ir.Term, span: ir.Span) -> ir.Term:
@@ -506,6 +523,10 @@ def discretise(formula: ir.Formula, dt: float, diags: Optional[Collector] = None
 
     def samples(x: float, span: ir.Span) -> int:
         q = x / dt
+        if not math.isfinite(q) or abs(q) > 2 ** 53:
+            diags.error("E303", f"the bound {_num(x)} s is too large for the sampling period dt = {_num(dt)} s",
+                        span, "use an unbounded interval [a, inf] instead")
+            return 0
         k = round(q)
         if abs(q - k) > _RELATIVE_TOLERANCE * max(1.0, abs(q)):
             lo, hi = math.floor(q) * dt, math.ceil(q) * dt

@@ -91,7 +91,8 @@ def _merge(a: ir.Span, b: ir.Span) -> ir.Span:
 
 
 def _transformer(file: str):
-    from lark import Token, Transformer, v_args
+    from lark import Token, v_args
+    from lark.visitors import Transformer_NonRecursive as Transformer  # long chains must not hit the stack limit
 
     def sp(x) -> ir.Span:
         return _span_of(x, file)

@@ -130,7 +130,9 @@ class MpcConfig:
     w_T: float = 1.0               # duration regulariser weight [1/s^2]
     w_rho: float = 1.0             # robustness weight
     w_ref: float = 2.0             # keyframe orbital energies to the nominal gait's [s^4/m^4]
-    w_step: float = 1.0            # soft penalty on each keyframe outside phi_step (early recovery)
+    # soft penalty on each predicted keyframe outside phi_step (early recovery). Off by default: with
+    # w_step = 1 a probe fell on 230-250 N sagittal pushes that the default recovers.
+    w_step: float = 0.0
     softplus_k: float = 20.0       # sharpness of that penalty [s/m]
     step_spec_name: str = "phi_step"
     allow_cross: bool = True
@@ -306,7 +308,9 @@ class StlMpc:
             kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
             ks = c.softplus_k
             for i in kf_idx:
-                early += ca.log(1 + ca.exp(-ks * rho_step[i])) / ks
+                x = -ks * rho_step[i]
+                # softplus(x) = log(1 + e^x), written so that it never overflows
+                early += (ca.fmax(x, 0) + ca.log(1 + ca.exp(-ca.fabs(x)))) / ks
         self._rho_index = len(g_list)
         con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
         # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)

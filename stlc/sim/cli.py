@@ -57,8 +57,11 @@ def run(args) -> int:
         return _error(f"--duration must be > 0, got {args.duration}")
     if args.duration > 600:
         return _error("--duration above 600 s is not supported")
-    if abs(args.speed) > 1.2:
-        return _error(f"--speed {args.speed} m/s is outside what the controller supports (|v| <= 1.2)")
+    if abs(args.speed) > 1.5:
+        return _error(f"--speed {args.speed} m/s is far outside what the controller supports (tested: -0.2 to 0.7 m/s)")
+    if not -0.3 <= args.speed <= 0.7:
+        print(f"stlc sim: warning: --speed {args.speed} m/s is outside the tested range -0.2 to 0.7 m/s "
+              "(0.8 m/s falls within 6 s with the ALIP planner)", file=sys.stderr)
     push = None
     if args.push:
         try:

@@ -4,7 +4,8 @@ Interface (shared with the STL-MPC in ``stlc.loco``)
 ---------------------------------------------------
 A planner is any object with ``plan(state: ReducedState, t: float) -> Plan`` (the :class:`Planner`
 protocol).  The closed loop calls it at ``rate_hz`` (30 Hz by default; the paper's MPC rate) during
-walking and holds the last :class:`Plan` between calls.  Everything is in world coordinates, SI units.
+walking and right after every touchdown, and holds the last :class:`Plan` between calls; an optional
+``reset()`` is called at the start of each run.  Everything is in world coordinates, SI units.
 
 * :class:`ReducedState` is what a LIPM-style planner needs: CoM position and velocity, the stance foot
   position and side (+1 left, -1 right), the time since the last touchdown, the swing foot position,
@@ -119,6 +120,10 @@ class ALIPPlanner:
     switch_imax: float = 0.25
 
     def __post_init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the outer-loop state (call before reusing the planner for a new run)."""
         self._last_side = None
         self._v_int = 0.0
 
@@ -213,6 +218,9 @@ class StlMpcPlanner:
     @property
     def stats(self) -> dict:
         return self.mpc.stats
+
+    def reset(self) -> None:
+        self.mpc.reset()
 
     def plan(self, state: ReducedState, t: float) -> Plan:
         from stlc.loco.reduced_sim import ReducedState as LocoState

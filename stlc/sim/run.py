@@ -259,6 +259,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     wbc = WholeBodyController(m, gains=cfg.gains, qp_every=cfg.qp_every)
     idx = wbc.idx
     planner = planner if planner is not None else make_planner(cfg.planner, cfg.speed, cfg)
+    if hasattr(planner, "reset"):
+        planner.reset()
     dt = m.opt.timestep
     mass = idx.mass
     H = cfg.com_height

@@ -157,6 +157,10 @@ CASES = [
     case("E213-bound-sqrt-negative", {SPEC: "signal x\nspec a = always[0, sqrt(0 - 1)] (x > 0)\n"}, COMPILE),
     case("E220-import-cycle", {SPEC: 'import "b.stl"\nsignal x\nspec a = x > 0\n', "b.stl": 'import "s.stl"\n'},
          COMPILE),
+    case("E102-in-imported-file", {SPEC: 'import "lib/a.stl"\nsignal x\nspec s = pos(x)\n',
+                                   "lib/a.stl": "def pos(v) = v > 0 &&\n"}, COMPILE),
+    case("E201-in-macro-from-import", {SPEC: 'import "lib/a.stl"\nsignal x\nspec s = pos(x)\n',
+                                       "lib/a.stl": "def pos(v) = v > zz\n"}, COMPILE),
     case("E221-missing-import", {SPEC: 'import "nope.stl"\nsignal x\nspec a = x > 0\n'}, COMPILE),
     case("E221-missing-spec-file", {}, ["compile", "missing.stl", "--dt", "0.1"]),
     case("E230-unknown-spec", {SPEC: OK, "t.csv": TRACE}, [*CHECK, "--spec", "okk"]),
@@ -200,6 +204,7 @@ CASES = [
 @pytest.mark.parametrize("files,argv,codes", CASES)
 def test_diagnostic_golden(files, argv, codes, tmp_path, request):
     for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     rc, out, err = run_cli(argv, tmp_path)
     name = request.node.callspec.id

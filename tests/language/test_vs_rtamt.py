@@ -9,8 +9,9 @@ Known, documented differences (genuine, not bugs of stlc), kept out of the gener
   not declared" for until/since); only ``[0, inf)`` is written, as the bare operator.
 * ``iff`` of two equal infinities: rtamt computes ``-|inf - inf|`` = NaN (e.g. ``once[1,1] p iff
   once[1,1] p`` at sample 0, where both windows are empty: -inf and -inf); stlc defines it as 0
-  (stlc/semantics.py). Where rtamt gives NaN, stlc must give exactly 0 (see ``rtamt_robustness``).
-  Found by a 3000-example run of the property test below.
+  (stlc/semantics.py). rtamt's NaN then propagates through and/or/windows (Python's ``min(nan, -1)``
+  is nan), so samples where rtamt gives NaN are not compared (stlc must give a number there), and
+  ``test_iff_of_equal_infinities_rtamt_nan_stlc_zero`` pins the difference. Found by a 3000-example run.
 * rtamt 0.4.10 crashes on a one-sample trace (``UnboundLocalError: duration`` in evaluate), so traces
   have at least two samples here; one-sample traces are in the conformance table.
 * rtamt has no unary minus, ``/`` between terms needs care, no ``true``/``false`` literals: those are
@@ -38,8 +39,7 @@ def rtamt_robustness(formula, trace):
     spec.parse()
     n = len(trace["x"])
     data = {"time": list(range(n)), **{s: list(map(float, v)) for s, v in trace.items()}}
-    # rtamt's only NaN is -|inf - inf| in iff (documented above): stlc's convention is 0 there.
-    return [0.0 if math.isnan(v) else float(v) for _, v in spec.evaluate(data)]
+    return [float(v) for _, v in spec.evaluate(data)]
 
 
 def stlc_robustness(formula, trace, dt=1.0):
@@ -52,7 +52,9 @@ def stlc_robustness(formula, trace, dt=1.0):
 def test_numpy_monitor_equals_rtamt(formula, trace):
     expected = rtamt_robustness(formula, trace)
     actual = stlc_robustness(formula, trace)
-    assert_close(actual, expected, 1e-9, context=to_stlc(formula))
+    keep = [k for k, e in enumerate(expected) if not math.isnan(e)]   # rtamt's iff NaN, see above
+    assert not any(math.isnan(a) for a in actual)
+    assert_close([actual[k] for k in keep], [expected[k] for k in keep], 1e-9, context=to_stlc(formula))
 
 
 def test_iff_of_equal_infinities_rtamt_nan_stlc_zero():
@@ -86,3 +88,21 @@ def test_fixed_formulas_equal_rtamt(text):
     stl_text = stl_text.replace("always(", "always (")
     doc = stlc.loads(f"signal x, y, z\nspec phi = {stl_text}\n")
     assert_close(doc.robustness("phi", trace, 1.0, check_horizon=False), expected, 1e-9, context=text)
+
+
+def test_rtamt_with_a_real_sampling_period_in_milliseconds():
+    # rtamt with a 100 ms period and bounds in ms, against stlc at dt = 0.1 s with bounds in seconds.
+    spec = rtamt.StlDiscreteTimeSpecification()
+    spec.declare_var("x", "float")
+    spec.declare_var("y", "float")
+    spec.set_sampling_period(100, "ms", 0.1)
+    spec.unit = "ms"
+    spec.spec = ("((x >= 0) until[100ms,300ms] (y >= 1)) and always[0ms,200ms](historically[100ms,200ms](x >= -1)) "
+                 "and ((x >= 1) since[0ms,200ms] (y >= 0))")
+    spec.parse()
+    x = [1.0, -1, 2, 3, -2, 1, 0.5, 2, 2]
+    y = [-1.0, -2, 3, -1, 2, 0, 1.5, -1, 0]
+    expected = [v for _, v in spec.evaluate({"time": [100 * k for k in range(9)], "x": x, "y": y})]
+    doc = stlc.loads("signal x, y\nspec p = ((x >= 0) until[0.1, 0.3] (y >= 1)) and always[0, 0.2] "
+                     "historically[0.1, 0.2] (x >= -1) and ((x >= 1) since[0, 0.2] (y >= 0))\n")
+    assert_close(doc.robustness("p", {"x": x, "y": y}, 0.1, check_horizon=False), expected, 1e-9)

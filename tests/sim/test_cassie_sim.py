@@ -126,3 +126,20 @@ def test_cli_writes_trace_plots_and_result(model, tmp_path, capsys):
     from stlc.sim.run import TRACE_SIGNALS
 
     assert header[0] == "time" and set(TRACE_SIGNALS) <= set(header)
+
+
+@pytest.mark.slow
+def test_stl_mpc_planner_plugs_into_the_same_interface(model):
+    pytest.importorskip("casadi")
+    try:
+        from stlc.sim.planner import Planner, StlMpcPlanner
+
+        planner = StlMpcPlanner(speed=0.6)
+    except ImportError as exc:
+        pytest.skip(f"STL-MPC not available: {exc}")
+    assert isinstance(planner, Planner)
+    from stlc.sim.run import SimConfig, simulate
+
+    r = simulate(SimConfig(planner="stl-mpc", speed=0.6, duration=3.0, check_spec=False), planner=planner, model=model)
+    assert not r.fell, r.fall_reason
+    assert len(r.steps) >= 7

@@ -157,3 +157,24 @@ def test_alip_switch_integral_removes_a_velocity_offset():
                                com_vel=np.array([0.2, -s.com_vel[1], 0.0]))
     pl.plan(slow, 0.35)
     assert pl._v_int == pytest.approx(0.5 * (0.3 - 0.2))
+
+
+def test_swing_reference_follows_a_plan_path_then_lands_on_target():
+    from stlc.sim.run import _SwingRef
+
+    ends0 = np.array([[-0.06, -0.15, 0.02], [0.06, -0.15, 0.02]])
+    rel = ends0 - ends0.mean(axis=0)
+    ref = _SwingRef(ends0, height=0.09, z_end=0.014)
+    # a path that detours in +x (around a stance foot) before reaching the foothold (0.3, -0.15)
+    path = np.array([[0.0, 0.0, -0.15], [0.1, 0.15, -0.05], [0.2, 0.3, -0.05], [0.3, 0.3, -0.15]])
+    target = rel.copy()
+    target[:, :2] += [0.3, -0.15]
+    pos, vel, _ = ref(0.15, 0.3, target, path, 0.15, rel)
+    assert np.allclose(pos[:, :2].mean(axis=0), [0.225, -0.05])
+    assert np.allclose(vel[:, 0], 1.5) and np.allclose(vel[:, 1], 0.0)
+    assert pos[0, 2] > 0.05  # clearance bump mid-swing
+    pos, _, _ = ref(0.31, 0.3, target, path, 0.31, rel)  # past the path: the straight reference's end
+    assert np.allclose(pos[:, :2], target[:, :2])
+    # no path: min-jerk straight line, at rest at both ends
+    p0, v0, _ = ref(0.0, 0.3, target)
+    assert np.allclose(p0[:, :2], ends0[:, :2]) and np.allclose(v0[:, :2], 0)

@@ -127,8 +127,9 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
     ``fixed_bounds="sample"`` (default): the samples themselves, the tightest interval bounds there are,
     which make every big-M relaxation exact and the MILP easy; or ``"range"``: the trace's overall
     ``[min, max]``, which leaves the binaries to the solver (what the tests use to exercise the big-M
-    rows; with many samples its branch and bound grows quickly, because maximising the sum of
-    independent weakly-relaxed maxima is exponential for branch and bound).
+    rows). With sample bounds one MILP maximises the sum of the robustness at every sample (each is a
+    lower bound and all are exact together); with range bounds each sample is its own solve, since
+    branch and bound on a sum of many independent, weakly relaxed maxima is exponential.
     """
     import cvxpy as cp
     import numpy as np
@@ -158,7 +159,32 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
     opts = {"mip_rel_gap": 0.0, "mip_abs_gap": 1e-10, "mip_feasibility_tolerance": 1e-9,
             "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
     opts.update(solver_options or {})
-    objective = cp.sum(enc.vector)
+    problem = None
+    if fixed_bounds == "sample":
+        problem = _solve(cp.sum(enc.vector), enc, pins, opts, encoding, polish)
+        out[np.array(symbolic)] = np.asarray(enc.vector.value, dtype=float).reshape(-1)
+        return out
+    # Loose bounds: one solve per sample (a parametrised objective, compiled once), because branch and
+    # bound on the sum of many independent weakly-relaxed maxima is exponential.
+    weight = cp.Parameter(enc.vector.shape[0], nonneg=True)
+    objective = weight @ enc.vector
+    values = np.empty(enc.vector.shape[0])
+    for i in range(values.size):
+        onehot = np.zeros(values.size)
+        onehot[i] = 1.0
+        weight.value = onehot
+        _solve(objective, enc, pins, opts, encoding, polish)
+        values[i] = float(np.asarray(enc.vector.value).reshape(-1)[i])
+    out[np.array(symbolic)] = values
+    return out
+
+
+def _solve(objective, enc, pins, opts, encoding, polish):
+    import cvxpy as cp
+    import numpy as np
+
+    from stlc.diagnostics import BackendError, Diagnostic
+
     problem = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins])
     problem.solve(solver=cp.HIGHS, **opts)
     if problem.status not in ("optimal", "optimal_inaccurate"):
@@ -170,8 +196,7 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
         fixed = [enc.binaries == np.round(enc.binaries.value)]
         lp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins, *fixed])
         lp.solve(solver=cp.HIGHS, **{k: v for k, v in opts.items() if not k.startswith("mip")})
-    out[np.array(symbolic)] = np.asarray(enc.vector.value, dtype=float).reshape(-1)
-    return out
+    return problem
 
 
 def __getattr__(name):  # lazy re-exports: importing stlc_cvxpy must not import cvxpy

@@ -50,10 +50,9 @@ class TorchBackend:
         import numpy as np
         import torch
 
-        from stlc.lowering import Lowering
         from stlc.semantics import Standard
 
-        from .ops import TorchOps
+        from .ops import TorchLowering, TorchOps
 
         semantics = semantics if semantics is not None else Standard()
         formula, info, horizon = _compiled(doc, name, dt)
@@ -74,7 +73,7 @@ class TorchBackend:
         ops = TorchOps(n, dtype, device)
         env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
         functions = _functions(doc, name, info)
-        rho = ops.broadcast(Lowering(ops, semantics, tensors, env, functions)(formula))
+        rho = ops.broadcast(TorchLowering(ops, semantics, tensors, env, functions)(formula))
 
         batch = torch.broadcast_shapes(*(t.shape[:-1] for t in tensors.values())) if tensors else ()
         batch = torch.broadcast_shapes(batch, rho.shape[:-1])

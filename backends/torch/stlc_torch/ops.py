@@ -18,7 +18,9 @@ Every kernel is vectorised over time and uses ``O(n)`` memory whatever the windo
   a difference of one running log-sum-exp, which cancels catastrophically.
 * unbounded windows: one ``cummin``/``cummax``/``logcumsumexp`` (flipped for the future).
 * ``until``/``since`` under :class:`~stlc.semantics.Standard`: the associative clamp-map scan of
-  :mod:`stlc.lowering` (``O(n log n)`` work, ``log n`` vectorised steps).
+  :mod:`stlc.lowering` (``O(n log n)`` work, ``log n`` vectorised steps) when unbounded; over
+  ``[a, b]``, the same maps composed over the ``b - a + 1`` samples of the window from its
+  power-of-two blocks (``O(n log(b - a))``, :class:`TorchLowering`).
 * ``until``/``since`` under :class:`~stlc.semantics.LogSumExp`: the smooth recurrence
   ``U_k = disj_k(g_k, conj_k(f_k, U_{k+1}))`` is a *Moebius map* of ``z = exp(k U)``:
 
@@ -46,8 +48,8 @@ from typing import Callable, Optional
 import torch
 import torch.nn.functional as F
 
-from stlc.lowering import INF, ArrayOps
-from stlc.semantics import LogSumExp, Semantics
+from stlc.lowering import INF, ArrayOps, Lowering
+from stlc.semantics import LogSumExp, Semantics, Standard
 
 
 class TorchOps(ArrayOps):
@@ -167,6 +169,36 @@ class TorchOps(ArrayOps):
             return smooth_until_scan(f, g, semantics.k, future).to(self.dtype)
         return super().until_scan(f, g, semantics, future)
 
+    def bounded_until(self, f, g, length: int, future: bool):
+        """Standard ``f until[0, length-1] g`` (``future``) or ``f since[0, length-1] g``, exactly: the
+        composition ``h_k o h_{k+1} o ... o h_{k+length-1}`` of the clamp maps
+        ``h_j(u) = max(g_j, min(f_j, u))`` applied to ``-inf``, slid over the trace from the
+        power-of-two blocks of ``length`` (``O(n log length)``, against the ``O(n log n)`` of the
+        unbounded scan plus a window that the generic decomposition needs)."""
+        if length >= self.n:
+            return self.until_scan(f, g, Standard(), future)
+        a, b = torch.broadcast_tensors(self.broadcast(g), self.broadcast(f))
+        step = 1 if future else -1
+
+        def compose(outer, inner):  # (outer o inner)(u) = max(A, min(B, u))
+            (a1, b1), (a2, b2) = outer, inner
+            return torch.maximum(a1, torch.minimum(b1, a2)), torch.minimum(b1, b2)
+
+        def shifted(m, s):  # the identity map (-inf, +inf) past the trace
+            return self.shift(m[0], step * s, -INF), self.shift(m[1], step * s, INF)
+
+        result, offset, block, size, remaining = None, 0, (a, b), 1, length
+        while remaining:
+            if remaining & 1:
+                part = shifted(block, offset) if offset else block
+                result = part if result is None else compose(result, part)
+                offset += size
+            remaining >>= 1
+            if remaining:
+                block = compose(block, shifted(block, size))
+                size *= 2
+        return result[0]
+
     def recurrence(self, f, g, semantics, future):
         """``U(k) = disj(g_k, conj(f_k, U(k+-1)))``, one sample at a time (``n`` sequential steps)."""
         f, g = torch.broadcast_tensors(self.broadcast(f), self.broadcast(g))
@@ -177,6 +209,26 @@ class TorchOps(ArrayOps):
             previous = semantics.disj2(self, g[..., i], semantics.conj2(self, f[..., i], previous))
             out[i] = previous
         return torch.stack(out, dim=-1)
+
+
+class TorchLowering(Lowering):
+    """The one lowering; only the standard bounded ``until``/``since`` differs: it composes the clamp
+    maps over the window directly (:meth:`TorchOps.bounded_until`), which gives the same values as
+    the generic decomposition with fewer, cheaper passes. The smooth semantics keeps the generic
+    decomposition, which defines its value."""
+
+    def _until(self, node):
+        lo, hi = node.interval.lo, node.interval.hi
+        if hi is None or not isinstance(self.semantics, Standard):
+            return super()._until(node)
+        ops, future = self.ops, node.future
+        f, g = self.lower(node.lhs), self.lower(node.rhs)
+        core = ops.bounded_until(f, g, hi - lo + 1, future)
+        if lo == 0:
+            return core
+        shifted = ops.shift(core, (1 if future else -1) * lo, -INF)
+        held = self.semantics.window(ops, f, 0, lo - 1, "min", future)  # f on [k, k+lo-1]
+        return ops.minimum(held, shifted)
 
 
 # ------------------------------------------------------------------------------------ kernels
