@@ -11,9 +11,12 @@ Two specs, sample period 1 (bounds in samples), Standard (min/max) semantics:
 
 Each implementation computes the robustness trace of a (batch, N) pair of signals and the gradient of
 ``sum_b rho_b(0)`` with respect to both signals. Timed: one forward + backward, repeated, median and
-p95 (compile/warm-up runs excluded; a run that takes more than 15 s is timed once). One thread each (torch and XLA), so that the numbers do not
-depend on how busy the other cores are. Peak memory: the peak resident set of a fresh worker process during its first forward + backward
-(for stljax after jit compilation), above its resident set just before (``/proc/self/clear_refs``
+p95 (compile/warm-up runs excluded; a run that takes more than 15 s is timed once). One thread each
+(torch and XLA), so that the numbers depend less on how busy the other cores are.
+
+Peak memory: the peak resident set of a fresh worker process during its first forward + backward on
+the trace (after jit compilation for stljax, after one run on a tiny trace for the torch ones, so that
+one-time initialisation is not counted), above its resident set just before (``/proc/self/clear_refs``
 resets the high-water mark); it counts torch's and XLA's buffers alike.
 
 Peers:
@@ -257,16 +260,15 @@ def worker(impl: str, spec: str, n: int, batch: int, reps: int, mode: str) -> di
     import numpy as np
 
     x, y = make_signals(n, batch)
-    if impl == "stlc-torch":
-        run = stlc_torch_runner(spec, x, y)
-    elif impl == "stlcg-style":
-        run = stlcg_runner(spec, x, y)
+    if impl == "stljax":
+        run = stljax_runner(spec, x, y, mode)  # compiled ahead of time for these shapes
     else:
-        run = stljax_runner(spec, x, y, mode)
-    if impl == "stlc-torch" or impl == "stlcg-style":
         import torch
 
         torch.set_num_threads(1)
+        factory = stlc_torch_runner if impl == "stlc-torch" else stlcg_runner
+        factory(spec, *make_signals(64, 2))()  # torch's lazy initialisation, on a tiny trace
+        run = factory(spec, x, y)
     import gc
 
     gc.collect()

@@ -37,12 +37,14 @@ stance foot, which is more than the simulator's contact distance, and forces cro
 front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
-      + w_ref sum_keyframes |sigma - sigma_ref|^2
+      + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
       + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho.
 The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
 receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
-(sigma_ref = (v_apex^2, -w^2 d_apex^2), a parameter) removes that without touching the spec.
+(parameters v_des and sigma_y,ref = -w^2 d_apex^2) removes that without touching the spec. The
+sagittal reference is the touchdown velocity rather than sigma_x, whose sign-blindness let a probe
+settle into walking backwards after a backward push.
 The ``phi_step`` term (the compiled robustness signal of ``specs/loco/loco.stl``'s one-step spec,
 read at each predicted keyframe) asks every keyframe of the horizon to be back in the region as
 early as possible: ``eventually`` over three steps is content with a recovery at the third step,
@@ -129,7 +131,7 @@ class MpcConfig:
     w_u: float = 0.02              # swing effort weight
     w_T: float = 1.0               # duration regulariser weight [1/s^2]
     w_rho: float = 1.0             # robustness weight
-    w_ref: float = 2.0             # keyframe orbital energies to the nominal gait's [s^4/m^4]
+    w_ref: float = 2.0             # keyframe velocity / lateral orbital energy to the nominal gait's
     # soft penalty on each predicted keyframe outside phi_step (early recovery). Off by default: with
     # w_step = 1 a probe fell on 230-250 N sagittal pushes that the default recovers.
     w_step: float = 0.0
@@ -230,7 +232,7 @@ class StlMpc:
         self._nz_pending = nz
         z = ca.SX.sym("z", nz)
         P = ca.SX.sym("P", 12)
-        x0, t_step0, side0, foot0, sigma_ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
+        x0, t_step0, side0, foot0, ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
         T = [z[j] for j in range(S)]
         U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
 
@@ -242,8 +244,10 @@ class StlMpc:
         def sample(X, foot, side, ts, kf):
             nonlocal tracking
             if kf:
-                # keyframe orbits near the nominal gait's (a reference where the spec is indifferent)
-                tracking += (orbital_energy(X[0], X[2], w) - sigma_ref[0]) ** 2 + (orbital_energy(X[1], X[3], w) - sigma_ref[1]) ** 2
+                # keyframe states near the nominal gait's (a reference where the spec is indifferent):
+                # the sagittal velocity at touchdown, not sigma_x, which is blind to its sign (a probe
+                # kept walking backwards after a backward push at the nominal |v|)
+                tracking += (X[2] - ref[0]) ** 2 + (orbital_energy(X[1], X[3], w) - ref[1]) ** 2
             sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
             sig["com_vx"].append(X[2]); sig["com_vy"].append(X[3])
             sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])
@@ -401,7 +405,7 @@ class StlMpc:
 
     def _params(self, state) -> np.ndarray:
         v_apex, d_apex = apex_of_gait(self.gait)
-        ref = [v_apex ** 2, -(self.gait.w * d_apex) ** 2]
+        ref = [self.gait.v_des, -(self.gait.w * d_apex) ** 2]
         return np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot, ref])
 
     def _bounds(self, t_step: float):

@@ -143,6 +143,11 @@ def _print_human(s: dict) -> None:
     print(f"tracking: CoM height rms {fmt(tr['com_height_rms_m'], '{:.4f}')} m, pelvis tilt rms "
           f"{fmt(tr['pelvis_tilt_rms_deg'], '{:.2f}')} deg, touchdown error mean {fmt(tr['touchdown_error_mean_m'], '{:.4f}')} m "
           f"(max {fmt(tr['touchdown_error_max_m'], '{:.4f}')}), walking speed {fmt(tr['walk_speed_mps'], '{:.2f}')} m/s")
+    if s.get("planner_ms"):
+        pm = s["planner_ms"]
+        extra = ", ".join(f"{k} {v}" for k, v in (s.get("planner_stats") or {}).items())
+        print(f"planner: {pm['n']} calls, {pm['median']:.2f} ms median, {pm['p95']:.2f} ms p95, {pm['max']:.1f} ms max"
+              + (f" ({extra})" if extra else ""))
     if s["verdict"] is None:
         print(f"spec: not checked ({s['check_note']})")
     else:

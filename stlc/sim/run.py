@@ -134,6 +134,7 @@ class RunResult:
     check: dict = field(default_factory=dict)
     config: Optional[SimConfig] = None
     timing: dict = field(default_factory=dict)  # planner_s, qp_s: per-call wall times [s]
+    planner_stats: dict = field(default_factory=dict)
 
     @property
     def recovered(self) -> bool:
@@ -148,7 +149,17 @@ class RunResult:
             "qp_failures": self.qp_failures, "tracking": self.tracking,
             "verdict": self.check.get("verdict"), "robustness": self.check.get("robustness"),
             "check_note": self.check.get("note"),
+            "planner_ms": _stats_ms(self.timing.get("planner_s")),
+            "planner_stats": self.planner_stats,
         }
+
+
+def _stats_ms(a) -> Optional[dict]:
+    if a is None or len(a) == 0:
+        return None
+    a = np.asarray(a) * 1e3
+    return {"median": round(float(np.median(a)), 3), "p95": round(float(np.percentile(a, 95)), 3),
+            "max": round(float(np.max(a)), 3), "n": int(len(a))}
 
 
 def make_planner(name: str, speed: float, cfg: SimConfig):
@@ -551,6 +562,9 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     res = RunResult(fell=fell, fall_time=fall_time, fall_reason=fall_reason, sim_time=sim_time, wall_time=wall,
                     rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace, push_time=push_time,
                     leg_contacts=leg_contacts, qp_failures=wbc.n_fail, tracking=tracking, config=cfg)
+    pst = getattr(planner, "stats", None)
+    if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
+        res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}
     res.timing = {"planner_s": np.asarray(plan_times), "qp_s": np.asarray(wbc.solve_times or []),
                   "cpu_s": cpu, "rtf_cpu": sim_time / cpu if cpu > 0 else float("inf")}
     if cfg.check_spec:

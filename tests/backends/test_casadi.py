@@ -41,6 +41,7 @@ def numpy_rho(doc, name, signals, semantics=Standard(), dt=1.0):
 
 
 def casadi_rho(doc, name, signals, semantics=Standard(), dt=1.0, **options):
+    options.setdefault("check_horizon", False)  # compare on clipped windows, like numpy_rho
     return doc.robustness(name, signals, dt, semantics=semantics, backend="casadi", **options)
 
 

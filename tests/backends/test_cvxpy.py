@@ -20,7 +20,6 @@ pytest.importorskip("highspy")
 from stlc.backend import get_backend  # noqa: E402
 from stlc.diagnostics import BackendError  # noqa: E402
 
-from stlc_cvxpy import solve_fixed  # noqa: E402
 from stlc_cvxpy.encoding import encode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -126,7 +125,7 @@ def test_milp_synthesis_small():
 
 # ---------------------------------------------------------------------------- hypothesis (MILP)
 
-hyp = pytest.importorskip("hypothesis")
+pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
@@ -204,6 +203,35 @@ def test_lp_equals_monitor_on_fixed_signals(body):
     assert float(enc.rho.value) == pytest.approx(ref[0], abs=1e-6)
 
 
+def concave_formulas(depth=3):
+    """The LP fragment: every needed bound is a hypograph (negations push the maxima down to atoms)."""
+    atom = st.sampled_from(ATOMS[:4])
+    if depth == 0:
+        return atom
+    sub = concave_formulas(depth - 1)
+    convex_of_atoms = st.one_of(
+        st.tuples(atom, atom).map(lambda p: f"({p[0]}) or ({p[1]})"),
+        st.tuples(st.sampled_from(["eventually", "once"]), intervals(), atom).map(lambda p: f"{p[0]}{p[1]} ({p[2]})"))
+    return st.one_of(
+        atom,
+        convex_of_atoms.map(lambda f: f"not ({f})"),
+        st.tuples(sub, sub).map(lambda p: f"({p[0]}) and ({p[1]})"),
+        st.tuples(atom, atom).map(lambda p: f"({p[0]}) iff ({p[1]})"),
+        st.tuples(st.sampled_from(["always", "historically"]), intervals(), sub).map(
+            lambda p: f"{p[0]}{p[1]} ({p[2]})"),
+    )
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(body=concave_formulas(), n=st.integers(1, 10), data=st.data())
+def test_lp_matches_monitor_on_random_concave_formulas(body, n, data):
+    doc = spec(body)
+    sig = {"x": np.array(data.draw(st.lists(values, min_size=n, max_size=n))),
+           "y": np.array(data.draw(st.lists(values, min_size=n, max_size=n)))}
+    assert_same(fixed(doc, sig, encoding="lp"), reference(doc, sig))
+
+
+@pytest.mark.filterwarnings("ignore:You are solving a parameterized problem that is not DPP")
 def test_lp_or_over_parameters_is_allowed():
     """A maximum of constants (cvxpy Parameters) stays convex: the LP accepts it."""
     doc = spec("always[0, 2] ((x >= 0) and ((c >= 0.5) or (d >= 0)))", "x", "param c = 0\nparam d = 0\n")

@@ -13,10 +13,12 @@
 * with cvxpy expressions as signals (shape ``(N,)`` each) it returns an :class:`Encoding` (``rho`` at
   ``t = 0``, its ``constraints`` and ``stats``; see :func:`stlc_cvxpy.encoding.encode` for the options
   ``bounds``, ``big_m``, ``times``, ``bound``, ``windows``, ``memo``);
-* with numpy arrays (``stlc check --backend cvxpy``) it pins the signals to them, encodes the robustness
-  at *every* sample, maximises their sum (one solve: each value is a lower bound of its robustness, and
-  all are exact together) with HiGHS, polishes by re-solving the LP with the binaries fixed, and returns
-  the optimum as a numpy array of length ``N``: the encoding's robustness signal.
+* with numpy arrays (``stlc check --backend cvxpy``) it pins the signals to them (cvxpy Variables with
+  equality constraints), encodes the robustness at *every* sample, maximises their sum with HiGHS (one
+  solve: each value is a lower bound of its robustness, and all are exact together), polishes by
+  re-solving the LP with the binaries fixed, and returns the optimum as a numpy array of length ``N``:
+  the encoding's robustness signal, to compare with the numpy monitor's. See :func:`solve_fixed` for
+  ``fixed_bounds`` (``"sample"``, default, or ``"range"``, which leaves the binaries to the solver).
 
 cvxpy is imported only when the backend is used (as cvxpy's own optional solvers are).
 """
@@ -42,8 +44,6 @@ class CvxpyBackend:
 
     def robustness(self, doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None,
                    params=None, encoding: str = "milp", check_horizon: bool = True, **options):
-        import numpy as np
-
         from stlc.diagnostics import BackendError, Diagnostic
         from stlc.semantics import Standard
 
@@ -134,8 +134,6 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
     import cvxpy as cp
     import numpy as np
 
-    from stlc.diagnostics import BackendError, Diagnostic
-
     from .encoding import encode
 
     arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
@@ -159,44 +157,55 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
     opts = {"mip_rel_gap": 0.0, "mip_abs_gap": 1e-10, "mip_feasibility_tolerance": 1e-9,
             "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
     opts.update(solver_options or {})
-    problem = None
     if fixed_bounds == "sample":
-        problem = _solve(cp.sum(enc.vector), enc, pins, opts, encoding, polish)
+        solver = _Solver(cp.sum(enc.vector), enc, pins, opts, encoding, polish)
+        solver.solve()
         out[np.array(symbolic)] = np.asarray(enc.vector.value, dtype=float).reshape(-1)
         return out
     # Loose bounds: one solve per sample (a parametrised objective, compiled once), because branch and
-    # bound on the sum of many independent weakly-relaxed maxima is exponential.
+    # bound on the sum of many independent, weakly relaxed maxima is exponential.
     weight = cp.Parameter(enc.vector.shape[0], nonneg=True)
-    objective = weight @ enc.vector
+    solver = _Solver(weight @ enc.vector, enc, pins, opts, encoding, polish)
     values = np.empty(enc.vector.shape[0])
     for i in range(values.size):
         onehot = np.zeros(values.size)
         onehot[i] = 1.0
         weight.value = onehot
-        _solve(objective, enc, pins, opts, encoding, polish)
+        solver.solve()
         values[i] = float(np.asarray(enc.vector.value).reshape(-1)[i])
     out[np.array(symbolic)] = values
     return out
 
 
-def _solve(objective, enc, pins, opts, encoding, polish):
-    import cvxpy as cp
-    import numpy as np
+class _Solver:
+    """The MILP, and the LP with its binaries fixed (a Parameter), each compiled once."""
 
-    from stlc.diagnostics import BackendError, Diagnostic
+    def __init__(self, objective, enc, pins, opts, encoding, polish):
+        import cvxpy as cp
 
-    problem = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins])
-    problem.solve(solver=cp.HIGHS, **opts)
-    if problem.status not in ("optimal", "optimal_inaccurate"):
-        raise BackendError([Diagnostic("E520", f"HiGHS found no optimum of the {encoding} encoding with the "
-                                               f"signals fixed (status: {problem.status})",
-                                       help="pass bounds=... (or a larger big_m) if the default big-M is too "
-                                            "small for these signals")])
-    if polish and enc.binaries is not None:
-        fixed = [enc.binaries == np.round(enc.binaries.value)]
-        lp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins, *fixed])
-        lp.solve(solver=cp.HIGHS, **{k: v for k, v in opts.items() if not k.startswith("mip")})
-    return problem
+        self.enc, self.opts, self.encoding = enc, opts, encoding
+        self.milp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins])
+        self.lp = None
+        if polish and enc.binaries is not None:
+            # The binaries pinned to the MILP's rounded choice: HiGHS then solves an LP (after presolve)
+            # at its tighter LP tolerances.
+            self.fixed = cp.Parameter(enc.binaries.shape[0])
+            self.lp = cp.Problem(cp.Maximize(objective), [*enc.constraints, *pins, enc.binaries == self.fixed])
+
+    def solve(self):
+        import numpy as np
+
+        from stlc.diagnostics import BackendError, Diagnostic
+
+        self.milp.solve(solver="HIGHS", **self.opts)
+        if self.milp.status not in ("optimal", "optimal_inaccurate"):
+            raise BackendError([Diagnostic(
+                "E520", f"HiGHS found no optimum of the {self.encoding} encoding with the signals fixed "
+                        f"(status: {self.milp.status})",
+                help="pass bounds=... (or a larger big_m) if the default big-M is too small for these signals")])
+        if self.lp is not None:
+            self.fixed.value = np.round(self.enc.binaries.value)
+            self.lp.solve(solver="HIGHS", **{k: v for k, v in self.opts.items() if not k.startswith("mip")})
 
 
 def __getattr__(name):  # lazy re-exports: importing stlc_cvxpy must not import cvxpy
