@@ -154,7 +154,7 @@ class MpcConfig:
     # fewest iterations, while 1e-4 / 1e-4 and 1e-2 failed often (hence the IPOPT backup).
     mu_init: float = 3e-4          # initial barrier parameter (small: the start is warm)
     bound_push: float = 1e-4       # FATROP's bound push (0: its default)
-    max_iter: int = 40
+    max_iter: int = 50             # IPOPT's; FATROP's is min(max_iter, 25)
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
 
@@ -387,7 +387,7 @@ class StlMpc:
                 "ipopt.tol": c.tol,
                 "ipopt.acceptable_tol": 10 * c.tol,
                 "ipopt.acceptable_iter": 2,
-                "ipopt.max_iter": min(c.max_iter, 30),
+                "ipopt.max_iter": c.max_iter,
                 "ipopt.hessian_approximation": "exact",
             }
         raise ValueError(f"unknown solver {name!r}: use 'fatrop' or 'ipopt'")
@@ -521,7 +521,10 @@ class StlMpc:
             return FootCommand(foothold=foothold, t_remaining=T1, u_knots=plan.inputs[0], knot_dt=T1 / N,
                                plan=plan, status=plan.status)
         prev = self._last_plan
-        if prev is not None and self._last_side == state.side:
+        # a shifted plan is only trusted for a tick or two: after a push it goes stale fast (a probe
+        # that held it for 0.2 s stepped forward while the CoM ran backwards), ALIP reacts to the state
+        fresh = prev is not None and state.t - self._last_t <= 2.5 * self.control_dt
+        if fresh and self._last_side == state.side:
             # shift the previous plan by the time elapsed since it was made
             elapsed = state.t - self._last_t
             T1 = float(prev.durations[0]) - elapsed

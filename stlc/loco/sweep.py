@@ -7,7 +7,9 @@ and walking on) is found by bisection on [0, f_max], assuming success is monoton
 is the largest force that was *seen* to succeed (``lo`` of the final bracket); ``f_max`` itself is tried
 first, so a controller that survives it is reported as ">= f_max" (``capped``).
 
-Both controllers run with the same :class:`stlc.loco.lipm.Gait`. Work is spread over processes
+The stance phase is measured in units of the nominal step duration from the touchdown that starts
+the third stance (a left stance), for both controllers, even though the STL-MPC may shorten or
+lengthen that step. Both controllers run with the same :class:`stlc.loco.lipm.Gait`. Work is spread over processes
 (``concurrent.futures``); each worker builds its controllers once (the MPC's compiled NLP is cached on
 disk, so only the first build anywhere compiles).
 """
@@ -198,8 +200,8 @@ def plot_spider(rows: list, path, title: str = "") -> None:
     phases = sorted({r.phase for r in rows})
     ctrls = [c for c in CONTROLLERS if any(r.controller == c for r in rows)]
     colors = {"stl-mpc": "tab:blue", "alip": "tab:red"}
-    fig, axes = plt.subplots(1, len(phases), subplot_kw={"projection": "polar"}, figsize=(4.2 * len(phases), 4.6),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(phases), subplot_kw={"projection": "polar"},
+                             figsize=(max(4.2 * len(phases), 5.5), 5.0), squeeze=False)
     for ax, ph in zip(axes[0], phases):
         ax.set_theta_zero_location("N")
         ax.set_theta_direction(1)
@@ -214,7 +216,8 @@ def plot_spider(rows: list, path, title: str = "") -> None:
         ax.set_title(f"phase s = {ph:g}", fontsize=10)
         ax.set_xticks(np.radians(np.arange(0, 360, 30)))
     axes[0][0].legend(loc="lower left", bbox_to_anchor=(-0.15, -0.15), fontsize=8)
-    fig.suptitle(title or "max recoverable push force [N] (0.1 s) during a left stance; 90 deg = inward", fontsize=10)
+    fig.suptitle(title or "max recoverable push force [N] (0.1 s), during a left stance\n"
+                 "0 deg = forward, 90 deg = left (inward: needs a crossed or a late wide step)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

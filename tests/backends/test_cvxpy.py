@@ -60,6 +60,21 @@ def test_registered_with_capabilities():
     assert set(b.requires) >= {"cvxpy"}
 
 
+def test_every_core_node_is_lowered_or_listed():
+    from stlc.lowering import core_node_classes
+    from stlc_cvxpy.encoding import EncodingLowering
+
+    for cls in core_node_classes():
+        assert any(hasattr(EncodingLowering, "lower_" + c.__name__) for c in cls.__mro__), cls
+    assert set(backend().unsupported) <= {c.__name__ for c in core_node_classes()}
+
+
+def test_pow_and_calls_in_constant_terms_are_fine():
+    doc = spec("always[0, 2] (x >= c ^ 2 - abs(-1) and x <= max(c, 3) + sqrt(4))", "x", "param c = 1.5\n")
+    sig = {"x": np.array([1.0, 2.0, 0.5, 4.0])}
+    assert_same(fixed(doc, sig), reference(doc, sig))
+
+
 def test_smooth_semantics_is_refused():
     doc = spec("always[0, 1] (x >= 0)")
     with pytest.raises(BackendError) as err:
@@ -105,6 +120,14 @@ def test_since_and_once_at_the_end():
     assert_same(fixed(doc, sig), reference(doc, sig))
 
 
+def test_per_sample_resolves_are_not_warm_started():
+    """Found by hypothesis: re-solving the per-sample MILP (a Parameter objective) with cvxpy's default
+    HiGHS warm start returned the previous sample's solution as optimal (-0.7 instead of 0.3)."""
+    doc = spec("not ((not (x >= 0.3)) and (always[0, 4] (x >= 0.3)))")
+    sig = {"x": np.array([0, 0, 0, 0, 0, 1.0]), "y": np.zeros(6)}
+    assert_same(fixed(doc, sig, fixed_bounds="range", windows="vanherk"), reference(doc, sig))
+
+
 def test_milp_with_variables_is_exact_at_the_optimum():
     """The expression API: pin the signals ourselves, maximise rho, compare with the monitor."""
     doc = spec("always[0, 2] (eventually[0, 3] ((x >= 0.3) or (y <= -0.5)))")
@@ -113,6 +136,19 @@ def test_milp_with_variables_is_exact_at_the_optimum():
     enc.problem(constraints=[x == X, y == Y]).solve(solver=cp.HIGHS, mip_rel_gap=0)
     assert float(enc.rho.value) == pytest.approx(reference(doc, {"x": X, "y": Y})[0], abs=TOL)
     assert enc.stats.binaries > 0 and enc.stats.constraints > 0
+
+
+@pytest.mark.parametrize("bound, senses", [("lower", [cp.Maximize]), ("upper", [cp.Minimize]),
+                                           ("exact", [cp.Maximize, cp.Minimize])])
+def test_bounds_upper_and_exact(bound, senses):
+    """``upper``: the minimum of rho is the robustness (falsification); ``exact``: rho is pinned."""
+    doc = spec("(eventually[0, 3] (x >= 0.3) and not always[1, 2] (y <= -0.5)) iff (x <= 1)")
+    x, y = cp.Variable(6), cp.Variable(6)
+    enc = backend().robustness(doc, "s", {"x": x, "y": y}, 1.0, bound=bound, bounds={"x": (-3, 3), "y": (-3, 3)})
+    expected = reference(doc, {"x": X, "y": Y})[0]
+    for sense in senses:
+        cp.Problem(sense(enc.rho), [*enc.constraints, x == X, y == Y]).solve(solver=cp.HIGHS, mip_rel_gap=0)
+        assert float(enc.rho.value) == pytest.approx(expected, abs=TOL)
 
 
 def test_milp_synthesis_small():

@@ -89,6 +89,24 @@ def test_hand_cases_equal_numpy(name, semantics):
     np.testing.assert_allclose(got.numpy(), ref, **TOL)
 
 
+try:
+    from conformance import check_row, conformance_params
+except ImportError:  # pragma: no cover - the table lives in tests/language (tests/conftest.py adds it)
+    conformance_params = None
+
+
+@pytest.mark.skipif(conformance_params is None, reason="the conformance table is not importable")
+@pytest.mark.parametrize("row", conformance_params() if conformance_params else [])
+@pytest.mark.parametrize("inputs", ["tensor", "numpy"])
+def test_conformance_table(row, inputs):
+    def run(doc, name, signals, dt):
+        if inputs == "tensor":
+            signals = as_tensors(signals)
+        return BACKEND.robustness(doc, name, signals, dt, check_horizon=row.check_horizon)
+
+    check_row(row, run)
+
+
 def test_known_values():
     doc = stlc.loads("signal x\nspec s = always[0, 1] (x > 0)\nspec u = (x > 0) until[0, 2] (x > 2)")
     x = torch.tensor([3.0, 2.0, 5.0], dtype=torch.float64)
@@ -388,6 +406,9 @@ def test_trace_errors():
     assert err.value.codes == ["E403"]
     assert BACKEND.robustness(doc, "s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0,
                               check_horizon=False).shape == (3,)
+    # the Document forwards check_horizon to the backend
+    assert doc.robustness("s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0, backend="torch",
+                          check_horizon=False).shape == (3,)
 
 
 def test_cli_check_through_torch(monkeypatch, capsys):

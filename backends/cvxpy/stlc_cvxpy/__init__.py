@@ -197,7 +197,10 @@ class _Solver:
 
         from stlc.diagnostics import BackendError, Diagnostic
 
-        self.milp.solve(solver="HIGHS", **self.opts)
+        # warm_start=False: with cvxpy 1.9 / highspy 1.16, re-solving a MILP after a Parameter changed
+        # warm-starts HiGHS from the previous solution and can return it as "optimal" (a wrong optimum;
+        # regression test: test_per_sample_resolves_are_not_warm_started).
+        self.milp.solve(solver="HIGHS", warm_start=False, **self.opts)
         if self.milp.status not in ("optimal", "optimal_inaccurate"):
             raise BackendError([Diagnostic(
                 "E520", f"HiGHS found no optimum of the {self.encoding} encoding with the signals fixed "
@@ -205,7 +208,7 @@ class _Solver:
                 help="pass bounds=... (or a larger big_m) if the default big-M is too small for these signals")])
         if self.lp is not None:
             self.fixed.value = np.round(self.enc.binaries.value)
-            self.lp.solve(solver="HIGHS", **{k: v for k, v in self.opts.items() if not k.startswith("mip")})
+            self.lp.solve(solver="HIGHS", warm_start=False, **{k: v for k, v in self.opts.items() if not k.startswith("mip")})
 
 
 def __getattr__(name):  # lazy re-exports: importing stlc_cvxpy must not import cvxpy
