@@ -501,8 +501,12 @@ class StlMpc:
         self.stats[status] += 1
         self.stats["iterations"].append(int(st.get("iter_count", 0)))
         self._z = zs
-        self._lam_g = np.asarray(out["lam_g"]).ravel()
-        self._lam_x = np.asarray(out["lam_x"]).ravel()
+        lam_g = np.asarray(out["lam_g"]).ravel()
+        lam_x = np.asarray(out["lam_x"]).ravel()
+        # multipliers seed IPOPT's next warm start: never pass on non-finite ones
+        ok_lam = np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x))
+        self._lam_g = lam_g if ok_lam else None
+        self._lam_x = lam_x if ok_lam else None
         feet, com, rho = self._plan_fn(zs, P)
         N, S = self._N, self._S
         return MpcPlan(durations=zs[:S].copy(), footholds=np.asarray(feet), inputs=zs[S:].reshape(S * N, 2).reshape(S, N, 2),
