@@ -194,16 +194,7 @@ class Elaborator:
         return Typed(ir.BinOp(node.op, lhs, rhs, node.span), REAL)
 
     def _both(self, a, b, bindings, fn):
-        # Elaborate both sides even if the first fails, so the user sees both errors at once.
-        out, failed = [], False
-        for x in (a, b):
-            try:
-                out.append(fn(x, bindings))
-            except _Abort:
-                failed = True
-        if failed:
-            raise _Abort
-        return out
+        return self._each((a, b), bindings, fn)
 
     def visit_Apply(self, node: ir.Apply, bindings) -> Typed:
         name = node.func
@@ -261,6 +252,7 @@ class Elaborator:
             self._fail("E205", f"'{node.func}' takes {want} argument(s), {n} given", node.span)
 
     def _each(self, nodes, bindings, fn):
+        # Elaborate every operand even if one fails, so the user sees all the errors at once.
         out, failed = [], False
         for x in nodes:
             try:

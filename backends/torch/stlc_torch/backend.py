@@ -82,7 +82,16 @@ class TorchBackend:
         if not rho.is_contiguous() or rho.data_ptr() in {t.data_ptr() for t in tensors.values()}:
             rho = rho.clone()  # never hand back a view of (or aliasing) the caller's signals
         if numpy_in:
-            return rho.detach().to("cpu", torch.float64).numpy()
+            out = rho.detach().to("cpu", torch.float64).numpy()
+            bad = np.flatnonzero(np.isnan(out))
+            if bad.size:  # on the CPU cross-check path a host sync is free: never return a silent NaN
+                from stlc import Diagnostic, TraceError
+
+                raise TraceError([Diagnostic("E404", f"the robustness is undefined (NaN) at sample {int(bad[0])}",
+                                             doc.scope.specs[name].span,
+                                             "a term is undefined there (sqrt of a negative, 0/0); "
+                                             "stlc check --backend numpy names it")], doc.sources)
+            return out
         return rho
 
 
