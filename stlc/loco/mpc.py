@@ -74,7 +74,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .alip import AlipFootPlacement, FootCommand, clip_foothold
+from .alip import AlipFootPlacement, FootCommand
 from .lipm import Gait, apex_of_gait, casadi_ops, flow, orbital_energy, reset
 
 __all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp"]

@@ -17,12 +17,9 @@ disk, so only the first build anywhere compiles).
 from __future__ import annotations
 
 import csv
-import math
-import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
-from typing import Iterable, Optional
+from dataclasses import asdict, dataclass
+from typing import Iterable
 
 __all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "run_sweep", "write_csv", "read_csv", "plot_spider",
            "summarise"]

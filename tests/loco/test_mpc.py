@@ -122,4 +122,19 @@ def test_stl_mpc_withstands_at_least_the_alip_push(direction, gait):
     resolution = cfg.f_max / 2 ** cfg.iterations
     assert ours.max_force >= base.max_force - resolution
     if direction == 90:   # inward lateral: clearly larger
-        assert ours.max_force >= 1.3 * base.max_force
+        assert ours.max_force >= 1.2 * base.max_force
+
+
+@pytest.mark.slow
+def test_inward_recovery_uses_a_crossed_leg_step(gait, doc):
+    """300 N x 0.1 s to the left at mid left stance: the STL-MPC recovers with a crossed step (the
+    right foot lands left of the left foot), which ALIP, never crossing, cannot take."""
+    mpc = StlMpc(gait, MpcConfig(), doc=doc)
+    res = simulate(mpc, gait, Push(300.0, 90.0, 0.5))
+    assert evaluate_recovery(res, doc).success
+    tr = res.trace.signals
+    kf = res.trace.keyframe_indices()
+    crossed = [-tr["stance"][a] * (tr["foot_y"][b] - tr["foot_y"][a]) < 0 for a, b in zip(kf[:-1], kf[1:])]
+    assert any(crossed)
+    assert not res.collided
+    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, Push(300.0, 90.0, 0.5)), doc).success

@@ -14,9 +14,8 @@ def _periodic_touchdown_state(pl: ALIPPlanner, side: int, mass=33.31) -> Reduced
     """State right after touchdown on the nominal periodic orbit (LIP, no angular-momentum offset)."""
     H, T, W, v = pl.com_height, pl.period, pl.width, pl.speed[0]
     l = math.sqrt(GRAVITY / H)
-    # sagittal: symmetric orbit x_c(0) = -x_c(T), with velocity v at the switch
-    x0 = -v * math.tanh(l * T / 2) / l * 1.0 / math.tanh(l * T / 2) * math.sinh(l * T / 2) / math.cosh(l * T / 2)
-    # x(t) = a sinh(l (t - T/2)) has xd(0) = a l cosh(l T/2) = v  ->  a = v / (l cosh), x0 = -a sinh
+    # sagittal: symmetric orbit x(t) = a sinh(l (t - T/2)) about the stance foot, velocity v at the
+    # switch: xd(0) = a l cosh(l T/2) = v  ->  a = v / (l cosh(l T/2)), x(0) = -a sinh(l T/2)
     a = v / (l * math.cosh(l * T / 2))
     x0, vx0 = -a * math.sinh(l * T / 2), v
     # lateral: y(t) = -side d cosh(l (t - T/2)), W = 2 d cosh(l T / 2)
