@@ -426,8 +426,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 wbc.reset_integrators()
             swing = 1 - stance
             t_in = t - t_td
-            com = d.subtree_com[idx.pelvis]
             if plan is None or (k % plan_every == 0):
+                com = d.subtree_com[idx.pelvis]
                 mujoco.mj_subtreeVel(m, d)
                 vcom = d.subtree_linvel[idx.pelvis].copy()
                 rel = com - stance_foot
@@ -439,8 +439,9 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 tp = _time.perf_counter()
                 plan = planner.plan(state, t)
                 plan_times.append(_time.perf_counter() - tp)
-            T = float(plan.step_durations[0])
+            T = plan.step_durations[0]
             if build:
+                com = d.subtree_com[idx.pelvis]
                 target = np.asarray(plan.footholds[0], dtype=float)
                 tgt_ends = rel_ends[swing].copy()
                 tgt_ends[:, :2] += target

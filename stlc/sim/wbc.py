@@ -243,6 +243,12 @@ class WholeBodyController:
         self._com_kd = np.asarray(g.com_kd, dtype=float)
         self._w_com = np.asarray(g.w_com, dtype=float)
         self._w_com_ss = np.asarray(g.w_com_ss, dtype=float)
+        self._w_tau_ds = np.full(model.nu, g.w_tau)
+        self._w_tau_ss = []
+        for side in (LEFT, RIGHT):
+            wt = self._w_tau_ds.copy()
+            wt[5 * side + 4] += g.w_ankle_ss
+            self._w_tau_ss.append(wt)
         self._reg_diag = g.w_reg * np.eye(ni)
         self._reg_diag[6:, 6:] += g.w_post * np.eye(10)
         self._fric_t, self._fric_b = {}, {}
@@ -396,15 +402,12 @@ class WholeBodyController:
         T[:, :ni] = Mr[6:]
         T[:, ni:] = -Jc[:, 6:].T
         t0 = hr[6:]
-        H += g.w_tau * (T.T @ T)
-        c -= g.w_tau * (T.T @ t0)
-        if len(stance) == 1 and g.w_ankle_ss > 0:
-            # single support: keep the stance ankle (nearly) passive, so that the centre of pressure
-            # stays under the ankle axis, the pivot the planner's LIP/ALIP model assumes
-            j = 5 * stance[0] + 4
-            Tj = T[j]
-            H += g.w_ankle_ss * np.outer(Tj, Tj)
-            c -= g.w_ankle_ss * Tj * t0[j]
+        # torque regularisation; in single support the stance ankle gets an extra weight: a (nearly)
+        # passive ankle keeps the centre of pressure under the ankle axis, the pivot the planner assumes
+        wt = self._w_tau_ss[stance[0]] if len(stance) == 1 else self._w_tau_ds
+        TtW = T.T * wt
+        H += TtW @ T
+        c -= TtW @ t0
 
         # constraints, built transposed for quadprog (C^T x >= b): base dynamics (equalities), friction
         unload = np.isfinite(cmd.max_normal[0]) or np.isfinite(cmd.max_normal[1])
