@@ -90,3 +90,27 @@ def plot_footholds(result, path: str, treadmill=None) -> str:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_push_limits(results, path: str, impulse: bool = True) -> str:
+    """Spider (polar) plot of the recoverable push per direction, one curve per (planner, phase).
+
+    ``results``: dicts from :func:`stlc.sim.run.push_sweep` (direction_deg, phase, planner,
+    max_force_N, impulse_Ns).  Direction 0 = forward, 90 = left (counter-clockwise, as in the world).
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="polar")
+    keys = sorted({(r.get("planner", "?"), r["phase"]) for r in results})
+    for pl, ph in keys:
+        rs = sorted((r for r in results if r.get("planner", "?") == pl and r["phase"] == ph),
+                    key=lambda r: r["direction_deg"])
+        th = np.radians([r["direction_deg"] for r in rs] + [rs[0]["direction_deg"]])
+        val = [r["impulse_Ns"] if impulse else r["max_force_N"] for r in rs]
+        ax.plot(th, val + val[:1], "o-", ms=3, label=f"{pl}, phase {ph:g}")
+    ax.set_title("recoverable push " + ("impulse [N s]" if impulse else "force [N]") + " (0 deg = forward)")
+    ax.legend(loc="lower left", fontsize=8, bbox_to_anchor=(-0.1, -0.12))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -649,3 +649,25 @@ def find_push_limit(direction_deg: float, phase: float = 0.25, speed: float = 0.
             hi = f
     return {"direction_deg": direction_deg, "phase": phase, "speed": speed, "max_force_N": lo,
             "first_fail_N": hi, "impulse_Ns": lo * push_duration}
+
+
+def push_sweep(directions=tuple(range(0, 360, 30)), phases=(0.25,), planners=("alip",), speed: float = 0.3,
+               push_duration: float = 0.1, f_hi: float = 400.0, iterations: int = 5, model=None,
+               progress=None) -> list:
+    """The push-recovery protocol of brief section 6: :func:`find_push_limit` for every
+    (planner, phase, direction); returns a list of its result dicts with ``planner`` added.
+    ``progress``: optional callable(dict) called after each limit (e.g. to print it)."""
+    from .scene import build_model
+
+    m = model if model is not None else build_model()
+    out = []
+    for pl in planners:
+        for ph in phases:
+            for dr in directions:
+                res = find_push_limit(float(dr), phase=float(ph), speed=speed, push_duration=push_duration,
+                                      f_hi=f_hi, iterations=iterations, model=m, planner_name=pl)
+                res["planner"] = pl
+                out.append(res)
+                if progress is not None:
+                    progress(res)
+    return out

@@ -35,7 +35,10 @@ Tasks k: CoM acceleration (PD + integral on height), pelvis angular acceleration
 the rotation-vector error), swing-foot end-point accelerations (trajectory feed-forward + PD), and a
 weak joint posture term (keeps hip yaw and the null space of the line feet tame).  The contact
 constraint is soft (large weight w_c, with velocity damping K_c) so that a touchdown that is a little
-off never makes the QP infeasible.  tau is then evaluated from the affine map above.
+off never makes the QP infeasible.  In single support the stance ankle torque carries an extra weight:
+a nearly passive ankle keeps the centre of pressure under the ankle axis, which is the pivot of the
+planner's LIP/ALIP model.  tau is then evaluated from the affine map above; the torque-limit rows are
+added only when the solution without them violates a limit (they rarely bind, and 20 rows cost time).
 
 Rates.  The QP is solved every ``qp_every`` physics steps (1: 2 kHz, 2: 1 kHz; the closed loop's
 default is 4, i.e. 500 Hz, because one solve costs ~0.4 ms in Python).  Between solves, and on top of every solve, a 2 kHz motor-side damping layer adds
@@ -320,7 +323,6 @@ class WholeBodyController:
         import quadprog
 
         m, idx, g = self.m, self.idx, self.g
-        nv = m.nv
         dt = m.opt.timestep * self.qp_every
         ni = idx.n_ind
         mujoco.mj_fullM(m, data, self._M)

@@ -143,3 +143,13 @@ def test_stl_mpc_planner_plugs_into_the_same_interface(model):
     r = simulate(SimConfig(planner="stl-mpc", speed=0.6, duration=3.0, check_spec=False), planner=planner, model=model)
     assert not r.fell, r.fall_reason
     assert len(r.steps) >= 7
+
+
+@pytest.mark.slow
+def test_find_push_limit_bisects(model):
+    from stlc.sim.run import find_push_limit
+
+    # one bisection step on [0, 40] N: a 20 N (2 N s) push is recovered, so the bracket is [20, 40]
+    res = find_push_limit(0.0, phase=0.5, speed=0.3, f_hi=40.0, iterations=1, after=1.0, walk_after=2.0, model=model)
+    assert res["max_force_N"] == 20.0 and res["first_fail_N"] == 40.0
+    assert res["impulse_Ns"] == pytest.approx(2.0)

@@ -177,3 +177,13 @@ def test_swing_reference_follows_a_plan_path_then_lands_on_target():
     # no path: min-jerk straight line, at rest at both ends
     p0, v0, _ = ref(0.0, 0.3, target)
     assert np.allclose(p0[:, :2], ends0[:, :2]) and np.allclose(v0[:, :2], 0)
+
+
+def test_push_limit_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    from stlc.sim.plots import plot_push_limits
+
+    res = [{"planner": pl, "phase": 0.25, "direction_deg": d, "max_force_N": 100.0 + d / 10, "impulse_Ns": 10 + d / 100}
+           for pl in ("alip", "stl-mpc") for d in range(0, 360, 30)]
+    out = plot_push_limits(res, str(tmp_path / "spider.png"))
+    assert (tmp_path / "spider.png").stat().st_size > 1000 and out.endswith("spider.png")
