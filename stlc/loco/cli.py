@@ -131,7 +131,8 @@ def run_walk(args) -> int:
         if stats.get("solve_ms_median") is not None:
             print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "
                   f"relaxed {stats['relaxed']}, "
-                  f"fallbacks {stats['fallback_shift'] + stats['fallback_alip']}; solve median "
+                  f"fallbacks {stats['fallback_shift'] + stats['fallback_alip']}, "
+                  f"NaN evaluations {stats.get('nan_evals', 0)} (backtracked); solve median "
                   f"{stats['solve_ms_median']:.2f} ms, p95 {stats['solve_ms_p95']:.2f} ms")
         print(f"  wrote {trace_path}" + (f", {plot_path}" if plot_path else ""))
     return EXIT_OK if verdict.success else EXIT_VIOLATED

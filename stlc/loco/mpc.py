@@ -58,6 +58,19 @@ compiled to C (``codegen=True``, cached on disk). A solve that fails
 is used, then the ALIP step.
 Every outcome is counted in ``stats``; a command is never NaN.
 
+Touchdown commitment (``commit_window``, 0.05 s): once the previous tick's plan lands the swing foot
+within ``commit_window``, the new plan may keep or advance that touchdown but not postpone it
+(ubx of T_1 = the previous plan's remaining time). Without it, a push that overlaps the nominal
+touchdown (stance phase 0.75 of the sweep) made every tick re-plan a slightly later touchdown
+(the pushed CoM asks for a farther foothold than the speed-limited swing foot can reach in the
+time left), so the touchdown slid past the end of the push; the touchdown state then counted as the
+first of the two recovery keyframes although it was fixed during the push, and the MPC lost to ALIP,
+whose touchdown stays on schedule. A swing leg in its last tens of milliseconds is committed anyway.
+
+NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
+prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
+``stats["nan_evals"]`` instead of printed (``_CountEvalWarnings``); other output passes through.
+
 The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
 IPOPT with the robustness constraint released ("relaxed": the spec is infeasible from this state
@@ -143,6 +156,10 @@ class MpcConfig:
     reach_mpc: float = 0.5         # CoM reach kept by the plan (the plant falls at gait.reach_max)
     dt_min: float = 0.01           # shortest remaining step the plan may choose [s]
     rho_min: float = 0.0           # the spec constraint: rho >= rho_min
+    # touchdown commitment: once the previous plan's touchdown is less than this far away [s], the
+    # new plan may keep or advance it but not postpone it (the swing leg is in its final descent).
+    # 0 disables. See the module docstring ("Touchdown commitment").
+    commit_window: float = 0.05
     # The NLP needs a smooth robustness: with the exact min/max (Standard) IPOPT stalls at the kinks
     # (max_iter on most ticks in a probe); LogSumExp(k) converges in a few iterations. Its value is
     # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
@@ -192,6 +209,48 @@ def spec_robustness(doc, spec_name: str, semantics: str, signal: bool = False) -
         return rho if signal else rho[0]
 
     return build
+
+
+class _CountEvalWarnings:
+    """Route casadi's evaluation warnings ("nlp_g failed: NaN detected for output g ...") during a
+    solve into ``stats["nan_evals"]`` instead of stderr. IPOPT treats such an evaluation as a failed
+    trial point and backtracks, so they are not errors, but they cluttered ``stlc walk``'s output.
+    casadi writes its messages through Python's ``sys.stderr`` in pieces; they are collected into
+    lines, the NaN/Inf warnings counted and any other line passed on unchanged."""
+
+    def __init__(self, stats: dict):
+        self.stats = stats
+
+    def write(self, text: str) -> int:
+        self._buf += text
+        while "\n" in self._buf:
+            line, self._buf = self._buf.split("\n", 1)
+            self._line(line + "\n")
+        return len(text)
+
+    def _line(self, line: str) -> None:
+        if "NaN detected" in line or "Inf detected" in line:
+            self.stats["nan_evals"] = self.stats.get("nan_evals", 0) + 1
+        else:
+            self._stderr.write(line)
+
+    def flush(self) -> None:
+        pass
+
+    def __enter__(self):
+        import sys
+
+        self._stderr, self._buf = sys.stderr, ""
+        sys.stderr = self
+        return self
+
+    def __exit__(self, *exc):
+        import sys
+
+        sys.stderr = self._stderr
+        if self._buf:
+            self._line(self._buf)
+        return False
 
 
 class StlMpc:
@@ -395,7 +454,7 @@ class StlMpc:
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
         self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
-                      "solve_times": [], "solve_cpu_times": [], "iterations": []}
+                      "nan_evals": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
         self._lam_x = None
@@ -466,6 +525,11 @@ class StlMpc:
         c = self.cfg
         P = self._params(state)
         lbx, ubx = self._bounds(state.t_step)
+        prev = self._last_plan
+        if c.commit_window > 0 and prev is not None and self._z is not None and state.side == self._last_side:
+            left = float(prev.durations[0]) - (state.t - self._last_t)
+            if left <= c.commit_window:
+                ubx[0] = max(min(ubx[0], left), lbx[0])
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
@@ -483,7 +547,8 @@ class StlMpc:
                 args["lam_g0"] = self._lam_g
                 args["lam_x0"] = self._lam_x
             try:
-                out = solver(**args)
+                with _CountEvalWarnings(self.stats):
+                    out = solver(**args)
             except RuntimeError:  # casadi raises on evaluation errors (e.g. NaN in a function)
                 continue
             st = solver.stats()

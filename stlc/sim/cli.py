@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -38,6 +39,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="sim_out", help="output directory (default sim_out)")
     p.add_argument("--qp-rate", type=float, default=500.0, metavar="HZ",
                    help="QP rate [Hz] under the 2 kHz damping layer (2000, 1000, 500, ...; default 500)")
+    p.add_argument("--monitor", choices=("offline", "online"), default="offline",
+                   help="online: also watch the spec sample by sample while running and stop at the first "
+                        "sure violation (stlc.online); the offline check of the whole trace always runs")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -85,7 +89,8 @@ def run(args) -> int:
 
     recorder = FrameRecorder() if args.video else None
     cfg = SimConfig(planner=args.planner, speed=args.speed, duration=args.duration, push=push, qp_every=qp_every,
-                    record_frames=recorder, progress=not args.quiet)
+                    record_frames=recorder, progress=not args.quiet,
+                    monitor="online" if args.monitor == "online" else None)
     try:
         result = simulate(cfg)
     except ModelUnavailable as exc:
@@ -118,13 +123,16 @@ def run(args) -> int:
                                                   "phase": push.phase, "duration_s": push.duration,
                                                   "impulse_Ns": push.impulse}
     summary["files"] = files
+    if result.monitor:
+        summary["online_monitor"] = {k: (None if isinstance(v, float) and math.isinf(v) else v)
+                                     for k, v in result.monitor.items()}
     with open(os.path.join(args.out, "result.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_human(summary)
-    failed = result.fell or summary.get("verdict") is False
+    failed = result.fell or summary.get("verdict") is False or bool(result.monitor.get("violated"))
     return EXIT_FAIL if failed else EXIT_OK
 
 
@@ -152,6 +160,13 @@ def _print_human(s: dict) -> None:
         print(f"spec: not checked ({s['check_note']})")
     else:
         print(f"spec {s['check_note']}: {'satisfied' if s['verdict'] else 'VIOLATED'} (robustness {s['robustness']:.4f})")
+    mon = s.get("online_monitor")
+    if mon:
+        if mon["violated"]:
+            print(f"online monitor: VIOLATED, run stopped at t = {mon['stopped_at']:.2f} s ({mon['reason']})")
+        else:
+            skipped = f"; not watchable online: {', '.join(mon['skipped'])}" if mon["skipped"] else ""
+            print(f"online monitor: no violation seen{skipped}")
     for k, v in s["files"].items():
         print(f"wrote {k}: {v}")
 

@@ -115,6 +115,8 @@ class SimConfig:
     pivot: str = "ankle"  # stance-foot point for the planner and the trace: "ankle" or "center"
     record_timing: bool = False  # keep every QP solve time in RunResult.timing
     check_spec: bool = True  # run check_trace on the trace at the end (verdict + robustness)
+    monitor: Optional[str] = None  # "online": watch the spec sample by sample while running (stlc.online)
+    stop_on_violation: bool = True  # with monitor="online": end the run at the first sure violation
 
 
 @dataclass
@@ -133,6 +135,7 @@ class RunResult:
     tracking: dict
     check: dict = field(default_factory=dict)
     config: Optional[SimConfig] = None
+    monitor: dict = field(default_factory=dict)  # the online watch's verdict (monitor="online")
     timing: dict = field(default_factory=dict)  # planner_s, qp_s: per-call wall times [s]
     planner_stats: dict = field(default_factory=dict)
 
@@ -366,6 +369,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
         except ImportError:
             pbar = None
 
+    watch = _online_watch(cfg, w) if cfg.monitor == "online" else None
+    violation = None
     wall0 = _time.perf_counter()
     cpu0 = _time.process_time()
     for k in range(n_total):
@@ -539,6 +544,12 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
             tg = plan.footholds[0] if (plan is not None and swing_ref is not None) else (np.nan, np.nan)
             trace["target_x"].append(float(tg[0])); trace["target_y"].append(float(tg[1]))
             trace["push_fx"].append(float(d.xfrc_applied[idx.pelvis, 0])); trace["push_fy"].append(float(d.xfrc_applied[idx.pelvis, 1]))
+            if watch is not None and violation is None:
+                # Times are re-based on the trace's first sample: the spec's t = 0 is the start of walking.
+                if watch.update(d.time - trace["time"][0], {s: trace[s][-1] for s in watch.signals}):
+                    violation = {"time": d.time, "reason": watch.reason}
+                    if cfg.stop_on_violation:
+                        break
         if cfg.record_frames is not None and k % frame_every == 0:
             tr0 = _time.perf_counter()
             cfg.record_frames(m, d)
@@ -568,6 +579,10 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
         res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}
     res.timing = {"planner_s": np.asarray(plan_times), "qp_s": np.asarray(wbc.solve_times or []),
                   "cpu_s": cpu, "rtf_cpu": sim_time / cpu if cpu > 0 else float("inf")}
+    if watch is not None:
+        watch.finish()
+        res.monitor = {"violated": watch.violated, "robustness_bound": watch.bound, "reason": watch.reason,
+                       "skipped": list(watch.skipped), "stopped_at": violation["time"] if violation else None}
     if cfg.check_spec:
         res.check = check_trace(trace, params={"w": w})
     return res
@@ -582,6 +597,27 @@ def write_trace_csv(trace: dict, path: str) -> None:
         wr.writerow(cols)
         for i in range(n):
             wr.writerow([f"{trace[c][i]:.6g}" for c in cols])
+
+
+def _spec_path(spec_file: str) -> str:
+    """A relative spec path is tried as given, then against the repository root."""
+    if not os.path.isabs(spec_file) and not os.path.exists(spec_file):
+        root = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+        cand = os.path.join(root, spec_file)
+        if os.path.exists(cand):
+            return cand
+    return spec_file
+
+
+def _online_watch(cfg: SimConfig, w: float):
+    """The online early-stop watch of the locomotion spec (``stlc.online.early_stop``): every final
+    value of an ``always`` part bounds rho(0) from above, so the first negative one is a sure violation."""
+    import stlc
+    from stlc.online import early_stop
+
+    spec_file = _spec_path(os.environ.get("STLC_SIM_SPEC", DEFAULT_SPEC_FILE))
+    spec_name = os.environ.get("STLC_SIM_SPEC_NAME", DEFAULT_SPEC_NAME)
+    return early_stop(stlc.load(spec_file, params={"w": w}), spec_name, dt=cfg.trace_dt)
 
 
 def check_trace(trace: dict, spec_file: Optional[str] = None, spec_name: Optional[str] = None,
@@ -607,11 +643,7 @@ def check_trace(trace: dict, spec_file: Optional[str] = None, spec_name: Optiona
         load = getattr(stlc, "load")
     except (ImportError, AttributeError):
         return {"verdict": None, "robustness": None, "note": "stlc.load is not available (language core not installed yet)"}
-    if not os.path.isabs(spec_file) and not os.path.exists(spec_file):
-        root = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
-        cand = os.path.join(root, spec_file)
-        if os.path.exists(cand):
-            spec_file = cand
+    spec_file = _spec_path(spec_file)
     if not os.path.exists(spec_file):
         return {"verdict": None, "robustness": None, "note": f"spec file {spec_file} not found"}
     signals = {k: np.asarray(trace[k], dtype=float) for k in TRACE_SIGNALS}

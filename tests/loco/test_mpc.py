@@ -94,6 +94,40 @@ def test_failed_solves_are_counted_and_answered(gait, doc):
     assert s["fallback_alip"] >= 1 and len(s["solve_times"]) == 3
 
 
+def test_touchdown_commitment_never_postpones_an_imminent_touchdown(mpc, gait):
+    """A forward push across the nominal touchdown (phase 0.75): without the commitment every tick
+    re-planned a slightly later touchdown (by up to 25 ms in a probe); with it, once the planned
+    touchdown is within commit_window, no solved plan lands later than the previous one."""
+    mpc.reset()
+    log = []
+    simulate(mpc, gait, Push(210.0, 0.0, 0.75), steps_after_push=1,
+             on_tick=lambda st, c: log.append((st.t, st.side, c.t_remaining, c.status)))
+    checked = 0
+    for (t0, s0, r0, _), (t1, s1, r1, status) in zip(log, log[1:]):
+        left = r0 - (t1 - t0)
+        if s0 == s1 and left <= mpc.cfg.commit_window and status.startswith("solved"):
+            checked += 1
+            assert r1 <= max(left, mpc.cfg.dt_min) + 1e-7
+    assert checked >= 3
+
+
+def test_nan_evaluation_warnings_are_counted_not_printed(capsys):
+    from stlc.loco.mpc import _CountEvalWarnings
+
+    x = ca.SX.sym("x")
+    f = ca.if_else(x > 0.5, float("nan"), (x - 2) ** 2)
+    solver = ca.nlpsol("nan_probe", "ipopt", {"x": x, "f": f},
+                       {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 5})
+    stats = {}
+    with _CountEvalWarnings(stats):
+        solver(x0=0, lbx=-1, ubx=3)
+        import sys
+        sys.stderr.write("an unrelated line\n")
+    err = capsys.readouterr().err
+    assert stats["nan_evals"] > 0
+    assert "NaN detected" not in err and "an unrelated line" in err
+
+
 def test_closed_loop_nominal_walk(mpc, gait, doc):
     r = simulate(mpc, gait, None, steps_after_push=4)
     v = evaluate_recovery(r, doc)
@@ -123,6 +157,18 @@ def test_stl_mpc_withstands_at_least_the_alip_push(direction, gait):
     assert ours.max_force >= base.max_force - resolution
     if direction == 90:   # inward lateral: clearly larger
         assert ours.max_force >= 1.2 * base.max_force
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("direction", [0, 330])
+def test_stl_mpc_withstands_the_alip_push_across_the_nominal_touchdown(direction, gait):
+    """Phase 0.75: the push overlaps the nominal touchdown (the touchdown commitment's case)."""
+    from stlc.loco.sweep import SweepConfig, max_recoverable_force
+
+    cfg = SweepConfig(directions=(direction,), phases=(0.75,), iterations=5, f_max=400.0, workers=1)
+    ours = max_recoverable_force("stl-mpc", direction, 0.75, cfg, gait)
+    base = max_recoverable_force("alip", direction, 0.75, cfg, gait)
+    assert ours.max_force >= base.max_force - cfg.f_max / 2 ** cfg.iterations
 
 
 @pytest.mark.slow

@@ -9,8 +9,7 @@ pytestmark = pytest.mark.menagerie
 
 @pytest.fixture(scope="module")
 def model():
-    pytest.importorskip("mujoco")
-    pytest.importorskip("quadprog")
+    # mujoco and quadprog are in requirements.txt: a missing one is an install bug, not a skip.
     from stlc.sim.scene import ModelUnavailable, build_model
 
     try:
