@@ -135,6 +135,8 @@ def _future_extremum(a: int, b: int, is_min: bool) -> _Op:
     j = 0
     ident = INF if is_min else -INF
 
+    # Two copies that differ only in the comparison: this is the per-sample hot path, and a
+    # comparison passed as a function would cost a Python call per deque element.
     if is_min:
         def push(x):
             nonlocal j

@@ -7,17 +7,6 @@ import pytest
 pytestmark = pytest.mark.menagerie
 
 
-@pytest.fixture(scope="module")
-def model():
-    # mujoco and quadprog are in requirements.txt: a missing one is an install bug, not a skip.
-    from stlc.sim.scene import ModelUnavailable, build_model
-
-    try:
-        return build_model()
-    except ModelUnavailable as exc:
-        pytest.skip(f"Cassie model unavailable: set MENAGERIE_ROOT to a MuJoCo Menagerie root ({exc})")
-
-
 def test_scene_contacts_gravity_and_plant(model):
     import mujoco
 

@@ -1,5 +1,4 @@
 """`stlc sim --monitor online`: the locomotion run watches its spec while it runs and stops early."""
-import os
 from pathlib import Path
 
 import pytest
@@ -8,16 +7,6 @@ from stlc.sim.run import SimConfig, simulate
 
 pytestmark = pytest.mark.menagerie
 ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def model():
-    from stlc.sim.scene import ModelUnavailable, build_model
-
-    try:
-        return build_model()
-    except ModelUnavailable as exc:
-        pytest.skip(f"Cassie model unavailable: set MENAGERIE_ROOT to a MuJoCo Menagerie root ({exc})")
 
 
 def test_online_watch_stops_the_run_at_the_first_sure_violation(model, tmp_path, monkeypatch):
