@@ -526,11 +526,17 @@ class StlMpc:
         P = self._params(state)
         lbx, ubx = self._bounds(state.t_step)
         prev = self._last_plan
+        committed = False
         if c.commit_window > 0 and prev is not None and self._z is not None and state.side == self._last_side:
             left = float(prev.durations[0]) - (state.t - self._last_t)
             if left <= c.commit_window:
                 ubx[0] = max(min(ubx[0], left), lbx[0])
+                committed = True
         z0 = self._initial_guess(state, lbx, ubx)
+        if committed:
+            # the shifted warm start sits exactly on the new bound: start 1 ms inside it (an
+            # interior-point start on the bound cost FATROP ~2x the iterations, p95 11 vs 9 ms)
+            z0[0] = max(min(z0[0], ubx[0] - 1e-3), lbx[0])
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
         status, sol = None, None
