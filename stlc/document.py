@@ -218,7 +218,7 @@ class Document:
         formula = self.discretised(name, dt)
         arrays = self.check_signals(name, signals, dt, check_horizon)
         rho, _ = robustness_signal(formula, arrays, dt, semantics, self.param_env(params),
-                                   self._numpy_functions(name), self.sources)
+                                   self.extern_functions(name), self.sources)
         return rho
 
     def evaluate(self, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
@@ -230,7 +230,7 @@ class Document:
         formula = self.discretised(name, dt)
         arrays = self.check_signals(name, signals, dt, True)
         rho, lowering = robustness_signal(formula, arrays, dt, semantics, self.param_env(params),
-                                          self._numpy_functions(name), self.sources)
+                                          self.extern_functions(name), self.sources)
         return formula, rho, lowering
 
     def param_env(self, params: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
@@ -241,16 +241,17 @@ class Document:
             env[key] = value
         return env
 
-    def _numpy_functions(self, name: str) -> dict[str, Callable]:
-        needed = self.info(name).externs
-        have = self.functions("numpy")
-        missing = [f for f in needed if f not in have]
+    def extern_functions(self, name: str, backend: str = "numpy") -> dict[str, Callable]:
+        """The ``backend`` implementations of the externs spec ``name`` calls (E232 if one is missing).
+        Every backend asks here, so the rule and its message live in one place."""
+        have = self.functions(backend)
+        missing = [f for f in self.info(name).externs if f not in have]
         if missing:
             decl = self.scope.externs[missing[0]]
-            raise SpecError([Diagnostic("E232", f"extern '{missing[0]}' has no numpy implementation", decl.span,
-                                        f"register one: doc.register('{missing[0]}', fn, backend='numpy')")],
+            raise SpecError([Diagnostic("E232", f"extern '{missing[0]}' has no {backend} implementation", decl.span,
+                                        f"register one: doc.register('{missing[0]}', fn, backend='{backend}')")],
                             self.sources)
-        return have
+        return {f: have[f] for f in self.info(name).externs}
 
     def check_signals(self, name: str, signals: Mapping[str, Any], dt: float, check_horizon: bool = True):
         """Validate numpy signals for spec ``name``: present, 1-D, same length, finite; long enough."""

@@ -18,16 +18,6 @@ K = 50.0
 
 
 @pytest.fixture(scope="module")
-def gait():
-    return Gait()
-
-
-@pytest.fixture(scope="module")
-def doc(gait):
-    return load_loco_spec(gait)
-
-
-@pytest.fixture(scope="module")
 def mpc(gait, doc):
     # the SX virtual machine: no C compile in the fast tests (same NLP, slower evaluations)
     return StlMpc(gait, MpcConfig(codegen=False, semantics=f"lse:{K:g}"), doc=doc)

@@ -10,16 +10,6 @@ from stlc.loco.lipm import Gait
 from stlc.loco.reduced_sim import SIGNALS, Push, evaluate_recovery, load_loco_spec, simulate
 
 
-@pytest.fixture(scope="module")
-def gait():
-    return Gait()
-
-
-@pytest.fixture(scope="module")
-def doc(gait):
-    return load_loco_spec(gait)
-
-
 def test_trace_has_every_signal_on_a_uniform_grid(gait):
     r = simulate(AlipFootPlacement(gait), gait, None, steps_after_push=4)
     tr = r.trace

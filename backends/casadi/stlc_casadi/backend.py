@@ -34,16 +34,9 @@ def _semantics(semantics: Optional[Semantics]) -> Semantics:
 
 
 def extern_functions(doc, name: str) -> dict:
-    """The casadi implementations of the externs spec ``name`` calls (E232 if one is missing)."""
-    needed = doc.info(name).externs
-    have = doc.functions("casadi")
-    missing = [f for f in needed if f not in have]
-    if missing:
-        decl = doc.scope.externs[missing[0]]
-        raise SpecError([Diagnostic("E232", f"extern '{missing[0]}' has no casadi implementation", decl.span,
-                                    f"register one: doc.register('{missing[0]}', fn, backend='casadi'), "
-                                    f"fn taking and returning casadi columns")], doc.sources)
-    return {f: have[f] for f in needed}
+    """The casadi implementations of the externs spec ``name`` calls (E232 if one is missing);
+    each takes and returns casadi columns."""
+    return doc.extern_functions(name, "casadi")
 
 
 def as_column(value, signal: str = "signal"):

@@ -72,7 +72,7 @@ class TorchBackend:
 
         ops = TorchOps(n, dtype, device)
         env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
-        functions = _functions(doc, name, info)
+        functions = doc.extern_functions(name, "torch")
         rho = ops.broadcast(TorchLowering(ops, semantics, tensors, env, functions)(formula))
 
         batch = torch.broadcast_shapes(*(t.shape[:-1] for t in tensors.values())) if tensors else ()
@@ -181,14 +181,3 @@ def _check_tensors(doc, name, info, hor, signals, dt, check_horizon, dtype, devi
                 "record a longer trace, shorten the spec's intervals, or pass check_horizon=False")], doc.sources)
     tensors = {s: t.to(device=device, dtype=dtype) for s, t in given.items()}
     return tensors, n, dtype, device
-
-
-def _functions(doc, name, info) -> dict:
-    have = doc.functions("torch")
-    missing = [f for f in info.externs if f not in have]
-    if missing:
-        decl = doc.scope.externs[missing[0]]
-        raise SpecError([Diagnostic("E232", f"extern '{missing[0]}' has no torch implementation", decl.span,
-                                    f"register one: doc.register('{missing[0]}', fn, backend='torch')")],
-                        doc.sources)
-    return have
