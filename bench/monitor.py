@@ -2,6 +2,7 @@
 
     python bench/monitor.py                 # N = 1e3, 1e4, 1e5; prints a markdown table
     python bench/monitor.py --repeat 15 --sizes 1000 10000
+    python bench/monitor.py --smooth-only      # only the smooth-until table (scan vs the old loop)
 
 For each formula and N, the full robustness signal (every sample) is computed by
 
@@ -16,6 +17,12 @@ For each formula and N, the full robustness signal (every sample) is computed by
   d = a..b of whole-array ``minimum``/``maximum``, O(n * b) but vectorised);
 * ``swv``: for reference, ``numpy.lib.stride_tricks.sliding_window_view(...).min(axis=1)`` windows
   (the obvious vectorised O(n * w) way).
+
+A second table times the smooth semantics (``LogSumExp(10)``) of ``until``: the Moebius-map scan of
+:mod:`stlc.smooth_until` that the monitor uses ("scan") against the sequential loop it replaced,
+``NumpyOps.recurrence`` ("loop", patched in for the run), on the bounded ``until`` formula (an
+unbounded scan plus windows) and on the unbounded ``(x > -1) until (y > 1)``; rtamt has no smooth
+semantics. Both are checked equal (to 1e-9) first.
 
 All results are checked equal (to 1e-12) before timing. rtamt is skipped for an N where its projected
 time (linear from the previous N) exceeds 60 s. Timings: median and p95 over ``--repeat`` runs
@@ -35,7 +42,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 import stlc
-from stlc.monitor import robustness_signal
+from stlc.monitor import NumpyOps, robustness_signal
 
 DT = 0.01
 
@@ -147,6 +154,49 @@ def fmt_time(t):
     return f"{t:.2f} s"
 
 
+SMOOTH = {
+    "until": "(x > -1) until[0.1, 0.5] (y > 1)",
+    "until unbounded": "(x > -1) until (y > 1)",
+}
+
+
+def smooth_table(sizes, repeat, loop_repeat):
+    """Smooth until: the vectorised scan vs the sequential loop (``NumpyOps.recurrence``)."""
+    sem = stlc.LogSumExp(10.0)
+    print(f"\nsmooth until, {sem}: median / p95 over {repeat} runs (loop {loop_repeat})\n")
+    header = "| formula | N | scan median | scan p95 | loop median | loop p95 | loop / scan |"
+    print(header)
+    print("|" + "|".join(["---"] * (header.count("|") - 1)) + "|")
+    scan = NumpyOps.until_scan
+
+    def loop(self, f, g, semantics, future):
+        return self.recurrence(f, g, semantics, future)
+
+    for name, text in SMOOTH.items():
+        doc = stlc.loads(f"signal x, y\nspec phi = {text}\n", f"<smooth {name}>")
+        for n in sizes:
+            rng = np.random.default_rng(n)
+            signals = {"x": rng.normal(size=n), "y": rng.normal(size=n)}
+
+            def run():
+                return doc.robustness("phi", signals, DT, semantics=sem, check_horizon=False)
+
+            fast = run()
+            fast_t = median_p95(timed(run, repeat))
+            NumpyOps.until_scan = loop
+            try:
+                slow = run()
+                slow_t = median_p95(timed(run, loop_repeat))
+            finally:
+                NumpyOps.until_scan = scan
+            finite = np.isfinite(slow)
+            assert np.array_equal(np.isinf(fast), np.isinf(slow)) and np.array_equal(fast[~finite], slow[~finite])
+            assert np.allclose(fast[finite], slow[finite], rtol=1e-9, atol=1e-9), name
+            print(f"| {name} | {n:.0e} | {fmt_time(fast_t[0])} | {fmt_time(fast_t[1])} | {fmt_time(slow_t[0])} "
+                  f"| {fmt_time(slow_t[1])} | {slow_t[0] / fast_t[0]:.1f}x |", flush=True)
+    print(f"\nsmooth formulas: " + "; ".join(f"{k}: `{v}`" for k, v in SMOOTH.items()))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1_000, 10_000, 100_000])
@@ -154,7 +204,14 @@ def main(argv=None) -> int:
     parser.add_argument("--rtamt-repeat", type=int, default=3)
     parser.add_argument("--rtamt-limit", type=float, default=60.0, help="skip rtamt above this projected time (s)")
     parser.add_argument("--formulas", nargs="+", default=list(FORMULAS))
+    parser.add_argument("--loop-repeat", type=int, default=5, help="runs of the smooth until's old loop")
+    parser.add_argument("--smooth-only", action="store_true", help="only the smooth-until table")
     args = parser.parse_args(argv)
+    if args.smooth_only:
+        print(f"python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}, "
+              f"{platform.machine()}, dt = {DT} s")
+        smooth_table(args.sizes, args.repeat, args.loop_repeat)
+        return 0
 
     try:
         import rtamt  # noqa: F401
@@ -218,6 +275,7 @@ def main(argv=None) -> int:
     print("targets: rtamt / stlc >= 100 at N = 1e4; stlc / hand <= 3")
     for note in notes:
         print(f"note: {note}")
+    smooth_table(args.sizes, args.repeat, args.loop_repeat)
     return 0
 
 

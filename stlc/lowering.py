@@ -21,7 +21,10 @@ against that API:
 
   both exact in the max-min lattice, and the unbounded ``(f U g)(k) = max(g_k, min(f_k, (f U g)(k+1)))``,
   a recurrence of clamp maps ``u -> max(A, min(B, u))`` that compose in closed form, so it is an
-  associative scan (``O(n log n)`` vectorised; a plain loop for the smooth semantics).
+  associative scan (``O(n log n)`` vectorised). Under the smooth semantics the maps are Moebius maps of
+  ``e^{kU}``, which compose too: backends override :meth:`ArrayOps.until_scan` with the scan of
+  :mod:`stlc.smooth_until` (numpy and torch do); the generic fallback is :meth:`ArrayOps.recurrence`, a
+  loop.
 """
 
 from __future__ import annotations

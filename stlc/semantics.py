@@ -25,7 +25,9 @@ offline semantics exactly. :class:`LogSumExp` replaces them with
 a consistent pair (``min_k(x) = -max_k(-x)`` exactly, so ``not`` commutes as in the standard case) with
 ``min(x) - log(m)/k <= min_k(x) <= min(x)`` and ``max(x) <= max_k(x) <= max(x) + log(m)/k`` for ``m``
 values. Windows aggregate flat (one log-sum-exp over the whole window, not nested pairs). The smooth
-``until`` uses the same window decomposition as the exact one with smooth ``conj``/``disj``.
+``until`` uses the same window decomposition as the exact one with smooth ``conj``/``disj``; its
+unbounded core, the recurrence ``U_k = disj(g_k, conj(f_k, U_{k+1}))``, is evaluated exactly (to
+rounding) by a vectorised scan of Moebius maps (:mod:`stlc.smooth_until`), not a loop.
 """
 
 from __future__ import annotations

@@ -30,10 +30,13 @@ Every kernel is vectorised over time and uses ``O(n)`` memory whatever the windo
   matrix products, which are associative, so the whole recurrence is a doubling scan of 2x2 matrices
   kept in log space (each entry of a product is a ``logaddexp``) and normalised so the ``(2,2)`` entry
   is 1; with ``U = -inf`` past the trace (``z = 0``) the answer is ``U_k = log(M_12 / M_22) / k``.
-  ``O(n log n)`` work in ``log n`` vectorised steps instead of ``n`` sequential ones. It runs in
+  Two levels (within blocks of 16 samples, then over the blocks' products): about ``O(n)`` work in
+  ``O(log n)`` vectorised steps instead of ``n`` sequential ones. It runs in
   float64 (entries of long products grow like ``n k |g - f|``). Infinite operands (``true``,
   ``false``, empty windows at the trace's end) get finite stand-ins that act exactly like them (see
-  :func:`_finite_stand_ins`); :meth:`TorchOps.recurrence` is the plain loop, kept as the reference.
+  :func:`stlc.smooth_until.finite_stand_ins`). The scan is written once, against numpy's names, in
+  :mod:`stlc.smooth_until` (the numpy monitor runs the same code); :meth:`TorchOps.recurrence` is the
+  plain loop, kept as the reference.
 
 Infinite robustness values never produce NaN gradients here: ``logaddexp`` is written so both
 arguments may be the same infinity, and ``logcumsumexp``'s NaN gradient at infinite entries is
@@ -42,7 +45,6 @@ replaced by 0 (those entries are constants or padding; no signal reaches them).
 
 from __future__ import annotations
 
-import math
 from typing import Callable, Optional
 
 import torch
@@ -50,6 +52,7 @@ import torch.nn.functional as F
 
 from stlc.lowering import INF, ArrayOps, Lowering
 from stlc.semantics import LogSumExp, Semantics, Standard
+from stlc.smooth_until import smooth_until_scan as _shared_smooth_until_scan
 
 
 class TorchOps(ArrayOps):
@@ -287,58 +290,8 @@ def block_window(x: torch.Tensor, w: int, kind: str, identity: float) -> torch.T
 
 def smooth_until_scan(f: torch.Tensor, g: torch.Tensor, k: float, future: bool) -> torch.Tensor:
     """Unbounded smooth ``f until g`` (``future``) or ``f since g`` under
-    :class:`~stlc.semantics.LogSumExp` (``k``): the Moebius-map scan of the module docstring.
-
-    A map is kept as ``(p, q, r) = log(M_11, M_12, M_21) - log M_22``. The scan composes
-    ``M^{(2s)}_i = M^{(s)}_i M^{(s)}_{i+s}`` (``i-s`` for ``since``), padding with the identity
-    ``(0, -inf, -inf)`` past the trace; all entries of the left factor stay finite. Infinite operands
-    are first replaced by finite stand-ins (:func:`_finite_stand_ins`) and infinite results restored.
-    """
+    :class:`~stlc.semantics.LogSumExp` (``k``): the Moebius-map scan of the module docstring, the one
+    implementation :func:`stlc.smooth_until.smooth_until_scan` that the numpy monitor runs too, here
+    on torch tensors in float64 (or a wider input dtype), with the stand-ins' bounds detached."""
     work = torch.float64 if f.dtype in (torch.float16, torch.bfloat16, torch.float32) else f.dtype
-    n = f.shape[-1]
-    f, g, top, bottom = _finite_stand_ins(f.to(work), g.to(work), k, n)
-    kf, kg = f * k, g * k
-    zero = torch.zeros((), dtype=work, device=f.device)
-    p = torch.logaddexp(kg - kf, zero)
-    q = kg
-    r = -kf
-    step = 1 if future else -1
-
-    def shifted(t: torch.Tensor, s: int, fill: float) -> torch.Tensor:
-        if step > 0:
-            return F.pad(t[..., s:], (0, s), value=fill)
-        return F.pad(t[..., :-s], (s, 0), value=fill)
-
-    size = 1
-    while size < n:
-        p2, q2, r2 = shifted(p, size, 0.0), shifted(q, size, -INF), shifted(r, size, -INF)
-        c22 = torch.logaddexp(r + q2, zero)
-        c11 = torch.logaddexp(p + p2, q + r2)
-        c12 = torch.logaddexp(p + q2, q)
-        c21 = torch.logaddexp(r + p2, r2)
-        p, q, r = c11 - c22, c12 - c22, c21 - c22
-        size *= 2
-    u = q / k
-    inf = torch.full((), INF, dtype=work, device=u.device)
-    return torch.where(u >= top, inf, torch.where(u <= bottom, -inf, u))
-
-
-def _finite_stand_ins(f: torch.Tensor, g: torch.Tensor, k: float, n: int):
-    """Replace the infinite entries of ``f`` and ``g`` by finite values that act exactly like them.
-
-    With ``A``/``B`` the largest/smallest finite entry of the trace (or 0) and ``d = (log(n+1) + 60)/k``,
-    every finite robustness of the until lies in ``[B - log(n)/k, A + log(n)/k]``, strictly inside
-    ``(B - d, A + d)``. ``g = +inf`` becomes ``A + 2d`` (its results stay ``>= A + 2d``), ``f = +inf``
-    becomes ``A + 4d`` (``conj`` with it is the identity on every value below ``A + 3d`` to a relative
-    ``e^-60``), and symmetrically ``f = -inf`` becomes ``B - 2d``, ``g = -inf`` becomes ``B - 4d``. The
-    results ``>= A + d`` are then ``+inf`` and those ``<= B - d`` are ``-inf``, as in the exact recurrence;
-    the others are unchanged to rounding. No host synchronisation is needed.
-    """
-    zero = torch.zeros((), dtype=f.dtype, device=f.device)
-    finite_f, finite_g = torch.where(torch.isfinite(f), f, zero), torch.where(torch.isfinite(g), g, zero)
-    top = torch.maximum(finite_f.amax(-1, keepdim=True), finite_g.amax(-1, keepdim=True)).detach()
-    bottom = torch.minimum(finite_f.amin(-1, keepdim=True), finite_g.amin(-1, keepdim=True)).detach()
-    d = (math.log(n + 1) + 60.0) / k
-    f = torch.where(f == INF, top + 4 * d, torch.where(f == -INF, bottom - 2 * d, f))
-    g = torch.where(g == INF, top + 2 * d, torch.where(g == -INF, bottom - 4 * d, g))
-    return f, g, top + d, bottom - d
+    return _shared_smooth_until_scan(f.to(work), g.to(work), k, future, xp=torch, detach=torch.Tensor.detach)
