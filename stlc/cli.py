@@ -171,8 +171,8 @@ def run_check(args) -> int:
             rho = stream_signal(doc, name, signals, trace.dt, semantics)
             lowering = None
         elif args.backend != "numpy":
-            arrays = doc.check_signals(name, signals, trace.dt)
-            rho = np.asarray(doc.robustness(name, arrays, trace.dt, semantics=semantics, backend=args.backend),
+            doc.check_signals(name, signals, trace.dt)   # the reference checks first, whatever the backend
+            rho = np.asarray(doc.robustness(name, signals, trace.dt, semantics=semantics, backend=args.backend),
                              dtype=float).reshape(-1)
             lowering = None
         else:

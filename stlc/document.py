@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections import abc
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -93,6 +94,25 @@ class SpecInfo:
     externs: tuple[str, ...]
     horizon: float              # seconds (inf if unbounded)
     history: float              # seconds
+
+
+@dataclass(frozen=True, eq=False)
+class CheckedSignals(abc.Mapping):
+    """What :meth:`Document.check_signals` returns: the validated signals the spec reads, as float
+    numpy arrays by name (this is a read-only mapping of them), and ``n``, the trace's length in
+    samples, which holds even for a spec that reads no signal (``arrays`` is then empty)."""
+
+    arrays: Mapping[str, Any]
+    n: int
+
+    def __getitem__(self, name: str):
+        return self.arrays[name]
+
+    def __iter__(self):
+        return iter(self.arrays)
+
+    def __len__(self) -> int:
+        return len(self.arrays)
 
 
 class Document:
@@ -216,9 +236,9 @@ class Document:
         from .monitor import robustness_signal
 
         formula = self.discretised(name, dt)
-        arrays = self.check_signals(name, signals, dt, check_horizon)
-        rho, _ = robustness_signal(formula, arrays, dt, semantics, self.param_env(params),
-                                   self.extern_functions(name), self.sources)
+        checked = self.check_signals(name, signals, dt, check_horizon)
+        rho, _ = robustness_signal(formula, checked.arrays, dt, semantics, self.param_env(params),
+                                   self.extern_functions(name), self.sources, n=checked.n)
         return rho
 
     def evaluate(self, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
@@ -228,9 +248,9 @@ class Document:
         from .monitor import robustness_signal
 
         formula = self.discretised(name, dt)
-        arrays = self.check_signals(name, signals, dt, True)
-        rho, lowering = robustness_signal(formula, arrays, dt, semantics, self.param_env(params),
-                                          self.extern_functions(name), self.sources)
+        checked = self.check_signals(name, signals, dt, True)
+        rho, lowering = robustness_signal(formula, checked.arrays, dt, semantics, self.param_env(params),
+                                          self.extern_functions(name), self.sources, n=checked.n)
         return formula, rho, lowering
 
     def param_env(self, params: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
@@ -253,8 +273,12 @@ class Document:
                             self.sources)
         return {f: have[f] for f in self.info(name).externs}
 
-    def check_signals(self, name: str, signals: Mapping[str, Any], dt: float, check_horizon: bool = True):
-        """Validate numpy signals for spec ``name``: present, 1-D, same length, finite; long enough."""
+    def check_signals(self, name: str, signals: Mapping[str, Any], dt: float,
+                      check_horizon: bool = True) -> CheckedSignals:
+        """Validate numpy signals for spec ``name``: present, 1-D, same length, finite; long enough.
+
+        Returns a :class:`CheckedSignals`: a mapping of the spec's signals as float arrays, and the
+        trace's length ``n`` (from every signal given, so also for a spec that reads none)."""
         import numpy as np
 
         info = self.info(name)
@@ -299,9 +323,7 @@ class Document:
                             f"horizon is {hor:g} samples ({hor * dt:g} s), so {int(hor) + 1} samples are needed",
                     self.scope.specs[name].span, "record a longer trace, or shorten the spec's intervals")],
                     self.sources)
-        if not arrays:
-            arrays = {}
-        return arrays if arrays else {"__n__": np.zeros(n)}
+        return CheckedSignals(arrays, n)
 
     # ---- online monitoring (stlc.online)
     def online(self, name: str, dt: float, semantics: Semantics = Standard(), **options):

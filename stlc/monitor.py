@@ -158,10 +158,13 @@ class NumpyLowering(Lowering):
 
 def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt: float,
                       semantics: Semantics = Standard(), params: Mapping[str, float] = (),
-                      functions: Mapping[str, Callable] = (), sources=None) -> tuple[np.ndarray, NumpyLowering]:
+                      functions: Mapping[str, Callable] = (), sources=None, *,
+                      n: Optional[int] = None) -> tuple[np.ndarray, NumpyLowering]:
     """Robustness of a *discretised* core formula at every sample, and the lowering (its memo holds
-    every sub-formula's signal, which :func:`culprit` reads)."""
-    n = len(next(iter(signals.values()))) if signals else 1
+    every sub-formula's signal, which :func:`culprit` reads). ``n``, the number of samples, defaults
+    to the signals' length (1 without signals): pass it for a formula that reads no signal."""
+    if n is None:
+        n = len(next(iter(signals.values()))) if signals else 1
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt)
     with np.errstate(invalid="ignore", over="ignore"):

@@ -128,6 +128,26 @@ def _no_outputs() -> list:
     return []
 
 
+def _delayed(op, a: int, empty):
+    """``op`` fed through a delay line of ``a`` samples, for a past window ``[k-b, k-a]``: its first ``a``
+    outputs are ``empty`` (the window is still empty), then output ``k`` is ``op`` at input ``k - a``.
+    Returns ``op`` itself for ``a = 0``, and an op of the same class otherwise. (The exact min/max
+    windows, the hottest path, inline their delay line instead of paying this extra call.)"""
+    if not a:
+        return op
+    inner = op.push
+    line: deque = deque()
+
+    def push(x):
+        line.append(x)
+        if len(line) <= a:
+            return empty
+        return inner(line.popleft())
+
+    sizes = op.sizes
+    return type(op)(push, op.finish, lambda: [*sizes(), len(line)], max(op.bound, a), op.delay)
+
+
 def _future_extremum(a: int, b: int, is_min: bool) -> _Op:
     """``min`` (``max``) of x over ``[k+a, k+b]``: Lemire's wedge; output k is final with input k+b."""
     vals: deque = deque()
@@ -585,19 +605,13 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
 
     if b is None:  # past, unbounded: running log-sum-exp (numpy's logaddexp.accumulate, same order)
         acc = -INF
-        delay: deque = deque()
 
         def push(x):
             nonlocal acc
-            if a:
-                delay.append(x)
-                if len(delay) <= a:
-                    return acc * inv
-                x = delay.popleft()
             acc = _logaddexp(acc, x * scale)
             return acc * inv
 
-        return _Op(push, _no_outputs, lambda: [len(delay)], max(a, 1), 0)
+        return _delayed(_Op(push, _no_outputs, lambda: [0], 1, 0), a, empty)
 
     L = b - a + 1
     if future:
@@ -625,20 +639,13 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
 
         return _Op(push, finish, lambda: [size()], L, b)
 
-    delay = deque()
-
     def push(x):
-        if a:
-            delay.append(x)
-            if len(delay) <= a:
-                return empty
-            x = delay.popleft()
         qpush(x * scale)
         if len(front) + len(back) > L:
             qpop()
         return query()
 
-    return _Op(push, _no_outputs, lambda: [size(), len(delay)], max(L, a), 0)
+    return _delayed(_Op(push, _no_outputs, lambda: [size()], L, 0), a, empty)
 
 
 # =========================================================================== semantics as code
@@ -1386,10 +1393,9 @@ def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semanti
     on a trace shorter than the spec's horizon)."""
     import numpy as np
 
-    arrays = doc.check_signals(name, signals, dt, check_horizon)
+    checked = doc.check_signals(name, signals, dt, check_horizon)
     mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params, **options)
-    n = len(next(iter(arrays.values())))
-    columns = [np.asarray(arrays[s], dtype=float).tolist() for s in mon.signals] or [range(n)]
+    columns = [checked[s].tolist() for s in mon.signals] or [range(checked.n)]
     out: list = []
     mon._run(columns, out)
     out.extend(v for _, v in mon.finish())

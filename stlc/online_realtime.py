@@ -32,6 +32,8 @@ import math
 from collections import deque
 from typing import Any, Callable, Optional
 
+from .online import _delayed, _no_outputs
+
 INF = math.inf
 
 
@@ -159,22 +161,20 @@ def future_window(a: int, b: int, op, ident, pre: Optional[Callable] = None, pos
 def past_window(a: int, b: int, op, ident, pre: Optional[Callable] = None, post: Optional[Callable] = None):
     """``op`` over ``[k-b, k-a]`` clipped at 0, final at once (the input delayed ``a`` samples first)."""
     spush, _, sizes, L = sliding(b - a + 1, op, ident)
-    delay: deque = deque()
-    empty = post(ident) if post is not None else ident
+    if pre is None and post is None:
+        push = spush
+    else:
+        pre = pre or _same
+        post = post or _same
 
-    def push(x):
-        if a:
-            delay.append(x)
-            if len(delay) <= a:
-                return empty
-            x = delay.popleft()
-        agg = spush(pre(x) if pre is not None else x)
-        return post(agg) if post is not None else agg
+        def push(x):
+            return post(spush(pre(x)))
 
-    def finish():
-        return []
+    return _delayed(RealtimeOp(push, _no_outputs, sizes, L, 0), a, post(ident) if post is not None else ident)
 
-    return RealtimeOp(push, finish, lambda: [*sizes(), len(delay)], max(L, a), 0)
+
+def _same(x):
+    return x
 
 
 def _compose(h1, h2):

@@ -59,9 +59,9 @@ class CvxpyBackend:
         symbolic = any(isinstance(v, cp.Expression) for v in signals.values())
         try:
             if not symbolic:
-                arrays = doc.check_signals(name, signals, dt, check_horizon)
-                return solve_fixed(formula, arrays, encoding=encoding, params=doc.param_env(params),
-                                   functions=doc.functions("cvxpy"), **options)
+                checked = doc.check_signals(name, signals, dt, check_horizon)
+                return solve_fixed(formula, checked.arrays, n=checked.n, encoding=encoding,
+                                   params=doc.param_env(params), functions=doc.functions("cvxpy"), **options)
             info = doc.info(name)
             _check_symbolic(doc, name, info, signals, dt, check_horizon)
             used = {s: signals[s] for s in info.signals}
@@ -118,10 +118,11 @@ def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
                 "use more samples, or pass check_horizon=False to evaluate on clipped windows")], doc.sources)
 
 
-def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", params=(), functions=(),
-                fixed_bounds: str = "sample", polish: bool = True,
+def solve_fixed(formula, arrays: Mapping[str, Any], *, n: int | None = None, encoding: str = "milp", params=(),
+                functions=(), fixed_bounds: str = "sample", polish: bool = True,
                 solver_options: Mapping[str, Any] | None = None, **options):
-    """The optimum of the encoding with the signals pinned to ``arrays``, at every sample (numpy array).
+    """The optimum of the encoding with the signals pinned to ``arrays``, at every sample (numpy array);
+    ``n`` samples (default: the arrays' length, which a formula that reads no signal does not have).
 
     Each signal becomes a cvxpy ``Variable`` constrained equal to its samples. Its bounds (for big-M) are
     ``fixed_bounds="sample"`` (default): the samples themselves, the tightest interval bounds there are,
@@ -137,8 +138,8 @@ def solve_fixed(formula, arrays: Mapping[str, Any], *, encoding: str = "milp", p
     from .encoding import encode
 
     arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
-    n = len(next(iter(arrays.values()))) if arrays else 1
-    arrays.pop("__n__", None)   # check_signals' marker of the length when the spec uses no signal
+    if n is None:   # the signals' length; a formula that reads no signal needs ``n``
+        n = len(next(iter(arrays.values()))) if arrays else 1
     variables = {k: cp.Variable(n, name=k) for k in arrays}
     if fixed_bounds == "sample":
         bounds = {k: (a, a) for k, a in arrays.items()}

@@ -61,11 +61,10 @@ class TorchBackend:
             signals = _split_stacked(signals, list(signal_order or doc.signals))
         numpy_in = not any(isinstance(v, torch.Tensor) for v in signals.values())
         if numpy_in:
-            arrays = doc.check_signals(name, signals, dt, check_horizon)
-            n = _length(arrays, info.signals)
+            checked = doc.check_signals(name, signals, dt, check_horizon)
+            n = checked.n
             dtype = dtype or torch.float64
-            tensors = {s: torch.as_tensor(np.asarray(arrays[s], dtype=float), dtype=dtype, device=device)
-                       for s in info.signals}
+            tensors = {s: torch.as_tensor(checked[s], dtype=dtype, device=device) for s in info.signals}
         else:
             tensors, n, dtype, device = _check_tensors(doc, name, info, horizon, signals, dt,
                                                        check_horizon, dtype, device)
@@ -102,14 +101,6 @@ def _split_stacked(stacked, order: list[str]) -> dict:
                     f"{', '.join(order)}; got shape {tuple(stacked.shape)}",
             help="pass a dict of tensors, or signal_order=[...] naming the last axis")])
     return {s: stacked[..., i] for i, s in enumerate(order)}
-
-
-def _length(arrays: Mapping[str, Any], needed: Sequence[str]) -> int:
-    for s in needed:
-        return int(arrays[s].shape[-1])
-    for v in arrays.values():  # a spec without signals: the trace still gives the time grid
-        return int(len(v))
-    return 1
 
 
 _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
