@@ -8,6 +8,8 @@ Every controller call is one tick; a tick's time covers everything the controlle
 answered by a converged solve (hard rho >= 0 or relaxed); the rest used a fall-back (the shifted
 previous plan or the ALIP step) and are still answered: no NaN command ever leaves the controller.
 Wall and CPU (thread) times are both reported: on a shared machine the CPU time is the stable one.
+"pushed" is ticks that saw a push / ticks whose plan kept the touchdown (a second solve: the tick's
+time includes both; see "Pushes" in stlc/loco/mpc.py).
 Variants side by side: the NLP compiled to C (default) and in casadi's SX virtual machine, and the
 ALIP baseline's per-tick cost for scale. Target (issue 4): median <= 5 ms, p95 <= 10 ms.
 """
@@ -55,7 +57,9 @@ def row(name, stats, recovered):
     n = stats["ticks"]
     conv = stats.get("solved", n) + stats.get("solved_backup", 0) + stats.get("relaxed", 0)
     fb = stats.get("fallback_shift", 0) + stats.get("fallback_alip", 0)
+    pushed = f"{stats.get('disturbed', 0)}/{stats.get('kept_touchdown', 0)}"
     return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('solved_backup', 0):>6} {stats.get('relaxed', 0):>7} {fb:>8} "
+            f"{pushed:>7} "
             f"{100.0 * conv / n:>6.1f}% {np.median(wall):>7.2f} {np.percentile(wall, 95):>7.2f} {wall.max():>7.2f} "
             f"{np.median(cpu):>7.2f} {np.percentile(cpu, 95):>7.2f} {'yes' if recovered else 'no':>9}")
 
@@ -75,7 +79,7 @@ def main(argv=None):
         variants.append(("fatrop+ipopt, SX VM", dict(codegen=False)))
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f}")
-    hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'conv':>7} "
+    hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'pushed':>7} {'conv':>7} "
            f"{'med ms':>7} {'p95 ms':>7} {'max ms':>7} {'cpu med':>7} {'cpu p95':>7} {'recovered':>9}")
     print(hdr)
     print("-" * len(hdr))

@@ -10,7 +10,8 @@ functions of the durations and the inputs and need not be variables)::
 it: T_1 in [max(T_min - t_step, dt_min), T_max - t_step]), T_2, T_3 in [T_min, T_max]; u_{j,k} is the
 swing-foot velocity, constant over the k-th of N equal knots of step j, |u| <= u_max per axis.
 Parameters (set per tick, the problem is built once): the reduced state
-x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy.
+x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy, the
+keyframe references, and an observed push (acceleration, how long it is assumed to go on; see "Pushes").
 
 Knot states: x_{j,k+1} = flow(x_{j,k}, u_{j,k}, T_j / N) and x_{j+1,0} = reset(x_{j,N})
 (:mod:`stlc.loco.lipm`, the same function the simulator integrates).
@@ -60,12 +61,25 @@ Every outcome is counted in ``stats``; a command is never NaN.
 
 Touchdown commitment (``commit_window``, 0.05 s): once the previous tick's plan lands the swing foot
 within ``commit_window``, the new plan may keep or advance that touchdown but not postpone it
-(ubx of T_1 = the previous plan's remaining time). Without it, a push that overlaps the nominal
-touchdown (stance phase 0.75 of the sweep) made every tick re-plan a slightly later touchdown
-(the pushed CoM asks for a farther foothold than the speed-limited swing foot can reach in the
-time left), so the touchdown slid past the end of the push; the touchdown state then counted as the
-first of the two recovery keyframes although it was fixed during the push, and the MPC lost to ALIP,
-whose touchdown stays on schedule. A swing leg in its last tens of milliseconds is committed anyway.
+(ubx of T_1 = the previous plan's remaining time). A swing leg in its last tens of milliseconds is
+committed anyway, and without it a push overlapping the nominal touchdown made every tick re-plan a
+slightly later touchdown that slid past the end of the push.
+
+Pushes (``disturbance_accel``, ``push_persist``): the model is exact for the reduced plant and close
+for Cassie, so the CoM velocity observed at a tick against the one predicted from the previous tick
+reveals an external acceleration (:meth:`StlMpc._disturbance`: a = (v_meas - v_pred) w / sinh(w h)
+for a constant a over the interval h). Above ``disturbance_accel`` it is a push, and the NLP's
+parameters tell the model that it goes on for ``push_persist`` more seconds (each knot integrates the
+pushed part of its interval with the acceleration, then the rest without; tau = 0 is the unpushed
+model exactly). Only the knots of the current step and the first of the next can overlap the push
+(``push_persist`` <= T_min / N, checked), so only those carry the split. Under a push the plan is also solved a second time with the touchdown kept (not
+postponed), and the plan whose first keyframe inside ``phi_step`` comes sooner (exact numpy monitor on
+its knots) is taken. Why: without a model of the push every tick under it saw a CoM that had been
+pushed so far and no further, planned a later touchdown to reach a farther foothold, and was behind
+again at the next tick; after a late backward push (sweep cell 180 deg, phase 0.75) that chase ended
+in two 0.5 s steps and no recovery by the second keyframe, while a quick step (touchdown kept, then a
+short step) recovers 10 % larger pushes. After an outward push the longer step is the better one;
+comparing the two plans lets the spec decide instead of a rule.
 
 NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
 prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
@@ -88,7 +102,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .alip import AlipFootPlacement, FootCommand
-from .lipm import Gait, apex_of_gait, casadi_ops, flow, orbital_energy, reset
+from .lipm import NUMPY, Gait, apex_of_gait, casadi_ops, flow, orbital_energy, reset
 
 __all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp"]
 
@@ -142,7 +156,10 @@ class MpcConfig:
     knots: int = 5                 # knots per step
     steps: int = 3                 # walking steps in the horizon [P]
     w_u: float = 0.02              # swing effort weight
-    w_T: float = 1.0               # duration regulariser weight [1/s^2]
+    # duration regulariser weight [1/s^2]. 5 keeps the unpushed steps at the gait's T (0.352 s for
+    # T = 0.35: the same cadence as ALIP, "the same gait"); with 1 the robustness term stretched
+    # them to 0.37 s, which also moved every sweep phase against the touchdowns.
+    w_T: float = 5.0
     w_rho: float = 1.0             # robustness weight
     w_ref: float = 2.0             # keyframe velocity / lateral orbital energy to the nominal gait's
     # soft penalty on each predicted keyframe outside phi_step (early recovery). Off by default: with
@@ -160,6 +177,14 @@ class MpcConfig:
     # new plan may keep or advance it but not postpone it (the swing leg is in its final descent).
     # 0 disables. See the module docstring ("Touchdown commitment").
     commit_window: float = 0.05
+    # a push: the observed CoM deviates from the model by more than this external acceleration
+    # [m/s^2] (2 m/s^2 is 67 N on Cassie); 0 disables. See "Pushes" in the module docstring.
+    disturbance_accel: float = 2.0
+    push_persist: float = 0.05     # how much longer an observed push is assumed to act [s]
+    # no push estimate in the first this-many seconds of a stance: a real robot's touchdown transient
+    # (impact, weight transfer) is no push (Cassie: residuals up to 8 m/s^2 in the first 30 ms, below
+    # 1.8 m/s^2 after 40 ms); the reduced plant's touchdown is instantaneous, hence 0 by default
+    disturbance_settle: float = 0.0
     # The NLP needs a smooth robustness: with the exact min/max (Standard) IPOPT stalls at the kinks
     # (max_iter on most ticks in a probe); LogSumExp(k) converges in a few iterations. Its value is
     # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
@@ -188,6 +213,7 @@ class MpcPlan:
     rho: float
     status: str
     z: np.ndarray = field(repr=False, default=None)
+    params: np.ndarray = field(repr=False, default=None)   # the NLP's parameters it was solved for
     solve_time: float = 0.0
     iterations: int = 0
 
@@ -275,6 +301,7 @@ class StlMpc:
             robustness = spec_robustness(doc, self.cfg.spec_name, self.cfg.semantics)
             if step_robustness is None and self.cfg.step_spec_name:
                 step_robustness = spec_robustness(doc, self.cfg.step_spec_name, self.cfg.semantics, signal=True)
+        self.doc = doc    # None with a caller's robustness: then no plan comparison under a push
         self._build(robustness, step_robustness)
         self.fallback = AlipFootPlacement(self.gait, control_dt)
         self.reset()
@@ -290,8 +317,13 @@ class StlMpc:
         nz = S + S * N * 2
         self._nz_pending = nz
         z = ca.SX.sym("z", nz)
-        P = ca.SX.sym("P", 12)
+        P = ca.SX.sym("P", 15)
         x0, t_step0, side0, foot0, ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
+        # an observed push (_disturbance): acceleration a, assumed to act for tau more seconds
+        push_a, push_tau = P[12:14], P[14]
+        if c.push_persist > g.T_min / N:
+            raise ValueError(f"push_persist {c.push_persist} s must not exceed T_min / knots = {g.T_min / N:g} s "
+                             "(the model integrates the push over the current step and the next one's first knot)")
         T = [z[j] for j in range(S)]
         U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
 
@@ -327,6 +359,7 @@ class StlMpc:
         side = side0
         effort = 0
         footholds, coms = [], []
+        elapsed = 0    # time from now to the current knot
         for j in range(S):
             dtj = T[j] / N
             t_base = t_step0 if j == 0 else 0
@@ -342,7 +375,15 @@ class StlMpc:
                     break
                 u = U[:, j * N + k]
                 effort += ca.sumsqr(u) * dtj
-                X = flow(X, u, w, dtj, ops=ops)
+                if j == 0 or (j == 1 and k == 0):
+                    # the part of this knot still under the push, then the rest (identity when tau = 0).
+                    # Only these knots can be: every later knot starts after T_1 + T_min / N >= tau.
+                    h = ca.fmin(ca.fmax(push_tau - elapsed, 0), dtj)
+                    X = flow(X, u, w, h, accel=(push_a[0], push_a[1]), ops=ops)
+                    X = flow(X, u, w, dtj - h, ops=ops)
+                else:
+                    X = flow(X, u, w, dtj, ops=ops)
+                elapsed = elapsed + dtj
                 q = -side * X[5]      # lateral swing offset on the swing leg's own side
                 if c.allow_cross:
                     con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf, (j, "keepout", k))
@@ -454,18 +495,21 @@ class StlMpc:
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
         self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
-                      "nan_evals": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
+                      "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
         self._lam_x = None
         self._last_plan: Optional[MpcPlan] = None
         self._last_side = None
         self._last_t = None
+        self._last_obs = None
 
-    def _params(self, state) -> np.ndarray:
+    def _params(self, state, push: Optional[np.ndarray] = None) -> np.ndarray:
         v_apex, d_apex = apex_of_gait(self.gait)
         ref = [self.gait.v_des, -(self.gait.w * d_apex) ** 2]
-        return np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot, ref])
+        a = np.zeros(2) if push is None else push
+        tau = 0.0 if push is None else self.cfg.push_persist
+        return np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot, ref, a, [tau]])
 
     def _bounds(self, t_step: float):
         g, c = self.gait, self.cfg
@@ -520,25 +564,73 @@ class StlMpc:
                 z[0] = z[0] - (state.t - self._last_t)
         return np.clip(z, lbx, ubx)
 
+    def _disturbance(self, state) -> Optional[np.ndarray]:
+        """The external acceleration [m/s^2] that explains the CoM velocity observed now against the
+        model's prediction from the previous observation (same stance only), or None when it is below
+        ``disturbance_accel``. With a constant a over the interval h the LIPM gives
+        v_meas - v_pred = a sinh(w h) / w (:func:`stlc.loco.lipm.flow` with ``accel``), so
+        a = (v_meas - v_pred) w / sinh(w h). The CoM flow does not depend on the swing input."""
+        last, self._last_obs = self._last_obs, (state.t, state.side, np.array(state.p, float), np.array(state.v, float))
+        thr = self.cfg.disturbance_accel
+        if (thr <= 0 or last is None or last[1] != state.side or state.t - last[0] <= 1e-9
+                or state.t_step < self.cfg.disturbance_settle):
+            return None
+        h, w = state.t - last[0], self.gait.w
+        pred = flow(np.concatenate([last[2], last[3], [0.0, 0.0]]), (0.0, 0.0), w, h, ops=NUMPY)
+        a = (np.asarray(state.v, float) - pred[2:4]) * w / math.sinh(w * h)
+        return a if float(np.hypot(*a)) > thr else None
+
     def solve(self, state) -> MpcPlan:
-        """Solve once for ``state`` (see the module docstring for the fall-back chain)."""
+        """Solve once for ``state`` (see the module docstring for the fall-back chain and the
+        touchdown commitment)."""
         c = self.cfg
-        P = self._params(state)
+        push = self._disturbance(state)
+        pushed = push is not None
+        P = self._params(state, push)
         lbx, ubx = self._bounds(state.t_step)
-        prev = self._last_plan
-        committed = False
-        if c.commit_window > 0 and prev is not None and self._z is not None and state.side == self._last_side:
-            left = float(prev.durations[0]) - (state.t - self._last_t)
-            if left <= c.commit_window:
-                ubx[0] = max(min(ubx[0], left), lbx[0])
-                committed = True
+        left = None   # time left to the previous plan's touchdown (same stance only)
+        if self._last_plan is not None and self._z is not None and state.side == self._last_side:
+            left = float(self._last_plan.durations[0]) - (state.t - self._last_t)
+        committed = left is not None and c.commit_window > 0 and left <= c.commit_window
+        if committed:
+            ubx[0] = max(min(ubx[0], left), lbx[0])
         z0 = self._initial_guess(state, lbx, ubx)
+        t0 = time.perf_counter()
+        c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
+        found = self._solve_nlp(P, z0, lbx, ubx, committed)
+        if pushed:
+            self.stats["disturbed"] += 1
+        if pushed and left is not None and not committed and self.doc is not None and (
+                found is None or found[0].durations[0] > left + 1e-3):
+            # under a push, also try keeping the touchdown; take the plan that recovers first
+            ubx_kept = ubx.copy()
+            ubx_kept[0] = max(min(ubx[0], left), lbx[0])
+            kept = self._solve_nlp(P, np.clip(z0, lbx, ubx_kept), lbx, ubx_kept, True)
+            if kept is not None and (found is None or self._recovery_time(kept[0], state)
+                                     < self._recovery_time(found[0], state)):
+                found = kept
+                self.stats["kept_touchdown"] += 1
+        # the time of the tick (both solves under a push)
+        self.stats["solve_times"].append(time.perf_counter() - t0)
+        self.stats["solve_cpu_times"].append(time.thread_time() - c0)
+        if found is None:
+            return None
+        plan, lam_g, lam_x = found
+        self.stats[plan.status] += 1
+        self.stats["iterations"].append(plan.iterations)
+        self._z = plan.z
+        self._lam_g, self._lam_x = lam_g, lam_x
+        return plan
+
+    def _solve_nlp(self, P, z0, lbx, ubx, committed: bool):
+        """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None."""
+        c = self.cfg
         if committed:
             # the shifted warm start sits exactly on the new bound: start 1 ms inside it (an
             # interior-point start on the bound cost FATROP ~2x the iterations, p95 11 vs 9 ms)
+            z0 = z0.copy()
             z0[0] = max(min(z0[0], ubx[0] - 1e-3), lbx[0])
         t0 = time.perf_counter()
-        c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
         status, sol = None, None
         attempts = [("solved", c.solver, c.rho_min)]
         if c.backup_solver:
@@ -564,25 +656,31 @@ class StlMpc:
                 status, sol = attempt, (zs, out, st)
                 break
         elapsed = time.perf_counter() - t0
-        self.stats["solve_times"].append(elapsed)
-        self.stats["solve_cpu_times"].append(time.thread_time() - c0)
         if sol is None:
             return None
         zs, out, st = sol
-        self.stats[status] += 1
-        self.stats["iterations"].append(int(st.get("iter_count", 0)))
-        self._z = zs
         lam_g = np.asarray(out["lam_g"]).ravel()
         lam_x = np.asarray(out["lam_x"]).ravel()
         # multipliers seed IPOPT's next warm start: never pass on non-finite ones
-        ok_lam = np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x))
-        self._lam_g = lam_g if ok_lam else None
-        self._lam_x = lam_x if ok_lam else None
+        if not (np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x))):
+            lam_g = lam_x = None
         feet, com, rho = self._plan_fn(zs, P)
         N, S = self._N, self._S
-        return MpcPlan(durations=zs[:S].copy(), footholds=np.asarray(feet), inputs=zs[S:].reshape(S * N, 2).reshape(S, N, 2),
+        plan = MpcPlan(durations=zs[:S].copy(), footholds=np.asarray(feet), inputs=zs[S:].reshape(S, N, 2),
                        com=np.asarray(com), rho=float(rho), status=status, z=zs, solve_time=elapsed,
-                       iterations=int(st.get("iter_count", 0)))
+                       iterations=int(st.get("iter_count", 0)), params=P)
+        return plan, lam_g, lam_x
+
+    def _recovery_time(self, plan: MpcPlan, state) -> float:
+        """Predicted time from now to the plan's first keyframe that satisfies ``phi_step``, by the
+        exact numpy monitor on the plan's knots (+inf if none does)."""
+        sig = self.plan_signals(plan, state)
+        rho = np.asarray(self.doc.robustness(self.cfg.step_spec_name, sig, 1.0), dtype=float)
+        touchdowns = np.cumsum(plan.durations)
+        for i, k in enumerate(np.flatnonzero(sig["keyframe"] > 0.5)):
+            if rho[k] >= 0:
+                return float(touchdowns[i])
+        return math.inf
 
     def __call__(self, state) -> FootCommand:
         self.stats["ticks"] += 1
@@ -621,6 +719,6 @@ class StlMpc:
     # ------------------------------------------------------------------ introspection
     def plan_signals(self, plan: MpcPlan, state) -> dict:
         """The spec signals at the plan's knots (numpy), e.g. to re-check rho with the numpy monitor."""
-        P = self._params(state)
+        P = plan.params if plan.params is not None else self._params(state)
         M = np.asarray(self._signals_fn(plan.z, P))
         return {n: M[:, i].copy() for i, n in enumerate(self.signal_names)}

@@ -210,7 +210,19 @@ class StlMpcPlanner:
 
         gait = replace(Gait(), H=com_height, T=period, width=width, v_des=speed)
         self.gait = gait
-        self.mpc = StlMpc(gait, MpcConfig(**mpc_options) if mpc_options else None, control_dt=1.0 / rate_hz)
+        # The full robot differs from the reduced plant the MpcConfig defaults were tuned on (measured
+        # with stlc.sim.run.find_push_limit at 0.6 m/s, phase 0.25, 5 bisection steps):
+        # - push detection (see "Pushes" in stlc/loco/mpc.py): skip the touchdown transient, and a
+        #   threshold above the model mismatch (LIPM vs Cassie: < 1.8 m/s^2 40 ms after touchdown,
+        #   up to 8 m/s^2 before; 3 m/s^2 is 100 N);
+        # - no touchdown commitment: the touchdown is detected from the contact force and lands some
+        #   ms off the plan's time, so a commitment to the previous plan's time can be to a time already
+        #   past (210 deg push limit 100 N with the 0.05 s window, 300-350 N without);
+        # - duration regulariser w_T = 1: with 5 the 210 deg limit fell to 112-137 N; the WBC tracks
+        #   re-timed steps, and Cassie profits from the freedom.
+        mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 1.0,
+                       **mpc_options}
+        self.mpc = StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz)
         self.rate_hz = rate_hz
         self.speed = speed
         self.follow_swing_path = follow_swing_path

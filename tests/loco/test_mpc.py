@@ -101,6 +101,76 @@ def test_touchdown_commitment_never_postpones_an_imminent_touchdown(mpc, gait):
     assert checked >= 3
 
 
+def _pushed_cop(p0, v0, w, a, h, tau=None):
+    """Independent reference: RK45 on p'' = w^2 p + a (a only for t < tau), per axis."""
+    from scipy.integrate import solve_ivp
+
+    tau = h if tau is None else tau
+
+    def rhs(t, y):
+        acc = np.asarray(a) if t < tau else np.zeros(2)
+        return np.concatenate([y[2:4], w * w * y[0:2] + acc])
+
+    # integrate the two pieces separately so the discontinuity in a sits on a step boundary
+    y = np.concatenate([p0, v0])
+    for t0, t1 in ((0.0, min(tau, h)), (min(tau, h), h)):
+        if t1 > t0:
+            y = solve_ivp(rhs, (t0, t1), y, rtol=1e-12, atol=1e-12).y[:, -1]
+    return y[0:2], y[2:4]
+
+
+def test_disturbance_estimate_recovers_a_constant_push(mpc, gait):
+    """The push estimate inverts the LIPM flow: a CoM pushed by a constant 150 N / 33.31 kg for one
+    20 ms tick (integrated by RK45, not by the model's closed form) gives back that acceleration."""
+    mpc.reset()
+    st0 = _nominal_state(gait, 0.1)
+    a = np.array([-150.0, 60.0]) / gait.mass
+    p1, v1 = _pushed_cop(st0.p, st0.v, gait.w, a, 0.02)
+    st1 = ReducedState(p=p1, v=v1, s=st0.s, side=1, t_step=0.12, foot=st0.foot, t=st0.t + 0.02)
+    assert mpc._disturbance(st0) is None           # no previous observation
+    est = mpc._disturbance(st1)
+    assert est is not None and np.allclose(est, a, atol=1e-6)
+    # unpushed: below the threshold; across a touchdown (other stance): no estimate
+    x = flow(st1.x6, [0.0, 0.0], gait.w, 0.02)
+    st2 = ReducedState(p=x[0:2], v=x[2:4], s=x[4:6], side=1, t_step=0.14, foot=st0.foot, t=st1.t + 0.02)
+    assert mpc._disturbance(st2) is None
+    st3 = ReducedState(p=x[0:2] + 1.0, v=x[2:4] + 1.0, s=x[4:6], side=-1, t_step=0.0, foot=st0.foot, t=st2.t + 0.02)
+    assert mpc._disturbance(st3) is None
+    assert mpc.cfg.disturbance_accel == pytest.approx(2.0)
+    # inside the touchdown transient (disturbance_settle, used for Cassie) the same push is ignored
+    from dataclasses import replace
+
+    cfg = mpc.cfg
+    try:
+        mpc.cfg = replace(cfg, disturbance_settle=0.2)
+        mpc._disturbance(st0)
+        assert mpc._disturbance(st1) is None
+    finally:
+        mpc.cfg = cfg
+
+
+def test_pushed_plan_predicts_the_push_going_on(mpc, gait):
+    """Under an observed push the NLP's model integrates the push for push_persist more seconds:
+    the plan's CoM at the knots of its first step equals an RK45 integration with the push acting for
+    push_persist and then released (the knots cut the push where it ends)."""
+    mpc.reset()
+    st0 = _nominal_state(gait, 0.1)
+    mpc.solve(st0)
+    a = np.array([-300.0, 0.0]) / gait.mass
+    p1, v1 = _pushed_cop(st0.p, st0.v, gait.w, a, 0.02)
+    st1 = ReducedState(p=p1, v=v1, s=st0.s, side=1, t_step=0.12, foot=st0.foot, t=st0.t + 0.02)
+    plan = mpc.solve(st1)
+    assert plan is not None and mpc.stats["disturbed"] == 1
+    assert np.allclose(plan.params[12:14], a, atol=1e-6) and plan.params[14] == mpc.cfg.push_persist
+    N, T1 = mpc.cfg.knots, plan.durations[0]
+    for k in range(1, N + 1):
+        p, _ = _pushed_cop(st1.p, st1.v, gait.w, a, k * T1 / N, tau=mpc.cfg.push_persist)
+        assert np.allclose(plan.com[k], st1.foot + p, atol=1e-7), k
+    # the unpushed model would have predicted something else (the test can tell the two apart)
+    p_free, _ = _pushed_cop(st1.p, st1.v, gait.w, np.zeros(2), T1)
+    assert np.linalg.norm(plan.com[N] - (st1.foot + p_free)) > 1e-3
+
+
 def test_nan_evaluation_warnings_are_counted_not_printed(capsys):
     from stlc.loco.mpc import _CountEvalWarnings
 
@@ -150,7 +220,7 @@ def test_stl_mpc_withstands_at_least_the_alip_push(direction, gait):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("direction", [0, 330])
+@pytest.mark.parametrize("direction", [0, 180, 210, 330])
 def test_stl_mpc_withstands_the_alip_push_across_the_nominal_touchdown(direction, gait):
     """Phase 0.75: the push overlaps the nominal touchdown (the touchdown commitment's case)."""
     from stlc.loco.sweep import SweepConfig, max_recoverable_force
@@ -174,3 +244,21 @@ def test_inward_recovery_uses_a_crossed_leg_step(gait, doc):
     assert any(crossed)
     assert not res.collided
     assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, Push(300.0, 90.0, 0.5)), doc).success
+
+
+@pytest.mark.slow
+def test_late_backward_push_recovered_by_a_quick_step(gait, doc):
+    """440 N x 0.1 s backwards at phase 0.75 of a left stance (above ALIP's 427 N limit in the sweep):
+    the push is detected, the touchdown kept instead of chased, and the walk recovers within two
+    steps; with push handling off (disturbance_accel = 0) the same MPC chases the CoM with two
+    0.5 s steps and does not."""
+    push = Push(440.0, 180.0, 0.75)
+    mpc = StlMpc(gait, MpcConfig(), doc=doc)
+    res = simulate(mpc, gait, push)
+    assert evaluate_recovery(res, doc).success
+    assert mpc.stats["disturbed"] >= 3 and mpc.stats["kept_touchdown"] >= 1
+    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), doc).success
+    blind = StlMpc(gait, MpcConfig(disturbance_accel=0.0), doc=doc)
+    res_blind = simulate(blind, gait, push)
+    assert blind.stats["disturbed"] == 0
+    assert not evaluate_recovery(res_blind, doc).success
