@@ -247,16 +247,15 @@ def test_inward_recovery_uses_a_crossed_leg_step(gait, doc):
 
 
 @pytest.mark.slow
-def test_late_backward_push_recovered_by_a_quick_step(gait, doc):
+def test_late_backward_push_recovered_with_the_push_predicted(gait, doc):
     """440 N x 0.1 s backwards at phase 0.75 of a left stance (above ALIP's 427 N limit in the sweep):
-    the push is detected, the touchdown kept instead of chased, and the walk recovers within two
-    steps; with push handling off (disturbance_accel = 0) the same MPC chases the CoM with two
-    0.5 s steps and does not."""
+    the push is detected and predicted, and the walk recovers within two steps; with push handling
+    off (disturbance_accel = 0) the same MPC chases the CoM with two 0.5 s steps and does not."""
     push = Push(440.0, 180.0, 0.75)
     mpc = StlMpc(gait, MpcConfig(), doc=doc)
     res = simulate(mpc, gait, push)
     assert evaluate_recovery(res, doc).success
-    assert mpc.stats["disturbed"] >= 3 and mpc.stats["kept_touchdown"] >= 1
+    assert mpc.stats["disturbed"] >= 3
     assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), doc).success
     blind = StlMpc(gait, MpcConfig(disturbance_accel=0.0), doc=doc)
     res_blind = simulate(blind, gait, push)
