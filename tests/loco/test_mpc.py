@@ -206,29 +206,18 @@ def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("direction", [0, 90, 180, 270])
-def test_stl_mpc_withstands_at_least_the_alip_push(direction, gait):
+@pytest.mark.parametrize("direction,phase", [(0, 0.25), (90, 0.25), (180, 0.25), (270, 0.25),
+                                             # the push overlaps the nominal touchdown
+                                             (0, 0.75), (180, 0.75), (210, 0.75), (330, 0.75)])
+def test_stl_mpc_withstands_at_least_the_alip_push(direction, phase, gait):
     from stlc.loco.sweep import SweepConfig, max_recoverable_force
 
-    cfg = SweepConfig(directions=(direction,), phases=(0.25,), iterations=5, f_max=400.0, workers=1)
-    ours = max_recoverable_force("stl-mpc", direction, 0.25, cfg, gait)
-    base = max_recoverable_force("alip", direction, 0.25, cfg, gait)
-    resolution = cfg.f_max / 2 ** cfg.iterations
-    assert ours.max_force >= base.max_force - resolution
-    if direction == 90:   # inward lateral: clearly larger
-        assert ours.max_force >= 1.2 * base.max_force
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("direction", [0, 180, 210, 330])
-def test_stl_mpc_withstands_the_alip_push_across_the_nominal_touchdown(direction, gait):
-    """Phase 0.75: the push overlaps the nominal touchdown (the touchdown commitment's case)."""
-    from stlc.loco.sweep import SweepConfig, max_recoverable_force
-
-    cfg = SweepConfig(directions=(direction,), phases=(0.75,), iterations=5, f_max=400.0, workers=1)
-    ours = max_recoverable_force("stl-mpc", direction, 0.75, cfg, gait)
-    base = max_recoverable_force("alip", direction, 0.75, cfg, gait)
+    cfg = SweepConfig(directions=(direction,), phases=(phase,), iterations=5, f_max=400.0, workers=1)
+    ours = max_recoverable_force("stl-mpc", direction, phase, cfg, gait)
+    base = max_recoverable_force("alip", direction, phase, cfg, gait)
     assert ours.max_force >= base.max_force - cfg.f_max / 2 ** cfg.iterations
+    if (direction, phase) == (90, 0.25):   # inward lateral: clearly larger
+        assert ours.max_force >= 1.2 * base.max_force
 
 
 @pytest.mark.slow
