@@ -52,8 +52,8 @@ early as possible: ``eventually`` over three steps is content with a recovery at
 while the push protocol asks for two.
 
 Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
-previous solution (IPOPT also from the shifted multipliers; ``mu_init`` 1e-4 for IPOPT, 3e-4 for
-FATROP, whose multipliers start cold); the NLP's functions are
+previous solution (IPOPT also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers
+start cold, ``mu_init`` 0.1, see MpcConfig); the NLP's functions are
 compiled to C (``codegen=True``, cached on disk). A solve that fails
 (the solver's status, or a non-finite value) is retried (see below), then the shifted previous plan
 is used, then the ALIP step.
@@ -65,21 +65,22 @@ within ``commit_window``, the new plan may keep or advance that touchdown but no
 committed anyway, and without it a push overlapping the nominal touchdown made every tick re-plan a
 slightly later touchdown that slid past the end of the push.
 
-Pushes (``disturbance_accel``, ``push_persist``): the model is exact for the reduced plant and close
-for Cassie, so the CoM velocity observed at a tick against the one predicted from the previous tick
-reveals an external acceleration (:meth:`StlMpc._disturbance`: a = (v_meas - v_pred) w / sinh(w h)
-for a constant a over the interval h). Above ``disturbance_accel`` it is a push, and the NLP's
-parameters tell the model that it goes on for ``push_persist`` more seconds (each knot integrates the
-pushed part of its interval with the acceleration, then the rest without; tau = 0 is the unpushed
-model exactly). Only the knots of the current step and the first of the next can overlap the push
-(``push_persist`` <= T_min / N, checked), so only those carry the split. Under a push the plan is also solved a second time with the touchdown kept (not
-postponed), and the plan whose first keyframe inside ``phi_step`` comes sooner (exact numpy monitor on
-its knots) is taken. Why: without a model of the push every tick under it saw a CoM that had been
-pushed so far and no further, planned a later touchdown to reach a farther foothold, and was behind
-again at the next tick; after a late backward push (sweep cell 180 deg, phase 0.75) that chase ended
-in two 0.5 s steps and no recovery by the second keyframe, while a quick step (touchdown kept, then a
-short step) recovers 10 % larger pushes. After an outward push the longer step is the better one;
-comparing the two plans lets the spec decide instead of a rule.
+Pushes (``disturbance_accel``, ``push_persist``): the model is exact for the reduced plant and close for
+Cassie, so the CoM velocity observed at a tick against the one predicted from the previous tick reveals
+an external acceleration (:meth:`StlMpc._disturbance`: a = (v_meas - v_pred) w / sinh(w h) for a
+constant a over the interval h, also across a touchdown). Above ``disturbance_accel`` it is a push, and
+the NLP's parameters tell the model that it goes on for ``push_persist`` more seconds (each knot
+integrates the pushed part of its interval with the acceleration, then the rest without; tau = 0 is the
+unpushed model exactly). Only the knots of the current step and the first of the next can overlap the
+push (``push_persist`` <= T_min / N, checked), so only those carry the split. Under a push the plan is
+also solved a second time with the touchdown kept (not postponed), and the plan whose first keyframe
+inside ``phi_step`` comes sooner (exact numpy monitor on its knots) is taken. Why: without a model of
+the push every tick under it saw a CoM that had been pushed so far and no further, planned a later
+touchdown to reach a farther foothold, and was behind again at the next tick; after a late backward push
+(sweep cell 180 deg, phase 0.75) that chase ended in two 0.5 s steps and no recovery by the second
+keyframe, while a quick step (touchdown kept, then a short step) recovers 10 % larger pushes. After an
+outward push the longer step is the better one; comparing the two plans lets the spec decide instead of
+a rule.
 
 NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
 prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
@@ -192,11 +193,14 @@ class MpcConfig:
     codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
     solver: str = "fatrop"         # or "ipopt" (both ship with casadi)
     backup_solver: Optional[str] = "ipopt"   # retried when the first fails (IPOPT warm-starts multipliers)
-    # FATROP has no multiplier warm start here; in a probe mu_init 3e-4 / bound_push 1e-4 gave the
-    # fewest iterations, while 1e-4 / 1e-4 and 1e-2 failed often (hence the IPOPT backup).
-    mu_init: float = 3e-4          # initial barrier parameter (small: the start is warm)
-    bound_push: float = 1e-4       # FATROP's bound push (0: its default)
-    max_iter: int = 50             # IPOPT's; FATROP's is min(max_iter, 25)
+    # FATROP's initial barrier parameter and bound push (0: its default). A warm-start-sized barrier
+    # (3e-4, bound push 1e-4) halves the solve time (bench/mpc.py: median 2.1 vs 3.8 ms) but keeps
+    # each plan in the previous plan's basin: the push sweep with it lost 3 of 48 cells to ALIP, and
+    # in 8 hard cells its limits were lower in 7 (by 12-47 %) than with FATROP's own 0.1, which
+    # re-centres the iterate and lets a new step timing or a crossed step win (48 of 48 cells).
+    mu_init: float = 0.1
+    bound_push: float = 0.0
+    max_iter: int = 60             # both solvers; a warm FATROP solve takes 10-40 iterations
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
 
@@ -470,8 +474,7 @@ class StlMpc:
                 "fatrop.mu_init": c.mu_init,
                 "fatrop.tol": c.tol,
                 "fatrop.tol_acceptable": 10 * c.tol,
-                # most warm solves converge in < 20 iterations; a failing one costs max_iter of them
-                "fatrop.max_iter": min(c.max_iter, 25),
+                "fatrop.max_iter": c.max_iter,
                 **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
             }
         if name == "ipopt":
@@ -566,18 +569,38 @@ class StlMpc:
 
     def _disturbance(self, state) -> Optional[np.ndarray]:
         """The external acceleration [m/s^2] that explains the CoM velocity observed now against the
-        model's prediction from the previous observation (same stance only), or None when it is below
+        model's prediction from the previous observation, or None when it is below
         ``disturbance_accel``. With a constant a over the interval h the LIPM gives
         v_meas - v_pred = a sinh(w h) / w (:func:`stlc.loco.lipm.flow` with ``accel``), so
-        a = (v_meas - v_pred) w / sinh(w h). The CoM flow does not depend on the swing input."""
-        last, self._last_obs = self._last_obs, (state.t, state.side, np.array(state.p, float), np.array(state.v, float))
+        a = (v_meas - v_pred) w / sinh(w h). The CoM flow does not depend on the swing input.
+
+        Across a touchdown (the side changed) the prediction flows about the old stance foot up to the
+        touchdown (h1 = t - t_step - t_last), moves the pivot to the new foot (world CoM and velocity are
+        continuous), and flows h2 = t_step about it. The push's share of the velocity is still
+        a sinh(w (h1 + h2)) / w: the deviation from the unpushed orbit obeys the same linear equation
+        d'' = w^2 d + a whatever the pivot, so the formula holds with h = h1 + h2. Without this the
+        first tick of a stance that starts under a push planned as if the push were over."""
+        last = self._last_obs
+        self._last_obs = (state.t, state.side, np.array(state.p, float), np.array(state.v, float),
+                          np.array(state.foot, float))
         thr = self.cfg.disturbance_accel
-        if (thr <= 0 or last is None or last[1] != state.side or state.t - last[0] <= 1e-9
+        if (thr <= 0 or last is None or state.t - last[0] <= 1e-9
                 or state.t_step < self.cfg.disturbance_settle):
             return None
-        h, w = state.t - last[0], self.gait.w
-        pred = flow(np.concatenate([last[2], last[3], [0.0, 0.0]]), (0.0, 0.0), w, h, ops=NUMPY)
-        a = (np.asarray(state.v, float) - pred[2:4]) * w / math.sinh(w * h)
+        t_last, side_last, p_last, v_last, foot_last = last
+        w = self.gait.w
+        x = np.concatenate([p_last, v_last, [0.0, 0.0]])
+        if side_last == state.side:
+            x = flow(x, (0.0, 0.0), w, state.t - t_last, ops=NUMPY)
+        else:
+            h1 = state.t - state.t_step - t_last
+            if h1 < -1e-9:   # more than one touchdown since the last observation: no prediction
+                return None
+            x = np.array(flow(x, (0.0, 0.0), w, max(h1, 0.0), ops=NUMPY), dtype=float)
+            x[0:2] += foot_last - np.asarray(state.foot, float)   # the pivot moves to the new foot
+            x = flow(x, (0.0, 0.0), w, state.t_step, ops=NUMPY)
+        h = state.t - t_last
+        a = (np.asarray(state.v, float) - x[2:4]) * w / math.sinh(w * h)
         return a if float(np.hypot(*a)) > thr else None
 
     def solve(self, state) -> MpcPlan:
@@ -625,6 +648,12 @@ class StlMpc:
     def _solve_nlp(self, P, z0, lbx, ubx, committed: bool):
         """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None."""
         c = self.cfg
+        # never a fixed variable (lbx == ubx, e.g. T_1 at dt_min late in a stance): after a solve with
+        # one, FATROP (1.1.8 through casadi) silently drops its options for every later solve (mu_init
+        # back to 0.1, max_iter to 1000: in bench/mpc.py 677 of 694 solves ran so, and two ticks took
+        # 1000 iterations, 250 ms). A 1 us gap keeps the options and changes no plan.
+        ubx = np.maximum(ubx, lbx + 1e-6)
+        z0 = np.clip(z0, lbx, ubx)
         if committed:
             # the shifted warm start sits exactly on the new bound: start 1 ms inside it (an
             # interior-point start on the bound cost FATROP ~2x the iterations, p95 11 vs 9 ms)

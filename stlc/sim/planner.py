@@ -219,9 +219,12 @@ class StlMpcPlanner:
         #   ms off the plan's time, so a commitment to the previous plan's time can be to a time already
         #   past (210 deg push limit 100 N with the 0.05 s window, 300-350 N without);
         # - duration regulariser w_T = 1: with 5 the 210 deg limit fell to 112-137 N; the WBC tracks
-        #   re-timed steps, and Cassie profits from the freedom.
+        #   re-timed steps, and Cassie profits from the freedom;
+        # - KKT tolerance 1e-6 (the reduced model's 1e-4 is enough there): plans from measured states
+        #   of the full robot gave push limits of 150 / 175 / 125 N at 30 / 210 / 270 deg with 1e-6
+        #   (the same with 1e-8) against 175 / 137.5 / 75 N with 1e-4.
         mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 1.0,
-                       **mpc_options}
+                       "tol": 1e-6, **mpc_options}
         self.mpc = StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz)
         self.rate_hz = rate_hz
         self.speed = speed

@@ -97,7 +97,8 @@ def test_touchdown_commitment_never_postpones_an_imminent_touchdown(mpc, gait):
         left = r0 - (t1 - t0)
         if s0 == s1 and left <= mpc.cfg.commit_window and status.startswith("solved"):
             checked += 1
-            assert r1 <= max(left, mpc.cfg.dt_min) + 1e-7
+            # 2e-6: the 1 us gap that keeps T_1 from being a fixed variable (see _solve_nlp)
+            assert r1 <= max(left, mpc.cfg.dt_min) + 2e-6
     assert checked >= 3
 
 
@@ -130,12 +131,10 @@ def test_disturbance_estimate_recovers_a_constant_push(mpc, gait):
     assert mpc._disturbance(st0) is None           # no previous observation
     est = mpc._disturbance(st1)
     assert est is not None and np.allclose(est, a, atol=1e-6)
-    # unpushed: below the threshold; across a touchdown (other stance): no estimate
+    # unpushed: below the threshold
     x = flow(st1.x6, [0.0, 0.0], gait.w, 0.02)
     st2 = ReducedState(p=x[0:2], v=x[2:4], s=x[4:6], side=1, t_step=0.14, foot=st0.foot, t=st1.t + 0.02)
     assert mpc._disturbance(st2) is None
-    st3 = ReducedState(p=x[0:2] + 1.0, v=x[2:4] + 1.0, s=x[4:6], side=-1, t_step=0.0, foot=st0.foot, t=st2.t + 0.02)
-    assert mpc._disturbance(st3) is None
     assert mpc.cfg.disturbance_accel == pytest.approx(2.0)
     # inside the touchdown transient (disturbance_settle, used for Cassie) the same push is ignored
     from dataclasses import replace
@@ -147,6 +146,58 @@ def test_disturbance_estimate_recovers_a_constant_push(mpc, gait):
         assert mpc._disturbance(st1) is None
     finally:
         mpc.cfg = cfg
+
+
+def test_disturbance_estimate_across_a_touchdown(mpc, gait):
+    """A push that goes on through a touchdown between two ticks: RK45 about the old stance foot up
+    to the touchdown (7 ms after the first tick), the pivot moved to the new foot (world CoM and
+    velocity continuous), RK45 about it for the 13 ms after. The estimate gives back the push, and
+    two touchdowns between ticks (t_step longer than the interval) give no estimate."""
+    mpc.reset()
+    st0 = _nominal_state(gait, 0.33)
+    a = np.array([-120.0, 200.0]) / gait.mass
+    p_td, v_td = _pushed_cop(st0.p, st0.v, gait.w, a, 0.007)
+    foot_new = st0.foot + np.array([0.31, -0.27])   # a crossed-over step, not the nominal one
+    p1, v1 = _pushed_cop(st0.foot + p_td - foot_new, v_td, gait.w, a, 0.013)
+    st1 = ReducedState(p=p1, v=v1, s=-st0.s, side=-1, t_step=0.013, foot=foot_new, t=st0.t + 0.02)
+    assert mpc._disturbance(st0) is None
+    est = mpc._disturbance(st1)
+    assert est is not None and np.allclose(est, a, atol=1e-6)
+    # the same observation read as if no touchdown had happened is wrong: the pivot matters
+    mpc._disturbance(st0)
+    same_side = ReducedState(p=p1 + foot_new - st0.foot, v=v1, s=st0.s, side=1, t_step=0.35, foot=st0.foot, t=st1.t)
+    wrong = mpc._disturbance(same_side)
+    assert wrong is not None and not np.allclose(wrong, a, atol=0.5)
+    mpc._disturbance(st0)
+    twice = ReducedState(p=p1, v=v1, s=-st0.s, side=-1, t_step=0.03, foot=foot_new, t=st0.t + 0.02)
+    assert mpc._disturbance(twice) is None
+
+
+def test_closed_loop_push_estimate_is_exact_through_the_touchdown(mpc, gait, doc, monkeypatch):
+    """200 N towards 210 deg for 0.2 s from phase 0.75 of a left stance: the push (0.97-1.17 s)
+    spans the touchdown (nominally at 1.06 s). The reduced plant is the model, so every tick whose
+    interval since the previous tick lies inside the push window, the tick at the touchdown and the
+    first of the new stance included, must estimate exactly F / m towards 210 deg."""
+    seen = []
+    estimate = mpc._disturbance
+
+    def recorded(state):
+        a = estimate(state)
+        seen.append((state.t, state.t_step, state.side, a))
+        return a
+
+    monkeypatch.setattr(mpc, "_disturbance", recorded)
+    res = simulate(mpc, gait, Push(200.0, 210.0, 0.75, 0.2))
+    t0, t1 = res.push_window
+    th = math.radians(210.0)
+    push = 200.0 / gait.mass * np.array([math.cos(th), math.sin(th)])
+    inside = [(prev, now) for prev, now in zip(seen[:-1], seen[1:]) if prev[0] >= t0 - 1e-9 and now[0] <= t1 + 1e-9]
+    assert len(inside) >= 3
+    assert any(prev[2] != now[2] for prev, now in inside), "no touchdown under the push"
+    for prev, now in inside:
+        assert now[3] is not None and np.allclose(now[3], push, atol=1e-6), (prev[:3], now)
+    # before and after the push: nothing detected
+    assert all(a is None for t, _, _, a in seen if t < t0 - 1e-9 or t > t1 + 0.03)
 
 
 def test_pushed_plan_predicts_the_push_going_on(mpc, gait):
@@ -188,13 +239,35 @@ def test_nan_evaluation_warnings_are_counted_not_printed(capsys):
     assert "NaN detected" not in err and "an unrelated line" in err
 
 
+def test_fatrop_keeps_its_options_after_a_pinned_touchdown(gait, doc):
+    """Late in a stance T_1's bounds meet at dt_min. Passed as a fixed variable (lbx == ubx) that
+    made FATROP drop its options for every later solve (max_iter back to 1000, mu_init to 0.1, tol to
+    its own): seen as 1000-iteration, 250 ms ticks in bench/mpc.py. With max_iter = 3 every FATROP
+    solve must stop by its 4th iteration count, before and after such a solve."""
+    capped = StlMpc(gait, MpcConfig(codegen=False, max_iter=3), doc=doc)
+    fatrop = capped.solvers["fatrop"]
+    pinned = gait.T_max - 0.5 * capped.cfg.dt_min
+    lbx, ubx = capped._bounds(pinned)
+    assert lbx[0] == ubx[0] == capped.cfg.dt_min
+    for t_step in (0.1, pinned, 0.1, 0.2):
+        capped.reset()
+        capped.solve(_nominal_state(gait, t_step))
+        assert fatrop.stats()["iter_count"] <= 4, t_step
+
+
 def test_closed_loop_nominal_walk(mpc, gait, doc):
-    r = simulate(mpc, gait, None, steps_after_push=4)
+    iterations = []
+    r = simulate(mpc, gait, None, steps_after_push=4,
+                 on_tick=lambda st, cmd: iterations.append(cmd.plan.iterations) if cmd.status == "solved" else None)
     v = evaluate_recovery(r, doc)
     assert not r.fallen and v.success
     s = mpc.stats
     assert s["ticks"] > 50 and s["fallback_alip"] == 0
     assert (s["solved"] + s["solved_backup"] + s["relaxed"]) / s["ticks"] >= 0.98
+    # FATROP keeps its options all walk long: no solve beyond its iteration cap. Each step ends with
+    # T_1 pinned near dt_min; as a fixed variable (lbx == ubx) that made FATROP drop its options for
+    # every later solve (back to its defaults, max_iter 1000: solves of up to 1000 iterations).
+    assert len(iterations) > 50 and max(iterations) <= mpc.cfg.max_iter + 1
 
 
 def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):
