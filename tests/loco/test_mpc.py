@@ -280,8 +280,10 @@ def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("direction,phase", [(0, 0.25), (90, 0.25), (180, 0.25), (270, 0.25),
-                                             # the push overlaps the nominal touchdown
-                                             (0, 0.75), (180, 0.75), (210, 0.75), (330, 0.75)])
+                                             # the push overlaps the nominal touchdown (the sweep's
+                                             # closest cells: 30, 330 deg; 90 deg: inward, then outward)
+                                             (0, 0.75), (30, 0.75), (90, 0.75), (180, 0.75), (210, 0.75),
+                                             (330, 0.75)])
 def test_stl_mpc_withstands_at_least_the_alip_push(direction, phase, gait):
     from stlc.loco.sweep import SweepConfig, max_recoverable_force
 
