@@ -652,8 +652,7 @@ class StlMpc:
         # one, FATROP (1.1.8 through casadi) silently drops its options for every later solve (mu_init
         # back to 0.1, max_iter to 1000: in bench/mpc.py 677 of 694 solves ran so, and two ticks took
         # 1000 iterations, 250 ms). A 1 us gap keeps the options and changes no plan.
-        ubx = np.maximum(ubx, lbx + 1e-6)
-        z0 = np.clip(z0, lbx, ubx)
+        ubx = np.maximum(ubx, lbx + 1e-6)   # only widens: z0 stays inside
         if committed:
             # the shifted warm start sits exactly on the new bound: start 1 ms inside it (an
             # interior-point start on the bound cost FATROP ~2x the iterations, p95 11 vs 9 ms)
