@@ -614,9 +614,14 @@ class StlMpc:
         left = None   # time left to the previous plan's touchdown (same stance only)
         if self._last_plan is not None and self._z is not None and state.side == self._last_side:
             left = float(self._last_plan.durations[0]) - (state.t - self._last_t)
+        # the bounds that keep the previous plan's touchdown (advance it, never postpone it)
+        ubx_kept = None
+        if left is not None:
+            ubx_kept = ubx.copy()
+            ubx_kept[0] = max(min(ubx[0], left), lbx[0])
         committed = left is not None and c.commit_window > 0 and left <= c.commit_window
         if committed:
-            ubx[0] = max(min(ubx[0], left), lbx[0])
+            ubx = ubx_kept
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
@@ -626,8 +631,6 @@ class StlMpc:
         if pushed and left is not None and not committed and self.doc is not None and (
                 found is None or found[0].durations[0] > left + 1e-3):
             # under a push, also try keeping the touchdown; take the plan that recovers first
-            ubx_kept = ubx.copy()
-            ubx_kept[0] = max(min(ubx[0], left), lbx[0])
             kept = self._solve_nlp(P, np.clip(z0, lbx, ubx_kept), lbx, ubx_kept, True)
             if kept is not None and (found is None or self._recovery_time(kept[0], state)
                                      < self._recovery_time(found[0], state)):

@@ -256,18 +256,12 @@ def test_fatrop_keeps_its_options_after_a_pinned_touchdown(gait, doc):
 
 
 def test_closed_loop_nominal_walk(mpc, gait, doc):
-    iterations = []
-    r = simulate(mpc, gait, None, steps_after_push=4,
-                 on_tick=lambda st, cmd: iterations.append(cmd.plan.iterations) if cmd.status == "solved" else None)
+    r = simulate(mpc, gait, None, steps_after_push=4)
     v = evaluate_recovery(r, doc)
     assert not r.fallen and v.success
     s = mpc.stats
     assert s["ticks"] > 50 and s["fallback_alip"] == 0
     assert (s["solved"] + s["solved_backup"] + s["relaxed"]) / s["ticks"] >= 0.98
-    # FATROP keeps its options all walk long: no solve beyond its iteration cap. Each step ends with
-    # T_1 pinned near dt_min; as a fixed variable (lbx == ubx) that made FATROP drop its options for
-    # every later solve (back to its defaults, max_iter 1000: solves of up to 1000 iterations).
-    assert len(iterations) > 50 and max(iterations) <= mpc.cfg.max_iter + 1
 
 
 def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):
