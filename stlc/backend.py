@@ -20,7 +20,7 @@ import importlib.util
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional, Protocol, runtime_checkable
 
-from .diagnostics import BackendError, Diagnostic
+from .diagnostics import BackendError, Diagnostic, check_writable
 from .ir import NOSPAN
 
 GROUP = "stlc.backends"
@@ -124,7 +124,7 @@ def unsupported_error(node, backend: str, reason: str, help: Optional[str] = Non
     """E510: the smallest offending sub-formula, with its span, and what would work instead."""
     from .printer import print_formula
 
-    return BackendError([Diagnostic("E510", f"the {backend} backend cannot express '{print_formula(node)}': {reason}",
+    return BackendError([Diagnostic("E510", f"the {backend} backend cannot express '{print_formula(node, limit=200)}': {reason}",
                                     getattr(node, "span", None) or NOSPAN, help)])
 
 
@@ -133,7 +133,7 @@ def unsupported_error(node, backend: str, reason: str, help: Optional[str] = Non
 
 def add_parser(sub) -> None:
     p = sub.add_parser("backends", help="list the installed backends and what each supports")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the list as JSON")
     p.set_defaults(run=run_backends)
 
 
@@ -180,8 +180,27 @@ def compile_to_file(doc, names, args) -> int:
     if build is None:
         raise BackendError([Diagnostic("E503", f"backend '{args.backend}' cannot write compiled artefacts",
                                        help="use the casadi backend: stlc compile --backend casadi -o spec.casadi")])
-    for name in names:
-        out = build(doc, name, args.dt, samples=args.samples, semantics=_semantics(args.semantics),
-                    output=args.output)
-        print(out)
+    outputs = [output_path(args.output, name, len(names) > 1) for name in names]
+    for out in outputs:
+        if out is not None:
+            check_writable(out, "-o")
+    for name, out in zip(names, outputs):
+        print(build(doc, name, args.dt, samples=args.samples, semantics=_semantics(args.semantics), output=out))
     return 0
+
+
+def output_path(output: Optional[str], name: str, several: bool) -> Optional[str]:
+    """Where ``-o OUTPUT`` writes spec ``name``: ``{name}`` in OUTPUT is replaced by the spec's name;
+    with several specs and no ``{name}``, each spec goes to ``STEM.NAME.SUFFIX`` beside OUTPUT
+    (``-o spec.casadi`` writes ``spec.safe.casadi``, ``spec.reach.casadi``, ...), never one file
+    overwritten by the next."""
+    if output is None:
+        return None
+    if "{name}" in output:
+        return output.replace("{name}", name)
+    if not several:
+        return output
+    stem, dot, suffix = output.rpartition(".")
+    if not dot or "/" in suffix:
+        return f"{output}.{name}"
+    return f"{stem}.{name}.{suffix}"

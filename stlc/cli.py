@@ -15,6 +15,8 @@ import sys
 from typing import Optional, Sequence
 
 EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
+CULPRIT_CHARS = 200       # a culprit atom is printed in at most about this many characters
+CORE_CHARS = 20_000       # and `stlc compile`'s core formula in this many
 
 # Sub-commands that live with the code they drive: (name, help, module, function). Only the module of
 # the command being run is imported (it registers its own arguments), so `stlc --help` and `stlc check`
@@ -55,18 +57,22 @@ def build_parser(argv: Optional[Sequence[str]] = None) -> argparse.ArgumentParse
 
     comp = sub.add_parser("compile", help="print a spec's canonical core formula, signals, params and horizon")
     comp.add_argument("spec", help="the .stl file")
-    comp.add_argument("--spec", dest="names", action="append", metavar="NAME")
+    comp.add_argument("--spec", dest="names", action="append", metavar="NAME",
+                      help="compile only this spec (repeatable; default: every spec the file declares)")
     comp.add_argument("--dt", type=float, required=True, help="sampling period in seconds")
-    comp.add_argument("--param", action="append", default=[], metavar="K=V")
+    comp.add_argument("--param", action="append", default=[], metavar="K=V", help="override a param")
     comp.add_argument("--dump", choices=["ir", "core", "horizon"], help="print only one stage")
     comp.add_argument("--backend", default=None, help="lower through this backend (see 'stlc backends')")
-    comp.add_argument("-o", "--output", help="with --backend: write the compiled artefact here")
-    comp.add_argument("--semantics", default="standard")
-    comp.add_argument("--samples", type=int, default=None, help="with --backend: number of samples N")
+    comp.add_argument("-o", "--output", metavar="FILE",
+                      help="with --backend: write the compiled artefact here; '{name}' in FILE becomes the spec's "
+                           "name, and with several specs and no '{name}' each goes to STEM.NAME.SUFFIX")
+    comp.add_argument("--semantics", default="standard", help="standard (default) or logsumexp[:K]")
+    comp.add_argument("--samples", type=int, default=None,
+                      help="with --backend: number of samples N (default: the spec's horizon + 1)")
     comp.set_defaults(run=run_compile)
 
     fmt = sub.add_parser("fmt", help="print a spec file canonically")
-    fmt.add_argument("files", nargs="+")
+    fmt.add_argument("files", nargs="+", metavar="FILE", help="the .stl files to format")
     fmt.add_argument("-i", "--in-place", action="store_true", help="rewrite the files")
     fmt.add_argument("--check", action="store_true", help="exit 1 if a file is not canonically formatted")
     fmt.set_defaults(run=run_fmt)
@@ -153,6 +159,8 @@ def run_check(args) -> int:
     for name in names:
         doc.formula(name)  # unknown names fail before the trace is read
     trace = read_trace(args.trace)
+    for name in names:  # a NaN in a column that no checked spec reads is no error
+        trace.require(doc.info(name).signals, doc.scope.signals)
     results = []
     for name in names:
         if trace.n == 1 and doc.horizon(name) > 0:
@@ -163,7 +171,9 @@ def run_check(args) -> int:
             raise TraceError([Diagnostic("E403", f"the trace has a single sample but spec '{name}' looks "
                                                  f"{doc.horizon(name):g} s ahead", ir.Span(args.trace),
                                          "record a longer trace")])
-        signals = {s: trace.signals[s] for s in trace.signals}
+        # Only the columns the spec reads (others may hold NaN); the clock gives the length of a
+        # trace for a spec that reads none.
+        signals = {s: trace.signals[s] for s in doc.info(name).signals} or {"time": trace.time}
         result = {"spec": name}
         if args.online:
             from .online import stream_signal
@@ -176,7 +186,7 @@ def run_check(args) -> int:
                              dtype=float).reshape(-1)
             lowering = None
         else:
-            formula, rho, lowering = doc.evaluate(name, signals, trace.dt, semantics)
+            formula, rho, lowering = doc.evaluate(name, signals, trace.dt, semantics, t0=trace.t0)
         r0 = float(rho[0]) + 0.0
         result.update(robustness=r0, satisfied=bool(r0 >= 0))
         if lowering is not None and semantics.exact:
@@ -184,11 +194,11 @@ def run_check(args) -> int:
             if c is not None:
                 from .printer import print_formula
 
-                result["culprit"] = {"formula": print_formula(c.node, trace.dt),
-                                     "time": round(c.sample * trace.dt, 12), "file": c.node.span.file,
+                result["culprit"] = {"formula": print_formula(c.node, trace.dt, limit=CULPRIT_CHARS),
+                                     "time": c.time(trace.dt, trace.t0), "file": c.node.span.file,
                                      "robustness": _json_number(c.value),
                                      "line": c.node.span.line, "column": c.node.span.column,
-                                     "text": c.describe(trace.dt)}
+                                     "text": c.describe(trace.dt, trace.t0, limit=CULPRIT_CHARS)}
         if args.signal:
             result["signal"] = [_json_number(v) for v in rho]
         results.append(result)
@@ -228,12 +238,12 @@ def run_compile(args) -> int:
             print(f"{name}: {discrete!r}")
             continue
         if args.dump == "core":
-            print(f"spec {name} = {print_formula(info.formula)}")
+            print(f"spec {name} = {print_formula(info.formula, limit=CORE_CHARS)}")
             continue
         if args.dump == "horizon":
             print(f"{name}: {_seconds(info.horizon)} s, {_samples(hor)} samples")
             continue
-        print(f"spec {name} = {print_formula(info.formula)}")
+        print(f"spec {name} = {print_formula(info.formula, limit=CORE_CHARS)}")
         print(f"  signals: {', '.join(info.signals) or '(none)'}")
         params = ", ".join(f"{p} = {doc.params[p]:g}" for p in info.params)
         print(f"  params:  {params or '(none)'}")
@@ -256,15 +266,12 @@ def _samples(x: float) -> str:
 def run_fmt(args) -> int:
     from pathlib import Path
 
-    from .diagnostics import Diagnostic, SpecError
+    from .document import read_spec_file
     from .printer import format_source
 
     status = EXIT_OK
     for file in args.files:
-        try:
-            text = Path(file).read_text()
-        except OSError as exc:
-            raise SpecError([Diagnostic("E221", f"cannot read {file}: {exc.strerror}")]) from None
+        text = read_spec_file(file)
         out = format_source(text, file)
         if args.check:
             if out != text:

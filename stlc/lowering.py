@@ -38,6 +38,23 @@ from .semantics import Semantics, Standard
 INF = math.inf
 
 
+def integer_power(x, k: int):
+    """``x ** k`` for a whole ``k >= 0`` by repeated squaring, with multiplications only.
+
+    Every monitor computes ``^`` this way, on floats (the online monitor) and on arrays (the offline
+    one) alike, so both give the same bits on every platform: ``pow()`` from the C library and
+    numpy's vectorised ``power`` may differ in the last place (they do for ``x ^ 3`` on numpy 2.4).
+    The result is within ``log2(k)`` roundings of the exact power."""
+    result = None
+    while k:
+        if k & 1:
+            result = x if result is None else result * x
+        k >>= 1
+        if k:
+            x = x * x
+    return 1.0 if result is None else result
+
+
 class ArrayOps:
     """The array API a backend implements. ``n`` is the number of samples of every signal.
 
@@ -75,7 +92,8 @@ class ArrayOps:
         return -a
 
     def pow(self, a, k: int):
-        return a ** k
+        """``a ^ k`` for a whole ``k`` (negative: ``1 / a ^ -k``)."""
+        return integer_power(a, k) if k >= 0 else self.div(1.0, integer_power(a, -k))
 
     def abs(self, a):
         return abs(a)

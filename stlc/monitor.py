@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -62,12 +62,14 @@ class NumpyOps(ArrayOps):
             return np.sqrt(a)
 
     def div(self, a, b):
+        """``a / b``, undefined (NaN, then error E402) where ``b == 0``: a robustness of ``+-inf``
+        from a zero denominator would read as "satisfied" or "violated" without meaning either."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.true_divide(a, b)
+            return np.where(np.equal(b, 0.0), np.nan, np.true_divide(a, b))
 
     def pow(self, a, k):
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            return np.power(np.asarray(a, dtype=float), k)
+            return super().pow(np.asarray(a, dtype=float), k)
 
     def difference(self, a, b):
         with np.errstate(invalid="ignore"):
@@ -136,9 +138,9 @@ def sliding_extremum(x: np.ndarray, w: int, ufunc, identity: float) -> np.ndarra
 class NumpyLowering(Lowering):
     """The numpy lowering; it also checks every term for NaN, naming the term and the first time."""
 
-    def __init__(self, ops, semantics, signals, params=(), functions=(), dt: float = 1.0):
+    def __init__(self, ops, semantics, signals, params=(), functions=(), dt: float = 1.0, t0: float = 0.0):
         super().__init__(ops, semantics, signals, params, functions)
-        self.dt = dt
+        self.dt, self.t0 = dt, t0
         self.nan_diagnostics: list[Diagnostic] = []
 
     def lower(self, node):
@@ -150,23 +152,38 @@ class NumpyLowering(Lowering):
                 children_nan = any(np.any(np.isnan(self.memo[c])) for c in node.children() if c in self.memo)
                 if not children_nan:
                     k = int(np.argmax(bad)) if np.ndim(bad) else 0
-                    self.nan_diagnostics.append(Diagnostic(
-                        "E402", f"this term is undefined (NaN) at t = {k * self.dt:g} s (sample {k})", node.span,
-                        "guard the operation, e.g. sqrt(max(x, 0)) or a denominator kept away from 0"))
+                    operands = [self.memo[c] for c in node.children() if c in self.memo]
+                    at_k = [float(v[k]) if np.ndim(v) else float(v) for v in operands]
+                    self.nan_diagnostics.append(undefined_term(node, at_k, k, self.t0 + k * self.dt))
         return value
+
+
+def undefined_term(node: ir.Term, operands: Sequence[float], k: int, t: float) -> Diagnostic:
+    """E402: term ``node`` is undefined at sample ``k`` (time ``t``), given its operands' values
+    there; says which operation failed. The online monitor reports through this too."""
+    zero_denominator = (isinstance(node, ir.BinOp) and node.op == "/" and operands[1] == 0) or \
+        (isinstance(node, ir.Pow) and node.exponent < 0 and operands[0] == 0)
+    if zero_denominator:
+        what = "division by zero"
+    elif isinstance(node, ir.Call) and node.func == "sqrt":
+        what = f"square root of a negative number ({operands[0]:g})"
+    else:
+        what = "this term is undefined (NaN)"
+    return Diagnostic("E402", f"{what} at t = {t:g} s (sample {k})", node.span,
+                      "guard the operation, e.g. sqrt(max(x, 0)) or a denominator kept away from 0")
 
 
 def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt: float,
                       semantics: Semantics = Standard(), params: Mapping[str, float] = (),
                       functions: Mapping[str, Callable] = (), sources=None, *,
-                      n: Optional[int] = None) -> tuple[np.ndarray, NumpyLowering]:
+                      n: Optional[int] = None, t0: float = 0.0) -> tuple[np.ndarray, NumpyLowering]:
     """Robustness of a *discretised* core formula at every sample, and the lowering (its memo holds
     every sub-formula's signal, which :func:`culprit` reads). ``n``, the number of samples, defaults
     to the signals' length (1 without signals): pass it for a formula that reads no signal."""
     if n is None:
         n = len(next(iter(signals.values()))) if signals else 1
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
-    lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt)
+    lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt, t0)
     with np.errstate(invalid="ignore", over="ignore"):
         rho = np.asarray(lowering.lower(formula), dtype=float)
     rho = np.broadcast_to(rho, (n,)) + 0.0  # a copy, and no -0.0 from 'not' of a zero
@@ -187,11 +204,16 @@ class Culprit:
     sample: int
     value: float
 
-    def describe(self, dt: float) -> str:
+    def time(self, dt: float, t0: float = 0.0) -> float:
+        """The culprit's time on the trace's own clock (its first sample at ``t0``)."""
+        return round(t0 + self.sample * dt, 12) + 0.0
+
+    def describe(self, dt: float, t0: float = 0.0, limit: int = 200) -> str:
+        """One line: the atom (printed in at most about ``limit`` characters), its time and value."""
         from .printer import print_formula
 
-        where = f"t = {self.sample * dt:g} s"
-        text = print_formula(self.node, dt)
+        where = f"t = {self.time(dt, t0):g} s"
+        text = print_formula(self.node, dt, limit)
         if isinstance(self.node, ir.Temporal):
             why = "the trace ends" if self.node.future else "before the trace starts"
             return f"{text} has an empty window at {where} ({why})"

@@ -94,6 +94,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 from . import ir
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError
+from .lowering import integer_power
 from .semantics import LogSumExp, Semantics, Standard
 
 INF = math.inf
@@ -759,20 +760,13 @@ def _max2(x, y):
     return x if x > y else y
 
 
-def _div0(x, y):
-    """``x / 0`` as numpy computes it (``+-inf``, ``nan`` for ``0/0``)."""
-    if x == 0 or x != x:
-        return NAN
-    return math.copysign(INF, x) * math.copysign(1.0, y)
-
-
 def _pow(x, k):
-    try:
-        return x ** k
-    except ZeroDivisionError:  # 0 ** -k
-        return INF if k % 2 == 0 or math.copysign(1.0, x) > 0 else -INF
-    except OverflowError:
-        return INF if (x > 0 or k % 2 == 0) else -INF
+    """``x ^ k`` exactly as the offline monitor computes it (:func:`stlc.lowering.integer_power`);
+    ``0 ^ -k`` is a division by zero, undefined."""
+    if k >= 0:
+        return integer_power(x, k)
+    p = integer_power(x, -k)
+    return 1.0 / p if p else NAN
 
 
 def _sqrt(x):
@@ -836,7 +830,7 @@ class _Compiler:
         self.signals: list[str] = []
         self.signal_vars: dict[str, str] = {}
         self.predicates: list[str] = []
-        self.ns: dict[str, Any] = {"INF": INF, "NAN": NAN, "_div0": _div0, "_pow": _pow, "_sqrt": _sqrt,
+        self.ns: dict[str, Any] = {"INF": INF, "NAN": NAN, "_pow": _pow, "_sqrt": _sqrt,
                                    "_fmin": _fmin, "_fmax": _fmax, "abs": abs, **self.sem.helpers}
         self.counter = 0
         self.check(formula)
@@ -906,7 +900,7 @@ class _Compiler:
                 if _is_literal(y) and float(eval(y, dict(self.ns))) != 0:
                     expr = f"{x} / {y}"
                 else:
-                    expr = f"{x} / {y} if {y} else _div0({x}, {y})"
+                    expr = f"{x} / {y} if {y} else NAN"  # undefined, as offline: E402
             else:
                 expr = f"{x} {node.op} {y}"
         elif isinstance(node, ir.Pow):
@@ -1369,12 +1363,11 @@ class OnlineMonitor:
         for node, var in comp.term_nodes:
             value = env[var]
             if value != value:
-                kids = [c for c in node.children() if c in comp.terms]
-                if not any(self._value(env, comp.terms[c]) != self._value(env, comp.terms[c]) for c in kids):
-                    raise TraceError([Diagnostic(
-                        "E402", f"this term is undefined (NaN) at t = {self.time_of(k):g} s (sample {k})", node.span,
-                        "guard the operation, e.g. sqrt(max(x, 0)) or a denominator kept away from 0")],
-                        self.doc.sources)
+                operands = [self._value(env, comp.terms[c]) for c in node.children() if c in comp.terms]
+                if not any(v != v for v in operands):
+                    from .monitor import undefined_term
+
+                    raise TraceError([undefined_term(node, operands, k, self.time_of(k))], self.doc.sources)
         # only inf + -inf in the check's sum: nothing is undefined
 
     def _value(self, env, code):

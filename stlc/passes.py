@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Mapping, Optional, Union
+from typing import Any, Callable, Iterable, Mapping, Optional, Union
 
 from . import ir
 from .diagnostics import Collector, SpecError, did_you_mean
@@ -90,6 +90,7 @@ class Elaborator:
         self.param_values = dict(param_values)
         self.diags = diags
         self._named: dict[str, Typed] = {}
+        self._expanded: dict[tuple, Typed] = {}
         self._in_progress: list[str] = []
 
     # ---------------------------------------------------------------- entry points
@@ -220,6 +221,11 @@ class Elaborator:
                 self._fail("E206", f"'{name}' takes no arguments", node.span, f"write '{name}' without parentheses")
             self._arity(node, len(decl.params), len(decl.params))
             args = self._each(node.args, bindings, self.visit)
+            # A macro applied to the same elaborated arguments is the same formula: expand it once,
+            # so macros that use the previous one twice stay linear (and share one node).
+            expansion = (name, tuple((a.node, a.type) for a in args))
+            if expansion in self._expanded:
+                return self._expanded[expansion]
             inner = dict(zip(decl.params, args))
             key = f"{name}(...)"
             if key in self._in_progress:
@@ -229,7 +235,8 @@ class Elaborator:
                            "macros are expanded where they are used, so they cannot be recursive")
             self._in_progress.append(key)
             try:
-                return self.visit(decl.body, inner)
+                typed = self._expanded[expansion] = self.visit(decl.body, inner)
+                return typed
             except _Abort:
                 last = self.diags.items[-1]
                 note = f"in the expansion of '{name}' at {node.span.file}:{node.span.line}:{node.span.column}"
@@ -558,6 +565,37 @@ def discretise(formula: ir.Formula, dt: float, diags: Optional[Collector] = None
 # ------------------------------------------------------------------------- horizons
 
 
+def fold(root: ir.Node, rule: Callable[[ir.Node, list], Any]) -> Any:
+    """``rule(node, [value of each child])``, bottom-up, each distinct node computed once.
+
+    Elaborated formulas share sub-formulas (a ``def`` used twice is one node), so a plain recursion
+    is exponential in the nesting of such definitions; this walk is linear in the size of the shared
+    graph, and iterative, so deep formulas do not exhaust Python's stack."""
+    memo: dict[ir.Node, Any] = {}
+    stack: list[tuple[ir.Node, bool]] = [(root, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if node in memo:
+            continue
+        kids = node.children()
+        if expanded:
+            memo[node] = rule(node, [memo[c] for c in kids])
+            continue
+        stack.append((node, True))
+        stack.extend((c, False) for c in reversed(kids) if c not in memo)
+    return memo[root]
+
+
+def _reach(look_future: bool) -> Callable[[ir.Node, list], float]:
+    def rule(node: ir.Node, values: list) -> float:
+        inner = max((v for c, v in zip(node.children(), values) if isinstance(c, ir.Formula)), default=0)
+        if not isinstance(node, ir.Temporal) or node.future != look_future:
+            return inner
+        hi = node.interval.hi
+        return math.inf if hi is None else hi + inner
+    return rule
+
+
 def horizon(formula: ir.Node) -> float:
     """Future horizon in samples (of a discretised formula) or seconds (of a core formula).
 
@@ -565,45 +603,19 @@ def horizon(formula: ir.Node) -> float:
     ``f until[a,b] g`` adds ``b`` to the max of both; past operators add nothing (they look back).
     Unbounded future operators give ``inf``.
     """
-    if isinstance(formula, (ir.Predicate, ir.BoolConst)):
-        return 0
-    if isinstance(formula, ir.Temporal):
-        inner = max(horizon(c) for c in formula.children() if isinstance(c, ir.Formula))
-        if not formula.future:
-            return inner
-        hi = formula.interval.hi
-        return math.inf if hi is None else hi + inner
-    children = [c for c in formula.children() if isinstance(c, ir.Formula)]
-    return max((horizon(c) for c in children), default=0)
+    return fold(formula, _reach(look_future=True))
 
 
 def history(formula: ir.Node) -> float:
-    """Past horizon: how many samples *before* the current one the value depends on."""
-    if isinstance(formula, (ir.Predicate, ir.BoolConst)):
-        return 0
-    if isinstance(formula, ir.Temporal):
-        inner = max(history(c) for c in formula.children() if isinstance(c, ir.Formula))
-        if formula.future:
-            return inner
-        hi = formula.interval.hi
-        return math.inf if hi is None else hi + inner
-    children = [c for c in formula.children() if isinstance(c, ir.Formula)]
-    return max((history(c) for c in children), default=0)
+    """Past horizon: how many samples *before* the current one the value depends on (the mirror
+    image of :func:`horizon`: past operators add their bound, future ones nothing)."""
+    return fold(formula, _reach(look_future=False))
 
 
 def subformulas(formula: ir.Node) -> Iterable[ir.Node]:
-    """Post-order walk, each distinct (by equality) node once."""
-    seen: set = set()
+    """Post-order walk, each distinct (by equality) node once; linear in the shared graph."""
     out: list[ir.Node] = []
-
-    def walk(node: ir.Node) -> None:
-        for child in node.children():
-            walk(child)
-        if node not in seen:
-            seen.add(node)
-            out.append(node)
-
-    walk(formula)
+    fold(formula, lambda node, _: out.append(node))
     return out
 
 

@@ -16,19 +16,33 @@ from .syntax import number_text
 IFF, IMPLIES, OR, AND, BINARY_TEMPORAL, PREFIX, COMPARE, SUM, PRODUCT, UNARY, POWER, ATOM = range(12)
 
 
+ELLIPSIS = "..."
+
+
 class Printer:
-    def __init__(self, dt: Optional[float] = None):
-        # With dt, a discretised formula's sample bounds are shown back in seconds.
+    def __init__(self, dt: Optional[float] = None, max_depth: Optional[int] = None):
+        # With dt, a discretised formula's sample bounds are shown back in seconds. With max_depth,
+        # a node nested deeper than that prints as '...'.
         self.dt = dt
+        self.max_depth = max_depth
+        self.elided = False
+        self._depth = 0
 
     def __call__(self, node: ir.Node) -> str:
         return self.text(node)[0]
 
     def text(self, node) -> tuple[str, int]:
+        if self.max_depth is not None and self._depth > self.max_depth:
+            self.elided = True
+            return ELLIPSIS, ATOM
         for cls in type(node).__mro__:
             rule = getattr(self, "print_" + cls.__name__, None)
             if rule is not None:
-                return rule(node)
+                self._depth += 1
+                try:
+                    return rule(node)
+                finally:
+                    self._depth -= 1
         raise TypeError(f"cannot print {type(node).__name__}")
 
     def at(self, node, level: int) -> str:
@@ -153,8 +167,33 @@ class Printer:
         return f"spec {node.name} = {self(node.body)}", ATOM
 
 
-def print_formula(node: ir.Node, dt: Optional[float] = None) -> str:
-    return Printer(dt)(node)
+def print_formula(node: ir.Node, dt: Optional[float] = None, limit: Optional[int] = None) -> str:
+    """The canonical text of ``node``; with ``limit``, at most about that many characters: the
+    deepest parts are elided as '...' (the nesting is cut at the deepest level that fits).
+
+    A formula built from shared definitions can print exponentially long, so its printed size is
+    counted first on the shared graph (linear), and only a bounded depth is ever printed."""
+    if limit is None or printed_size(node) <= limit:
+        return Printer(dt)(node)
+    best = ELLIPSIS
+    for depth in range(1, 64):  # each level at most doubles the text: this stops after ~log2(limit) prints
+        printer = Printer(dt, max_depth=depth)
+        text = printer(node)
+        if len(text) > limit:
+            break
+        best = text
+        if not printer.elided:
+            break
+    return best
+
+
+def printed_size(node: ir.Node) -> float:
+    """An upper bound on ``len(print_formula(node))`` (up to a constant per node), counted without
+    printing: each node's own text plus its children's."""
+    from .passes import fold
+
+    return fold(node, lambda n, kids: 16 + len(getattr(n, "name", "") or getattr(n, "func", "") or "")
+                + sum(kids))
 
 
 def format_source(text: str, file: str = "<string>") -> str:

@@ -536,8 +536,11 @@ def test_undefined_terms():
     with pytest.raises(TraceError) as err:
         casadi_rho(doc, "s", {"x": np.array([1.0, -1.0])})
     assert err.value.codes == ["E402"] and "sample 1" in str(err.value)
-    for name in ("d", "p"):  # plain numbers follow IEEE (1/0 = inf), as numpy does
-        assert_same(casadi_rho(doc, name, {"x": np.array([1.0, 2.0])}), numpy_rho(doc, name, {"x": np.array([1.0, 2.0])}))
+    for name in ("d", "p"):  # a zero denominator is undefined for casadi's numbers as for numpy
+        for rho in (casadi_rho, numpy_rho):
+            with pytest.raises(TraceError) as err:
+                rho(doc, name, {"x": np.array([1.0, 2.0])})
+            assert err.value.codes == ["E402"]
 
 
 @pytest.mark.parametrize("semantics", [Standard(), LogSumExp(3.0)], ids=str)

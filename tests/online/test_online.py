@@ -21,6 +21,7 @@ import stlc
 from conformance import LOGSUMEXP, check_row, conformance_params, load_row
 from naive_monitor import BINARY, SIGNALS, UNARY, strategies, to_stlc
 from stlc import ir
+from stlc.diagnostics import TraceError
 from stlc.online import OnlineMonitor, ViolationWatch, early_stop, stream_signal
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -200,10 +201,17 @@ def test_terms_match_numpy_bit_for_bit():
     assert np.array_equal(stream_signal(doc, "phi", trace, 1.0), offline)
 
 
-def test_division_by_zero_as_numpy():
-    doc = stlc.loads("signal x, y\nspec phi = x / y > 0\n")
-    trace = {"x": [1.0, -1.0, 2.0], "y": [0.0, 0.0, -0.0]}
-    assert np.array_equal(stream_signal(doc, "phi", trace, 1.0), doc.robustness("phi", trace, 1.0))
+@pytest.mark.parametrize("spec", ["x / y > 0", "x * y ^ -1 > 0"])
+def test_division_by_zero_is_the_same_error_as_offline(spec):
+    doc = stlc.loads(f"signal x, y\nspec phi = {spec}\n")
+    trace = {"x": [1.0, -1.0, 2.0, 3.0], "y": [1.0, 2.0, -0.0, 0.0]}
+    errors = []
+    for evaluate in (stream_signal, lambda *a: doc.robustness(*a[1:])):
+        with pytest.raises(TraceError) as err:
+            evaluate(doc, "phi", trace, 1.0)
+        errors.append(str(err.value))
+    assert errors[0] == errors[1]
+    assert "E402" in errors[0] and "division by zero at t = 2 s (sample 2)" in errors[0]
 
 
 # --------------------------------------------------------------------------- latency, by hand

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from stlc import passes
-from stlc.diagnostics import BackendError, Diagnostic, SpecError, TraceError, did_you_mean
+from stlc.diagnostics import BackendError, Diagnostic, OutputError, SpecError, TraceError, did_you_mean
 from stlc.semantics import LogSumExp, Semantics, Standard
 
 from .ops import CasadiLowering, CasadiOps
@@ -138,16 +138,27 @@ def _number(v):
     return float(v) if isinstance(v, (ca.DM, np.ndarray, np.generic)) and np.size(v) == 1 else v
 
 
+# A symbolic graph of this many samples per signal already takes gigabytes and minutes to build;
+# past it casadi fails with std::bad_alloc, so refuse with a message instead.
+MAX_SAMPLES = 1_000_000
+
+
 def default_samples(doc, name: str, dt: float, samples: Optional[int]) -> int:
     if samples is not None:
-        if samples < 1:
-            raise BackendError([Diagnostic("E504", f"--samples must be at least 1, got {samples}")])
+        if not 1 <= samples <= MAX_SAMPLES:
+            raise BackendError([Diagnostic("E504", f"--samples must be between 1 and {MAX_SAMPLES}, got {samples}")])
         return int(samples)
     hor = passes.horizon(doc.discretised(name, dt))
     if math.isinf(hor):
         raise BackendError([Diagnostic(
             "E504", f"spec '{name}' has an unbounded horizon, so the number of samples cannot be inferred",
             doc.scope.specs[name].span, "pass --samples N (samples=N): windows are clipped to the N samples")],
+            doc.sources)
+    if hor + 1 > MAX_SAMPLES:
+        raise BackendError([Diagnostic(
+            "E504", f"spec '{name}' looks {hor:.6g} samples ahead at dt = {dt:g} s: too many to build a symbolic "
+                    f"graph (at most {MAX_SAMPLES} samples)", doc.scope.specs[name].span,
+            "pass --samples N (samples=N) for a shorter trace: windows are clipped to the N samples")],
             doc.sources)
     return int(hor) + 1
 
@@ -177,7 +188,11 @@ def compile_to_file(doc, name: str, dt: float, *, samples=None, semantics=None, 
     f = compile_spec(doc, name, dt, samples, semantics)
     info = doc.info(name)
     path = (output or "{name}.casadi").replace("{name}", name)
-    f.save(path)
+    try:
+        f.save(path)
+    except RuntimeError as exc:  # casadi reports an unwritable file as a RuntimeError
+        raise OutputError([Diagnostic("E250", f"cannot write {path}: {str(exc).strip().splitlines()[-1]}")]) \
+            from None
     n = f.size1_in(0)
     return (f"{name}: wrote {path}: {f.name()}(signals[{n}x{len(info.signals)}: {', '.join(info.signals)}], "
             f"params[{len(info.params)}]) -> (rho0, rho[{n}]); {semantics}, dt = {dt:g} s, "

@@ -186,12 +186,14 @@ class CasadiOps(ArrayOps):
         return self._elementwise(lambda x, y: x * y, np.multiply, a, b)
 
     def div(self, a, b):
-        return self._elementwise(_numbers_with_numpy(lambda x, y: x / y, np.divide), np.divide, a, b)
+        return self._elementwise(_numbers_with_numpy(lambda x, y: x / y, _divide), _divide, a, b)
 
     def neg(self, a):
         return self._elementwise(lambda x: -x, np.negative, a)
 
     def pow(self, a, k):
+        if k < 0:  # 1 / a^-k, so that 0 ^ -k is a division by zero as in the reference monitor
+            return self.div(1.0, self.pow(a, -k))
         power = _numbers_with_numpy(lambda x: x ** k, lambda x: np.power(x, float(k)))
         return self._elementwise(power, lambda x: np.power(x, float(k)), a)
 
@@ -308,6 +310,11 @@ class CasadiOps(ArrayOps):
 def _bound_cache(limit: int = 256) -> None:
     if len(_STEP_FUNCTIONS) >= limit:
         _STEP_FUNCTIONS.clear()
+
+
+def _divide(x, y):
+    """``x / y`` on numbers, undefined (NaN) where ``y == 0``, as in the reference monitor."""
+    return np.where(np.equal(y, 0.0), np.nan, np.divide(x, y))
 
 
 def _numbers_with_numpy(symbolic, numeric):

@@ -99,11 +99,13 @@ class TorchOps(ArrayOps):
         return F.pad(x[..., :k], (-k, 0), value=float(fill))
 
     def div(self, a, b):
-        if not isinstance(a, torch.Tensor) and not isinstance(b, torch.Tensor):
-            a = self.tensor(a)  # float / 0.0 would raise; a tensor gives inf or nan as numpy does
-        return a / b
+        """``a / b``, undefined (NaN) where ``b == 0``, as in the reference monitor."""
+        a, b = self.tensor(a), self.tensor(b)
+        return torch.where(b == 0, torch.nan, a / b)
 
     def pow(self, a, k):
+        if k < 0:  # 0 ^ -k is a division by zero
+            return self.div(1.0, torch.pow(self.tensor(a), -k))
         return torch.pow(self.tensor(a), k)
 
     def abs(self, a):
