@@ -26,12 +26,12 @@ def _pct(a, q):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=3, help="runs per planner and QP rate")
     ap.add_argument("--duration", type=float, default=5.0, help="walking seconds per run")
-    ap.add_argument("--speed", type=float, default=0.6)
+    ap.add_argument("--speed", type=float, default=0.6, help="walking speed command [m/s]")
     ap.add_argument("--qp-rates", default="500,1000", help="comma-separated QP rates [Hz] dividing 2000")
     ap.add_argument("--planners", default="alip", help="comma-separated: alip, stl-mpc")
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print the table as JSON")
     args = ap.parse_args(argv)
 
     from stlc.sim.run import SimConfig, simulate

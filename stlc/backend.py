@@ -20,7 +20,7 @@ import importlib.util
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional, Protocol, runtime_checkable
 
-from .diagnostics import BackendError, Diagnostic, check_writable
+from .diagnostics import BackendError, Diagnostic
 from .ir import NOSPAN
 
 GROUP = "stlc.backends"
@@ -181,9 +181,11 @@ def compile_to_file(doc, names, args) -> int:
         raise BackendError([Diagnostic("E503", f"backend '{args.backend}' cannot write compiled artefacts",
                                        help="use the casadi backend: stlc compile --backend casadi -o spec.casadi")])
     outputs = [output_path(args.output, name, len(names) > 1) for name in names]
+    from .outputs import writable_file
+
     for out in outputs:
         if out is not None:
-            check_writable(out, "-o")
+            writable_file(out, "-o")
     for name, out in zip(names, outputs):
         print(build(doc, name, args.dt, samples=args.samples, semantics=_semantics(args.semantics), output=out))
     return 0

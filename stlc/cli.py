@@ -16,7 +16,8 @@ from typing import Optional, Sequence
 
 EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
 CULPRIT_CHARS = 200       # a culprit atom is printed in at most about this many characters
-CORE_CHARS = 20_000       # and `stlc compile`'s core formula in this many
+CORE_CHARS = 1_000_000    # and `stlc compile`'s core formula in this many (shared definitions can
+                          # make it exponentially long)
 
 # Sub-commands that live with the code they drive: (name, help, module, function). Only the module of
 # the command being run is imported (it registers its own arguments), so `stlc --help` and `stlc check`
@@ -171,9 +172,11 @@ def run_check(args) -> int:
             raise TraceError([Diagnostic("E403", f"the trace has a single sample but spec '{name}' looks "
                                                  f"{doc.horizon(name):g} s ahead", ir.Span(args.trace),
                                          "record a longer trace")])
-        # Only the columns the spec reads (others may hold NaN); the clock gives the length of a
-        # trace for a spec that reads none.
-        signals = {s: trace.signals[s] for s in doc.info(name).signals} or {"time": trace.time}
+        # Every column but those with a NaN that the spec does not read (they may); the clock gives
+        # the length of a trace for a spec that reads no column.
+        used = doc.info(name).signals
+        signals = {s: a for s, a in trace.signals.items() if s in used or s not in trace.non_finite} \
+            or {"time": trace.time}
         result = {"spec": name}
         if args.online:
             from .online import stream_signal
@@ -303,6 +306,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 130
     except BrokenPipeError:
         return EXIT_OK
+    except MemoryError:
+        print("stlc: error: out of memory (the spec or the trace is too large for this machine)", file=sys.stderr)
+        return EXIT_ERROR
+    except Exception as exc:  # a bug in stlc, not in the input: say so, without a wall of traceback
+        import os
+        import traceback
+
+        if os.environ.get("STLC_DEBUG"):
+            traceback.print_exc()
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"stlc: internal error: {type(exc).__name__}: {exc} (at {os.path.basename(where.filename)}:"
+              f"{where.lineno}); please report it with the command and its input, and set STLC_DEBUG=1 "
+              f"for the traceback", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,6 +9,7 @@ E3xx   time: intervals, sampling, horizons
 E4xx   traces and signals (``stlc check``)
 E5xx   backends and encodings (what a backend cannot express)
 E6xx   online monitoring
+E7xx   command options and outputs (``stlc walk/sweep/sim``; E704 for every command)
 =====  ==========================================================
 
 Rendering::
@@ -83,38 +84,6 @@ class TraceError(StlcError):
 
 class BackendError(StlcError):
     """A backend is missing, or cannot express (part of) a formula."""
-
-
-class OutputError(StlcError):
-    """An output file or folder cannot be written (E250)."""
-
-
-def check_writable(path, option: str, folder: bool = False) -> None:
-    """Fail early, before any work, if ``path`` (a file, or with ``folder`` a folder that may still
-    have to be created) cannot be written: E250 naming the option."""
-    import os
-
-    path = os.path.abspath(os.fspath(path))
-    parent = path
-    if folder:
-        while not os.path.exists(parent):  # mkdir -p would create the missing levels here
-            parent = os.path.dirname(parent)
-        if not os.path.isdir(parent):
-            problem = f"{parent} is a file, not a folder"
-        else:
-            problem = None if os.access(parent, os.W_OK | os.X_OK) else f"{parent} is not writable"
-    else:
-        parent = os.path.dirname(path)
-        if os.path.isdir(path):
-            problem = f"{path} is a folder"
-        elif not os.path.isdir(parent):
-            problem = f"the folder {parent} does not exist"
-        elif os.path.exists(path) and not os.access(path, os.W_OK):
-            problem = f"{path} is not writable"
-        else:
-            problem = None if os.access(parent, os.W_OK | os.X_OK) else f"the folder {parent} is not writable"
-    if problem:
-        raise OutputError([Diagnostic("E250", f"cannot write {option} {path}: {problem}")])
 
 
 class Collector:

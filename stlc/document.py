@@ -1,13 +1,29 @@
 """Loading spec files and the public :class:`Document` API.
 
-``import "common.stl"`` is resolved relative to the importing file; an imported file's declarations
-are visible to the importer (transitively). A cycle of imports or a missing file is an error (E220,
-E221). A name declared twice, in one file or across imports, is E204.
+:func:`load` reads a spec file (UTF-8; a BOM is allowed); :func:`loads` takes the spec's text as a
+string, with an optional ``file`` name used in messages and to resolve imports. Both return a
+:class:`Document` and raise :class:`SpecError` with every diagnostic.
+
+How ``import "path"`` resolves (there is no search path):
+
+* a relative path is relative to the folder of the importing file; for :func:`loads` without a
+  ``file`` (or with a ``<...>`` name), relative to the current working directory;
+* absolute paths and ``..`` are allowed (``import "../common.stl"``);
+* the path must end in ``.stl`` (E222): an import never opens a file that is not a spec;
+* an imported file's declarations are visible to the importer (transitively); a file imported twice
+  (a diamond) is loaded once; a cycle of imports is E220, a missing or unreadable file E221;
+* a name declared twice, in one file or across imports, is E204.
+
+A file that is not UTF-8 text, or holds NUL bytes (a binary file), is E104, located at the first bad
+byte. Messages quote source lines only from files that end in ``.stl`` (or text given to
+:func:`loads` under a ``<...>`` name): a file with another name that does not parse is reported as
+"not a spec file" with the position of the first error, never with its content.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from collections import abc
 from dataclasses import dataclass
@@ -17,36 +33,165 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 from . import ir, passes
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
-from .semantics import Semantics, Standard
+from .semantics import Semantics, Standard, as_semantics
 from .syntax import parse
 
+SPEC_SUFFIX = ".stl"
 
-def load(path: str | os.PathLike, params: Optional[Mapping[str, float]] = None) -> "Document":
-    """Load a ``.stl`` file (and its imports). Raises :class:`SpecError` with every diagnostic."""
-    path = Path(path)
+
+# ---------------------------------------------------------------------------- argument checks
+def _describe(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+def _check_dt(dt: Any, file: str = "<string>") -> float:
+    """``dt`` as a float: a ``TypeError`` for a non-number, E305 for one that is not positive and finite."""
+    if type(dt) is float:   # the common case, kept cheap
+        value = dt
+    elif isinstance(dt, bool) or not isinstance(dt, numbers.Real):
+        raise TypeError(f"dt must be the sampling period in seconds (a number), got {_describe(dt)}")
+    else:
+        value = float(dt)
+    if not (0.0 < value < math.inf):   # also false for NaN
+        raise SpecError([Diagnostic("E305", f"the sampling period must be positive and finite, got {dt!r}",
+                                    ir.Span(file))])
+    return value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _check_overrides(params: Any, *, numeric: bool, file: str = "<string>") -> dict[str, Any]:
+    """Validate a ``params=`` argument: ``None`` (no overrides) or a mapping of param name to value.
+
+    ``numeric``: every value must be a real number (params fixed at load time, and the numpy and
+    online monitors); otherwise a backend's symbol or tensor is let through, but not ``None``, text or
+    ``bool``. A non-finite number is E214 either way (a NaN bound or term is never silently used)."""
+    if params is None:
+        return {}
+    if not isinstance(params, abc.Mapping):
+        raise TypeError(f"params must be a mapping of param name to value (or None), got {_describe(params)}")
+    out: dict[str, Any] = {}
+    diags = Collector()
+    for key, value in params.items():
+        if not isinstance(key, str):
+            raise TypeError(f"params: a param name must be a str, got {_describe(key)}")
+        if _is_number(value):
+            if not math.isfinite(value):
+                diags.error("E214", f"param '{key}' is given the value {float(value)!r}; a param must be a finite "
+                                    f"number", ir.Span(file))
+        elif numeric or value is None or isinstance(value, (bool, str, bytes)):
+            shape = getattr(value, "shape", None)
+            got = f"{type(value).__name__} of shape {tuple(shape)}" if shape is not None else _describe(value)
+            raise TypeError(f"params['{key}'] must be a number, got {got}"
+                            + ("; a value that varies over time is a signal" if shape else ""))
+        out[key] = value
+    diags.raise_if_any(SpecError)
+    return out
+
+
+def _as_mapping(signals: Any, argument: str = "signals") -> Mapping[str, Any]:
+    if isinstance(signals, abc.Mapping):
+        return signals
+    if hasattr(signals, "keys") and hasattr(signals, "__getitem__") and not isinstance(signals, (str, bytes)):
+        return {k: signals[k] for k in signals.keys()}  # a pandas DataFrame: its columns
+    raise TypeError(f"{argument} must be a mapping of signal name to samples (e.g. a dict of arrays), "
+                    f"got {_describe(signals)}")
+
+
+# ---------------------------------------------------------------------------- reading files
+def _decode(data: bytes, file: str) -> tuple[Optional[str], Optional[Diagnostic]]:
+    """The text of a spec file, or an E104 diagnostic at its first NUL byte or invalid UTF-8 byte."""
+    nul = data.find(b"\0")
     try:
-        text = path.read_text()
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        bad = exc.start
+        if nul < 0 or bad < nul:
+            return None, Diagnostic("E104", f"{file} is not UTF-8 text: byte 0x{data[bad]:02x} here is not valid "
+                                            f"UTF-8", _byte_span(data, bad, file),
+                                    "spec files are UTF-8; re-save it as UTF-8 (a Latin-1 accent in a comment "
+                                    "is enough to cause this)")
+    if nul >= 0:
+        return None, Diagnostic("E104", f"{file} is not a spec file: it holds binary data (a NUL byte here)",
+                                _byte_span(data, nul, file))
+    return text, None
+
+
+def _byte_span(data: bytes, pos: int, file: str) -> ir.Span:
+    line = data.count(b"\n", 0, pos) + 1
+    start = data.rfind(b"\n", 0, pos) + 1
+    prefix = data[start:pos]
+    if line == 1 and prefix.startswith(b"\xef\xbb\xbf"):
+        prefix = prefix[3:]
+    column = len(prefix.decode("utf-8", errors="replace")) + 1
+    return ir.Span(file, line, column, pos, pos + 1)
+
+
+def read_spec_file(path: str | os.PathLike) -> str:
+    """The text of a spec file: E221 if it cannot be read, E104 if it is not UTF-8 text."""
+    try:
+        data = Path(path).read_bytes()
     except OSError as exc:
-        raise SpecError([Diagnostic("E221", f"cannot read spec file: {exc.strerror or exc}", ir.Span(str(path)))]) from None
-    return loads(text, str(path), params)
+        raise SpecError([Diagnostic("E221", f"cannot read spec file: {exc.strerror or exc}",
+                                    ir.Span(str(path)))]) from None
+    text, diag = _decode(data, str(path))
+    if diag is not None:
+        raise SpecError([diag])
+    return text  # type: ignore[return-value]
+
+
+def _shows_source(file: str) -> bool:
+    """Whether messages may quote lines of ``file``: only spec files (``.stl``) and ``<...>`` strings."""
+    return file.endswith(SPEC_SUFFIX) or file.startswith("<")
+
+
+# ---------------------------------------------------------------------------- loading
+def load(path: str | os.PathLike, params: Optional[Mapping[str, float]] = None) -> "Document":
+    """Load a ``.stl`` file (and its imports); ``params`` overrides param values (``None``: none).
+
+    Raises :class:`SpecError` with every diagnostic; a ``TypeError`` for a ``path`` that is not a
+    ``str``/``os.PathLike`` or ``params`` that is not a mapping of numbers. See the module docstring
+    for how imports resolve."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a file path (str or os.PathLike), got {_describe(path)}")
+    text = read_spec_file(path)
+    return loads(text, os.fspath(path), params)
 
 
 def loads(text: str, file: str = "<string>", params: Optional[Mapping[str, float]] = None) -> "Document":
-    """Load a spec from a string; imports resolve relative to ``file``'s folder."""
+    """Load a spec from its text.
+
+    ``file`` names it in messages and anchors imports: they resolve relative to ``file``'s folder, or
+    to the current directory when ``file`` is omitted (``"<string>"``). ``params`` overrides param
+    values (``None``: none). ``stlc.loads("signal x\\nspec s = always (x > 0)")``."""
+    if not isinstance(text, str):
+        hint = "; decode bytes first, or use stlc.load(path) for a file" if isinstance(text, (bytes, bytearray)) else \
+            "; for a file use stlc.load(path)"
+        raise TypeError(f"text must be the spec's source as a str, got {_describe(text)}{hint}")
+    if isinstance(file, os.PathLike):
+        file = os.fspath(file)
+    if not isinstance(file, str):
+        raise TypeError(f"file must be a str (the name used in messages and for imports), got {_describe(file)}")
+    overrides = _check_overrides(params, numeric=True, file=file)
     try:
-        return _loads(text, file, params)
+        return _loads(text, file, overrides)
     except RecursionError:
         raise SpecError([Diagnostic("E103", "the spec is nested too deeply to compile", ir.Span(file),
                                     "name inner parts with 'def' to flatten it")]) from None
 
 
-def _loads(text: str, file: str, params: Optional[Mapping[str, float]]) -> "Document":
+def _loads(text: str, file: str, overrides: dict[str, float]) -> "Document":
     sources: dict[str, str] = {file: text}
     diags = Collector()
     scope = passes.Scope()
     root = _load_module(text, file, scope, diags, sources, stack=[])
-    values = passes.param_values(scope, dict(params or {}), diags, file) if root is not None else {}
-    doc = Document(root, scope, values, sources, diags, dict(params or {}))
+    values = passes.param_values(scope, overrides, diags, file) if root is not None else {}
+    doc = Document(root, scope, values, sources, diags, overrides)
     diags.raise_if_any(SpecError, sources)
     return doc
 
@@ -55,7 +200,15 @@ def _load_module(text, file, scope, diags, sources, stack) -> Optional[ir.Module
     try:
         module = parse(text, file)
     except SpecError as exc:
-        diags.items.extend(exc.diagnostics)
+        if _shows_source(file):
+            diags.items.extend(exc.diagnostics)
+        else:
+            # Not named as a spec and not one: say so, without quoting (or even tokenising) its content.
+            sources.pop(file, None)
+            first = exc.diagnostics[0].span
+            diags.error(exc.codes[0], f"{file} is not a spec file: it does not parse (the first error is here)",
+                        ir.Span(file, first.line, first.column),
+                        f"spec files are stlc source and are named *{SPEC_SUFFIX}")
         return None
     for item in module.items:
         if isinstance(item, ir.Import):
@@ -66,6 +219,10 @@ def _load_module(text, file, scope, diags, sources, stack) -> Optional[ir.Module
 
 
 def _load_import(item: ir.Import, file: str, scope, diags, sources, stack) -> None:
+    if not item.path.endswith(SPEC_SUFFIX):
+        diags.error("E222", f"cannot import '{item.path}': only spec files (*{SPEC_SUFFIX}) can be imported",
+                    item.span, f"if it is a spec file, rename it to end in {SPEC_SUFFIX}" if item.path else None)
+        return
     base = os.path.dirname(file) if file and not file.startswith("<") else os.getcwd()
     target = os.path.normpath(os.path.join(base, item.path))
     key = os.path.abspath(target)
@@ -77,12 +234,63 @@ def _load_import(item: ir.Import, file: str, scope, diags, sources, stack) -> No
         return  # a diamond: already loaded through another import
     scope.__dict__["_imported"].add(key)
     try:
-        text = Path(target).read_text()
-    except OSError:
+        data = Path(target).read_bytes()
+    except FileNotFoundError:
         diags.error("E221", f"cannot import '{item.path}': no such file {target}", item.span)
+        return
+    except OSError as exc:
+        diags.error("E221", f"cannot import '{item.path}': {exc.strerror or exc} ({target})", item.span)
+        return
+    text, bad = _decode(data, target)
+    if bad is not None:
+        diags.items.append(bad)
         return
     sources[target] = text
     _load_module(text, target, scope, diags, sources, stack)
+
+
+def _samples(value: Any):
+    """``(float array, None)`` for a valid 1-D signal, else ``(None, why)`` (completing "signal 'x' ...")."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f" and value.ndim == 1:
+        return value.astype(float, copy=False), None      # the common case, kept cheap
+    if isinstance(value, (str, bytes)):
+        return None, f"is a {type(value).__name__} ({value[:20]!r}), not a sequence of numbers"
+    if value is None or _is_number(value) or isinstance(value, bool):
+        return None, f"is a single value ({_describe(value)}), not a sequence of samples"
+    try:
+        raw = np.asarray(value)
+    except (ValueError, TypeError):
+        return None, "is not a flat sequence of numbers (nested sequences of different lengths?)"
+    except Exception as exc:   # e.g. a torch tensor that requires grad
+        return None, (f"cannot be read as a numpy array ({type(value).__name__}: {exc}); for tensors or symbols "
+                      f"pass backend='torch' or 'casadi'")
+    if raw.ndim != 1:
+        return None, f"must be one-dimensional, got shape {raw.shape}"
+    kind = raw.dtype.kind
+    if kind in "fiub":
+        return raw.astype(float, copy=False), None
+    if kind in "USa":
+        return None, "is not numeric"   # text, even "1.5": parsing it is the caller's business
+    if kind == "c":
+        return None, "is not numeric: it is complex (pass its .real or abs() explicitly)"
+    if kind == "O":
+        for i, v in enumerate(raw):
+            if not isinstance(v, numbers.Real):
+                return None, f"is not numeric at sample {i}: {_describe(v)}"
+        return raw.astype(float), None
+    return None, f"is not numeric (dtype {raw.dtype})"
+
+
+def _length(value: Any) -> Optional[int]:
+    """The length of a 1-D signal the spec does not read (only its length counts), else ``None``."""
+    import numpy as np
+
+    try:
+        return int(np.shape(value)[0]) if np.ndim(value) == 1 and not isinstance(value, (str, bytes)) else None
+    except Exception:
+        return None
 
 
 @dataclass(frozen=True)
@@ -156,10 +364,13 @@ class Document:
         return list(self.scope.signals)
 
     def with_params(self, **overrides: float) -> "Document":
-        """The same file with some params changed (re-elaborated: interval bounds may depend on them)."""
+        """The same file with some params changed (re-elaborated: interval bounds may depend on them).
+        Values must be finite numbers (E214 otherwise, E203 for an unknown name)."""
         return loads(self.sources[self.file], self.file, {**self.overrides, **overrides})
 
     def _check_name(self, name: str) -> None:
+        if not isinstance(name, str):
+            raise TypeError(f"name must be the name of a spec (a str), got {_describe(name)}")
         if name not in self._core:
             raise SpecError([Diagnostic("E230", f"no spec named '{name}' in {self.file}", ir.Span(self.file),
                                         help=did_you_mean(name, self._core) or f"specs: {', '.join(self._core)}")])
@@ -180,19 +391,18 @@ class Document:
     def _make_info(self, name: str) -> SpecInfo:
         f = self.formula(name)
         used = passes.signals_of(f)
+        used_params = passes.params_of(f)   # once: not once per declared param
         return SpecInfo(name, f, tuple(s for s in self.scope.signals if s in used),
-                        tuple(p for p in self.scope.params if p in passes.params_of(f)),
+                        tuple(p for p in self.scope.params if p in used_params),
                         tuple(sorted(passes.externs_of(f))), passes.horizon(f), passes.history(f))
 
     def discretised(self, name: str, dt: float) -> ir.Formula:
         """The core formula with bounds in samples of ``dt`` (raises E304 if a bound does not divide)."""
+        dt = _check_dt(dt, self.file)
         key = (name, dt)
         if key in self._discrete:
             return self._discrete[key]
         diags = Collector()
-        if not (dt > 0 and math.isfinite(dt)):
-            diags.error("E305", f"the sampling period must be positive and finite, got {dt!r}", ir.Span(self.file))
-            diags.raise_if_any(SpecError)
         out = passes.discretise(self.formula(name), dt, diags)
         diags.raise_if_any(SpecError, self.sources)
         self._discrete[key] = out
@@ -207,6 +417,10 @@ class Document:
     # ---- extern functions
     def register(self, name: str, implementation: Callable, backend: str = "numpy") -> None:
         """Implement ``extern def name(...)`` for one backend (a callable on that backend's arrays)."""
+        if not callable(implementation):
+            raise TypeError(f"implementation must be callable, got {_describe(implementation)}")
+        if not isinstance(backend, str):
+            raise TypeError(f"backend must be a backend's name (a str), got {_describe(backend)}")
         if name not in self.scope.externs:
             raise SpecError([Diagnostic("E231", f"'{name}' is not declared as an extern in {self.file}",
                                         help=did_you_mean(name, self.scope.externs) or
@@ -227,7 +441,16 @@ class Document:
         ``params`` overrides param values *in terms* (for a backend, they may be symbols); interval
         bounds use the document's values. With ``check_horizon`` a trace shorter than the spec's finite
         horizon is an error (E403) rather than a value computed on clipped windows.
+
+        ``dt`` is a number of seconds (``TypeError`` otherwise, E305 if not positive and finite);
+        ``semantics`` a :class:`Semantics` instance, ``None`` (standard) or the CLI's spelling
+        (``"standard"``, ``"logsumexp"``, ``"logsumexp:K"``); ``params`` ``None`` or a mapping of finite
+        numbers (E214 for NaN/inf, E203 for an unknown name). See :meth:`check_signals` for signals.
         """
+        semantics = as_semantics(semantics)
+        self._check_name(name)
+        dt = _check_dt(dt, self.file)
+        signals = _as_mapping(signals)
         if backend not in (None, "numpy"):
             from .backend import get_backend
 
@@ -235,27 +458,40 @@ class Document:
                                                    params=params, check_horizon=check_horizon, **options)
         from .monitor import robustness_signal
 
+        env = self.param_env(params, numeric=True)
         formula = self.discretised(name, dt)
         checked = self.check_signals(name, signals, dt, check_horizon)
-        rho, _ = robustness_signal(formula, checked.arrays, dt, semantics, self.param_env(params),
+        rho, _ = robustness_signal(formula, checked.arrays, dt, semantics, env,
                                    self.extern_functions(name), self.sources, n=checked.n)
         return rho
 
     def evaluate(self, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
-                 params: Optional[Mapping[str, Any]] = None):
+                 params: Optional[Mapping[str, Any]] = None, t0: float = 0.0):
         """Like :meth:`robustness` with the numpy monitor, but also returns the lowering (whose memo
-        holds every sub-formula's signal) for reports such as :func:`stlc.monitor.culprit`."""
+        holds every sub-formula's signal) for reports such as :func:`stlc.monitor.culprit`. ``t0``,
+        the time of the first sample, only sets the times that error messages name."""
         from .monitor import robustness_signal
 
+        semantics = as_semantics(semantics)
+        self._check_name(name)
+        dt = _check_dt(dt, self.file)
+        env = self.param_env(params, numeric=True)
         formula = self.discretised(name, dt)
         checked = self.check_signals(name, signals, dt, True)
-        rho, lowering = robustness_signal(formula, checked.arrays, dt, semantics, self.param_env(params),
-                                          self.extern_functions(name), self.sources, n=checked.n)
+        rho, lowering = robustness_signal(formula, checked.arrays, dt, semantics, env,
+                                          self.extern_functions(name), self.sources, n=checked.n, t0=t0)
         return formula, rho, lowering
 
-    def param_env(self, params: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
+    def param_env(self, params: Optional[Mapping[str, Any]] = None, numeric: bool = False) -> dict[str, Any]:
+        """The document's param values with ``params`` (``None``: none) overriding some, for terms.
+
+        Unknown names are E203, non-finite numbers E214; ``None``, text or ``bool`` values a
+        ``TypeError``. With ``numeric`` (the numpy and online monitors) every value must be a real
+        number; otherwise a backend's symbols and tensors pass through."""
         env = dict(self.params)
-        for key, value in (params or {}).items():
+        if params is None:
+            return env
+        for key, value in _check_overrides(params, numeric=numeric, file=self.file).items():
             if key not in env:
                 raise SpecError([Diagnostic("E203", f"unknown param '{key}'", help=did_you_mean(key, env))])
             env[key] = value
@@ -275,13 +511,18 @@ class Document:
 
     def check_signals(self, name: str, signals: Mapping[str, Any], dt: float,
                       check_horizon: bool = True) -> CheckedSignals:
-        """Validate numpy signals for spec ``name``: present, 1-D, same length, finite; long enough.
+        """Validate numpy signals for spec ``name``: present, 1-D, numeric, same length, finite; long enough.
 
-        Returns a :class:`CheckedSignals`: a mapping of the spec's signals as float arrays, and the
-        trace's length ``n`` (from every signal given, so also for a spec that reads none)."""
+        Each signal is a 1-D sequence of real numbers (a list, a numpy array; integers and booleans
+        read as floats, ``True`` = 1). Text, complex, date or ``None`` values, nested or ragged
+        sequences are E411; NaN or inf values E412. Returns a :class:`CheckedSignals`: a mapping of
+        the spec's signals as float arrays, and the trace's length ``n`` (from every signal given, so
+        also for a spec that reads none)."""
         import numpy as np
 
         info = self.info(name)
+        signals = _as_mapping(signals)
+        dt = _check_dt(dt, self.file)
         diags = Collector()
         arrays: dict[str, np.ndarray] = {}
         lengths = set()
@@ -289,15 +530,11 @@ class Document:
             if s not in signals:
                 diags.error("E410", f"the trace has no signal '{s}' (spec '{name}' needs it)",
                             self.scope.signals[s].span,
-                            did_you_mean(s, signals) or f"signals in the trace: {', '.join(signals) or 'none'}")
+                            did_you_mean(s, signals) or f"signals in the trace: {', '.join(map(str, signals)) or 'none'}")
                 continue
-            try:
-                a = np.asarray(signals[s], dtype=float)
-            except (TypeError, ValueError):
-                diags.error("E411", f"signal '{s}' is not numeric")
-                continue
-            if a.ndim != 1:
-                diags.error("E411", f"signal '{s}' must be one-dimensional, got shape {a.shape}")
+            a, why = _samples(signals[s])
+            if a is None:
+                diags.error("E411", f"signal '{s}' {why}")
                 continue
             bad = np.flatnonzero(~np.isfinite(a))
             if bad.size:
@@ -308,7 +545,11 @@ class Document:
         if len(lengths) > 1:
             diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
         # The trace's length comes from every signal given, not only those the spec reads.
-        lengths |= {int(np.shape(v)[0]) for v in signals.values() if np.ndim(v) == 1}
+        for key, v in signals.items():
+            if key not in arrays:
+                n_other = _length(v)
+                if n_other is not None:
+                    lengths.add(n_other)
         if len(lengths) > 1 and not diags:
             diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
         diags.raise_if_any(TraceError, self.sources)
@@ -327,7 +568,24 @@ class Document:
 
     # ---- online monitoring (stlc.online)
     def online(self, name: str, dt: float, semantics: Semantics = Standard(), **options):
-        """An incremental monitor of spec ``name`` (see :mod:`stlc.online`)."""
+        """An incremental monitor of spec ``name`` (see :mod:`stlc.online`). ``options``: ``params``
+        (a mapping of numbers, or ``None``), ``functions`` (a mapping of extern name to callable, or
+        ``None``), ``realtime`` (a bool)."""
         from .online import OnlineMonitor
 
+        semantics = as_semantics(semantics)
+        self._check_name(name)
+        dt = _check_dt(dt, self.file)
+        if "params" in options:
+            self.param_env(options["params"], numeric=True)
+        functions = options.get("functions")
+        if functions is not None:
+            if not isinstance(functions, abc.Mapping):
+                raise TypeError(f"functions must be a mapping of extern name to callable (or None), "
+                                f"got {_describe(functions)}")
+            for key, fn in functions.items():
+                if not callable(fn):
+                    raise TypeError(f"functions['{key}'] must be callable, got {_describe(fn)}")
+        if "realtime" in options and not isinstance(options["realtime"], bool):
+            raise TypeError(f"realtime must be True or False, got {_describe(options['realtime'])}")
         return OnlineMonitor(self, name, dt, semantics=semantics, **options)

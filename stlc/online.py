@@ -67,9 +67,10 @@ Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O
   are generated as straight-line Python source for the whole formula (one closure per monitor, a local
   per sub-formula, ``if b < a: a = b`` for min); ``until``/``since`` and the log-sum-exp windows are
   closures it calls. The per-sample cost is a few bytecodes per node, no numpy call and no allocation
-  but the returned list. The offline float operations are reproduced one for one (``x / 0`` and ``sqrt``
-  of a negative as numpy, NaN-propagating ``min``/``max`` in terms), so the standard-semantics values are
-  bit-identical to :mod:`stlc.monitor`; a NaN term is E402 at the sample where it appears.
+  but the returned list. The offline float operations are reproduced one for one (``x ^ k`` by the same
+  repeated squaring, :func:`stlc.lowering.integer_power`; ``x / 0`` and ``sqrt`` of a negative undefined;
+  NaN-propagating ``min``/``max`` in terms), so the standard-semantics values are bit-identical to
+  :mod:`stlc.monitor`; an undefined term is E402 at the sample where it appears, with the same message.
 
 Semantics: :class:`stlc.Standard` everywhere. :class:`stlc.LogSumExp` for the connectives, the windows
 (a two-stack sliding log-sum-exp, exact up to rounding) and ``since``; its smooth ``until`` is defined

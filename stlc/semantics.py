@@ -34,8 +34,9 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 
 class Semantics(abc.ABC):
@@ -104,8 +105,16 @@ class LogSumExp(Semantics):
     name = "logsumexp"
 
     def __post_init__(self) -> None:
-        if not (self.k > 0 and math.isfinite(self.k)):
-            raise ValueError(f"LogSumExp needs a positive finite sharpness k, got {self.k!r}")
+        k = self.k
+        # A real number, or a number-like scalar (a numpy float, a 0-d torch tensor for a learnt k).
+        if isinstance(k, (bool, str, bytes)) or not (isinstance(k, numbers.Real) or hasattr(type(k), "__float__")):
+            raise TypeError(f"LogSumExp's sharpness k must be a number, got {type(k).__name__} {k!r}")
+        try:
+            value = float(k)
+        except (TypeError, ValueError):
+            raise TypeError(f"LogSumExp's sharpness k must be a single number, got {type(k).__name__} {k!r}") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"LogSumExp needs a positive finite sharpness k, got {k!r}")
 
     def disj2(self, ops, a, b):
         k = self.k
@@ -130,10 +139,38 @@ class LogSumExp(Semantics):
 
 
 def parse_semantics(text: str) -> Semantics:
-    """``standard`` or ``logsumexp`` / ``logsumexp:K`` (for the CLI)."""
-    name, _, arg = text.partition(":")
-    if name in ("standard", "std"):
+    """``standard`` (``std``) or ``logsumexp`` / ``logsumexp:K`` (``lse``, ``lse:K``): the CLI's
+    ``--semantics`` spelling, also accepted by the API's ``semantics=`` argument. Raises ``ValueError``."""
+    name, colon, arg = text.strip().partition(":")
+    name, arg = name.strip().lower(), arg.strip()
+    if name in ("standard", "std") and not colon:
         return Standard()
     if name in ("logsumexp", "lse"):
-        return LogSumExp(float(arg)) if arg else LogSumExp()
+        if not colon:
+            return LogSumExp()
+        try:
+            k = float(arg)
+        except ValueError:
+            raise ValueError(f"the sharpness in semantics {text!r} must be a number, e.g. 'logsumexp:10'") from None
+        return LogSumExp(k)
     raise ValueError(f"unknown semantics {text!r}: use 'standard' or 'logsumexp[:K]'")
+
+
+def as_semantics(value: Any, argument: str = "semantics") -> Semantics:
+    """What the API's ``semantics=`` argument accepts: a :class:`Semantics` instance, ``None`` (the
+    standard semantics), or the CLI's spelling (``"standard"``, ``"logsumexp"``, ``"logsumexp:K"``).
+    A class instead of an instance, or anything else, is a ``TypeError`` naming ``argument``."""
+    if isinstance(value, Semantics):
+        return value
+    if value is None:
+        return Standard()
+    if isinstance(value, str):
+        try:
+            return parse_semantics(value)
+        except ValueError as exc:
+            raise ValueError(f"{argument}: {exc}") from None
+    if isinstance(value, type) and issubclass(value, Semantics):
+        example = "stlc.LogSumExp(10)" if issubclass(value, LogSumExp) else f"stlc.{value.__name__}()"
+        raise TypeError(f"{argument}={value.__name__} is the class; pass an instance, e.g. {argument}={example}")
+    raise TypeError(f"{argument} must be a stlc.Semantics (stlc.Standard() or stlc.LogSumExp(k)) or one of "
+                    f"'standard', 'logsumexp', 'logsumexp:K'; got {type(value).__name__} {value!r}")

@@ -247,6 +247,12 @@ def _syntax_diagnostic(exc, text: str, file: str) -> Diagnostic:
                 return Diagnostic("E102", message, ir.Span(file, line, column - back, start, start + len(op)), hint)
     if isinstance(exc, UnexpectedCharacters):
         ch = text[pos] if pos < len(text) else ""
+        interval = _colon_interval(text, pos) if ch == ":" else None
+        if interval is not None:
+            lo, hi, written = interval
+            return Diagnostic("E101", "unexpected ':' in an interval; stlc separates the bounds with a comma",
+                              ir.Span(file, line, column, pos, pos + 1),
+                              f"write [{lo}, {hi}] instead of {written} (bounds in seconds, both ends closed)")
         return Diagnostic("E101", f"unexpected character {ch!r}", ir.Span(file, line, column, pos, pos + 1))
     token = getattr(exc, "token", None)
     if isinstance(exc, UnexpectedEOF) or (token is not None and token.type == "$END"):
@@ -269,6 +275,22 @@ def _syntax_diagnostic(exc, text: str, file: str) -> Diagnostic:
     if words and len(words) <= 8:
         message += "; expected " + _or_list(words)
     return Diagnostic("E101", message, ir.Span(file, line, column, pos, end), help_text)
+
+
+def _colon_interval(text: str, pos: int) -> Optional[tuple[str, str, str]]:
+    """``(lo, hi, as written)`` for an rtamt-style interval ``[a:b]`` (or ``[a:b)``) whose ':' is at
+    ``pos``, else ``None``."""
+    open_ = text.rfind("[", 0, pos)
+    line_end = text.find("\n", pos)
+    line_end = len(text) if line_end < 0 else line_end
+    ends = [i for i in (text.find("]", pos, line_end), text.find(")", pos, line_end)) if i >= 0]
+    if open_ < 0 or not ends or "\n" in text[open_:pos] or "]" in text[open_:pos]:
+        return None
+    close = min(ends)
+    if ":" in text[pos + 1:close]:
+        return None
+    lo, hi = text[open_ + 1:pos].strip(), text[pos + 1:close].strip()
+    return lo or "0", hi or "inf", text[open_:close + 1]
 
 
 def _or_list(words: list[str]) -> str:

@@ -124,8 +124,8 @@ def _read_npz(p: Path) -> Trace:
         a = a.astype(float)
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
-            non_finite[key] = Diagnostic("E412", f"array '{key}' is {a[bad[0]]:g} at index {int(bad[0])}, "
-                                                 f"not a finite number", ir.Span(file))
+            non_finite[key] = Diagnostic("E412", f"array '{key}' is not finite at index {int(bad[0])} "
+                                                 f"({a[bad[0]]:g})", ir.Span(file))
         signals[key] = a
     diags.raise_if_any(TraceError)
     time = signals.pop(CLOCK)
@@ -246,7 +246,7 @@ def _uniform_dt(time, file: str, rows, source: str = "") -> float:
     off = np.abs(time - (time[0] + k * dt))
     i = int(np.argmax(off > TIME_TOLERANCE * dt))
     raise TraceError([Diagnostic(
-        "E422", f"non-uniform sampling: t = {time[i]:.12g} s is {off[i]:.3g} s off the grid t0 + k * {dt:g} s "
-                f"(more than {TIME_TOLERANCE:.0%} of the period; the step before it is "
-                f"{time[i] - time[i - 1]:.6g} s)",
-        line_of(i), "resample the trace uniformly (stlc monitors discrete time)")], sources)
+        "E422", f"non-uniform sampling: the step from t = {time[i - 1]:.12g} to t = {time[i]:.12g} is "
+                f"{time[i] - time[i - 1]:.6g} s but the trace's period is {dt:g} s",
+        line_of(i), f"resample the trace uniformly (stlc monitors discrete time; a sample may sit up to "
+                    f"{TIME_TOLERANCE:.0%} of the period off the grid)")], sources)

@@ -5,7 +5,8 @@
 
 ``walk`` writes ``trace.csv`` (the signals of ``specs/loco/signals.stl``), ``walk.png`` (footholds
 and CoM path, orbital energies) and prints the spec verdict; it exits 0 when the walk recovered
-(and ``phi_loco`` holds after the push), 1 when not, 2 on an error. ``sweep`` writes ``sweep.csv``
+(and ``phi_loco`` holds after the push), 1 when not, 2 on an error (every option is checked before the
+walk: :mod:`stlc.loco.options`, diagnostics E7xx). ``sweep`` writes ``sweep.csv``
 and ``spider.png``. Heavy modules (casadi, matplotlib) are imported only when a command runs.
 """
 
@@ -13,33 +14,50 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+
+from .options import guarded, integer, number, option_error, report, writable_dir, write_failed
 
 __all__ = ["add_walk_parser", "add_sweep_parser", "run_walk", "run_sweep_cmd"]
 
 EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
 
 
-def _error(msg: str) -> int:
-    print(f"stlc: error: {msg}", file=sys.stderr)
-    return EXIT_ERROR
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows ``(default: X)`` after every option that has a real default (not None / a flag's False)."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or "%(default)" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+WALK_DURATION_MAX = 60.0   # [s] of simulated walking
 
 
 def add_walk_parser(subparsers) -> argparse.ArgumentParser:
+    from .options import PUSH_HELP, PUSH_METAVAR
+
     p = subparsers.add_parser("walk", help="walk the reduced-order LIPM model under a push (STL-MPC or ALIP)",
                               description="Simulate point-mass LIPM walking with a push and check the trace "
-                                          "against specs/loco/loco.stl.")
-    p.add_argument("--controller", choices=("stl-mpc", "alip"), default="stl-mpc")
-    p.add_argument("--push", metavar="FORCE,DIRECTION_DEG,PHASE,DURATION", default=None,
-                   help="force [N] on the CoM towards DIRECTION_DEG (0 forward, 90 left), starting at PHASE in "
-                        "[0,1) of the third stance (a left stance), for DURATION s (default 0.1)")
+                                          "against specs/loco/loco.stl.", formatter_class=_Help)
+    p.add_argument("--controller", choices=("stl-mpc", "alip"), default="stl-mpc",
+                   help="foot-placement controller (stl-mpc: a first run compiles its NLP to C, ~1 min)")
+    p.add_argument("--push", metavar=PUSH_METAVAR, default=None,
+                   help=PUSH_HELP + "; on the CoM, in the third stance (the same form as stlc sim --push)")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC: forbid crossed-leg steps")
-    p.add_argument("--steps-after", type=int, default=5, help="touchdowns to simulate after the push (default 5)")
-    p.add_argument("--spec", default=None, help="spec file (default specs/loco/loco.stl)")
-    p.add_argument("--param", action="append", default=[], metavar="K=V", help="override a spec param")
-    p.add_argument("--out", default="walk_out", help="output directory (default walk_out)")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--steps-after", type=int, default=5, metavar="N",
+                   help="stop N touchdowns after the push ends (without a push: N touchdowns after the "
+                        "third stance); the same option as stlc sim --steps-after")
+    p.add_argument("--duration", type=float, default=6.0, metavar="T",
+                   help=f"longest walking time [s], in (0, {WALK_DURATION_MAX:g}]; the same option as "
+                        "stlc sim --duration")
+    p.add_argument("--spec", default=None, metavar="FILE", help="spec file (default specs/loco/loco.stl)")
+    p.add_argument("--param", action="append", default=[], metavar="K=V", help="override a spec param (repeatable)")
+    p.add_argument("--out", default="walk_out", metavar="DIR", help="output directory (trace.csv, walk.png)")
+    p.add_argument("--no-plots", action="store_true", help="skip walk.png")
     p.add_argument("--json", action="store_true", help="print the verdict as JSON")
     p.set_defaults(run=run_walk)
     return p
@@ -48,18 +66,24 @@ def add_walk_parser(subparsers) -> argparse.ArgumentParser:
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("sweep", help="push-recovery campaign: directions x phases, bisection on the force",
                               description="Max recoverable push per direction and stance phase for the STL-MPC "
-                                          "and the ALIP baseline (same gait); writes sweep.csv and spider.png.")
+                                          "and the ALIP baseline (same gait); writes sweep.csv and spider.png.",
+                              formatter_class=_Help)
     p.add_argument("--quick", action="store_true", help="reduced campaign: 4 directions, phase 0.25, 5 bisection steps")
-    p.add_argument("--directions", type=int, default=None, help="number of equally spaced directions (default 12)")
-    p.add_argument("--phases", default=None, help="comma-separated stance phases (default 0,0.25,0.5,0.75)")
-    p.add_argument("--iterations", type=int, default=None, help="bisection steps (default 7)")
-    p.add_argument("--f-max", type=float, default=None, help="upper force of the bisection [N] (default 600)")
-    p.add_argument("--duration", type=float, default=0.1, help="push duration [s] (default 0.1)")
-    p.add_argument("--controllers", default="stl-mpc,alip", help="comma-separated (default stl-mpc,alip)")
+    p.add_argument("--directions", type=int, default=None, metavar="N",
+                   help="number of equally spaced directions, 1 to 360 (default 12)")
+    p.add_argument("--phases", default=None, metavar="P,P,...",
+                   help="comma-separated stance phases in [0, 1) (default 0,0.25,0.5,0.75)")
+    p.add_argument("--iterations", type=int, default=None, metavar="N", help="bisection steps, 1 to 30 (default 7)")
+    p.add_argument("--f-max", type=float, default=None, metavar="N",
+                   help="upper force of the bisection [N], in (0, 10000] (default 600)")
+    p.add_argument("--push-duration", "--duration", dest="duration", type=float, default=0.1, metavar="S",
+                   help="push duration [s], in (0, 5] (--duration is the old name of this option)")
+    p.add_argument("--controllers", default="stl-mpc,alip", help="comma-separated controllers")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC without crossed-leg steps")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    p.add_argument("--out", default="sweep_out", help="output directory (default sweep_out)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="worker processes (cases run in parallel; 1: in this process)")
+    p.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (sweep.csv, spider.png)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run_sweep_cmd)
     return p
 
@@ -68,25 +92,28 @@ def _parse_params(items) -> dict:
     out = {}
     for item in items:
         if "=" not in item:
-            raise ValueError(f"--param expects K=V, got {item!r}")
+            raise option_error("E701", f"--param expects K=V, got {item!r}")
         k, v = item.split("=", 1)
-        try:
-            out[k.strip()] = float(v)
-        except ValueError:
-            raise ValueError(f"--param {k.strip()}: {v!r} is not a number") from None
+        out[k.strip()] = number(f"--param {k.strip()}", v.strip())
     return out
 
 
+def _mpc_note(name: str) -> None:
+    if name == "stl-mpc":
+        print("stlc: building the STL-MPC (casadi; a first run also compiles its NLP to C)", file=sys.stderr,
+              flush=True)
+
+
+@guarded
 def run_walk(args) -> int:
     from .reduced_sim import Push
 
-    try:
-        push = Push.parse(args.push) if args.push else None
-        params = _parse_params(args.param)
-    except ValueError as exc:
-        return _error(str(exc))
-    if args.steps_after < 2:
-        return _error("--steps-after must be at least 2 (recovery is judged on two steps)")
+    push = Push.parse(args.push) if args.push else None
+    params = _parse_params(args.param)
+    steps_after = integer("--steps-after", args.steps_after, 2, 1000,
+                          help="recovery is judged on two steps (and two more to walk on)")
+    duration = number("--duration", args.duration, 0.0, WALK_DURATION_MAX, lo_open=True)
+    writable_dir(args.out, "--out")
     try:
         import numpy as np
 
@@ -95,35 +122,47 @@ def run_walk(args) -> int:
         from .sweep import make_controller
 
         gait = Gait()
+        if push is not None:
+            start = (push.step + push.phase) * gait.T
+            if start + push.duration >= duration:
+                raise option_error(
+                    "E703", f"the push would not fit in the walk: it starts at about t = {start:.2f} s (phase "
+                    f"{push.phase:g} of the third stance) and lasts {push.duration:g} s, but --duration is "
+                    f"{duration:g} s", f"use --duration {math.ceil(start + push.duration + 2.0):g} or more")
         doc = load_loco_spec(gait, args.spec, params)   # SpecError: rendered by the main CLI, exit 2
+        _mpc_note(args.controller)
         ctrl = make_controller(args.controller, gait, allow_cross=not args.no_cross)
     except ImportError as exc:
-        return _error(f"{exc}; install the locomotion extras: pip install -e '.[loco]' (and backends/casadi)")
-    res = simulate(ctrl, gait, push, steps_after_push=args.steps_after)
+        return report(option_error("E706", f"{exc}", "install the locomotion extras: pip install -e '.[loco]' "
+                                   "(and backends/casadi)"))
+    res = simulate(ctrl, gait, push, steps_after_push=steps_after, max_time=duration)
     verdict = evaluate_recovery(res, doc)
-    os.makedirs(args.out, exist_ok=True)
     trace_path = os.path.join(args.out, "trace.csv")
-    res.trace.write_csv(trace_path)
     plot_path = None
-    if not args.no_plots:
-        plot_path = os.path.join(args.out, "walk.png")
-        plot_walk(res, plot_path, title=f"{args.controller}, push {args.push or 'none'}")
+    try:
+        res.trace.write_csv(trace_path)
+        if not args.no_plots:
+            plot_path = os.path.join(args.out, "walk.png")
+            plot_walk(res, plot_path, title=f"{args.controller}, push {args.push or 'none'}",
+                      controller=args.controller)
+    except OSError as exc:
+        raise write_failed("the results to", args.out, exc) from None
     stats = {k: v for k, v in res.controller_stats.items() if not isinstance(v, list)}
     st = res.controller_stats.get("solve_times")
     if st:
         stats["solve_ms_median"] = float(np.median(st) * 1e3)
         stats["solve_ms_p95"] = float(np.percentile(st, 95) * 1e3)
-    report = {
+    report_ = {
         "controller": args.controller, "push": args.push, "recovered": verdict.success, "reason": verdict.reason,
         "phi_loco_after_push": verdict.rho_loco_after_push, "phi_foot": verdict.rho_foot,
         "phi_step_at_keyframes": verdict.riem_at_keyframes, "steps": len(res.touchdown_times),
         "trace": trace_path, "plot": plot_path, "controller_stats": stats,
     }
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(json.dumps(report_, indent=2))
     else:
         mark = "recovered" if verdict.success else "NOT recovered"
-        print(f"{args.controller}: {mark}: {verdict.reason}")
+        print(f"{args.controller}: {mark}" + ("" if verdict.reason == "recovered" else f": {verdict.reason}"))
         print(f"  phi_loco at the end of the push: {verdict.rho_loco_after_push:+.4f} "
               f"({'satisfied' if verdict.rho_loco_after_push >= 0 else 'violated'})")
         print(f"  always phi_foot: {verdict.rho_foot:+.4f}")
@@ -138,31 +177,36 @@ def run_walk(args) -> int:
     return EXIT_OK if verdict.success else EXIT_VIOLATED
 
 
-def plot_walk(res, path, title: str = "") -> None:
-    """Footholds and CoM path from above; orbital energies and keyframes over time."""
+def plot_walk(res, path, title: str = "", controller: str = "stl-mpc") -> None:
+    """Footholds and CoM path from above; orbital energies and keyframes over time. The controller's
+    colour (:mod:`stlc.loco.style`: STL-MPC blue, ALIP red) draws the CoM path and the energies; the
+    feet are black (left, filled) and grey (right, open), the push magenta."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from .style import controller_color, controller_label
+
+    col = controller_color(controller)
     s = res.trace.signals
     t = res.trace.time
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7))
-    a1.plot(s["com_x"], s["com_y"], "k-", lw=1, label="CoM")
+    a1.plot(s["com_x"], s["com_y"], "-", color=col, lw=1.2, label=f"CoM ({controller_label(controller)})")
     kf = res.trace.keyframe_indices()
     left = kf[s["stance"][kf] > 0]
     right = kf[s["stance"][kf] < 0]
-    a1.plot(s["foot_x"][left], s["foot_y"][left], "bs", label="left foot")
-    a1.plot(s["foot_x"][right], s["foot_y"][right], "rs", label="right foot")
+    a1.plot(s["foot_x"][left], s["foot_y"][left], "s", color="k", label="left foot")
+    a1.plot(s["foot_x"][right], s["foot_y"][right], "s", mfc="none", mec="0.4", mew=1.5, label="right foot")
     t0, t1 = res.push_window
     if np.isfinite(t0):
         on = (t >= t0) & (t <= t1)
         a1.plot(s["com_x"][on], s["com_y"][on], "m-", lw=3, label="push")
     a1.set_aspect("equal", adjustable="datalim")
     a1.set_xlabel("x [m]"); a1.set_ylabel("y [m]"); a1.legend(fontsize=8); a1.set_title(title, fontsize=10)
-    a2.plot(t, s["sigma_x"], label="sigma_x")
-    a2.plot(t, s["sigma_y"], label="sigma_y")
+    a2.plot(t, s["sigma_x"], "-", color=col, label="sigma_x")
+    a2.plot(t, s["sigma_y"], "--", color=col, label="sigma_y")
     a2.plot(t[kf], s["sigma_x"][kf], "k.", label="keyframes")
     a2.plot(t[kf], s["sigma_y"][kf], "k.")
     if np.isfinite(t0):
@@ -173,47 +217,45 @@ def plot_walk(res, path, title: str = "") -> None:
     plt.close(fig)
 
 
+@guarded
 def run_sweep_cmd(args) -> int:
     from .sweep import CONTROLLERS, SweepConfig, plot_spider, run_sweep, summarise, write_csv
 
-    try:
-        kw = {}
-        if args.directions is not None:
-            if args.directions < 1:
-                raise ValueError("--directions must be >= 1")
-            kw["directions"] = tuple(round(i * 360.0 / args.directions, 6) for i in range(args.directions))
-        if args.phases is not None:
-            kw["phases"] = tuple(float(p) for p in args.phases.split(",") if p.strip())
-            if not kw["phases"] or any(not 0 <= p < 1 for p in kw["phases"]):
-                raise ValueError("--phases must be numbers in [0, 1)")
-        if args.iterations is not None:
-            if args.iterations < 1:
-                raise ValueError("--iterations must be >= 1")
-            kw["iterations"] = args.iterations
-        if args.f_max is not None:
-            if args.f_max <= 0:
-                raise ValueError("--f-max must be positive")
-            kw["f_max"] = args.f_max
-        if args.duration <= 0:
-            raise ValueError("--duration must be positive")
-        ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-        bad = [c for c in ctrls if c not in CONTROLLERS]
-        if bad or not ctrls:
-            raise ValueError(f"unknown controller(s) {', '.join(bad) or '(none)'}: use {', '.join(CONTROLLERS)}")
-        kw.update(duration=args.duration, controllers=ctrls, workers=max(1, args.workers),
-                  allow_cross=not args.no_cross)
-        cfg = SweepConfig.quick(**kw) if args.quick else SweepConfig(**kw)
-    except ValueError as exc:
-        return _error(str(exc))
-    try:
-        rows = run_sweep(cfg, progress=not args.no_progress)
-    except ImportError as exc:
-        return _error(f"{exc}; install the locomotion extras: pip install -e '.[loco]' (and backends/casadi)")
-    os.makedirs(args.out, exist_ok=True)
+    kw = {}
+    if args.directions is not None:
+        n = integer("--directions", args.directions, 1, 360)
+        kw["directions"] = tuple(round(i * 360.0 / n, 6) for i in range(n))
+    if args.phases is not None:
+        items = [p.strip() for p in args.phases.split(",") if p.strip()]
+        if not items:
+            raise option_error("E701", "--phases must be numbers in [0, 1), got none")
+        kw["phases"] = tuple(number("--phases", p, 0.0, 1.0, hi_open=True) for p in items)
+    if args.iterations is not None:
+        kw["iterations"] = integer("--iterations", args.iterations, 1, 30)
+    if args.f_max is not None:
+        kw["f_max"] = number("--f-max", args.f_max, 0.0, 10000.0, lo_open=True)
+    number("--push-duration", args.duration, 0.0, 5.0, lo_open=True)
+    workers = integer("--workers", args.workers, 1, 256)
+    ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    bad = [c for c in ctrls if c not in CONTROLLERS]
+    if bad or not ctrls:
+        raise option_error("E701", f"unknown controller(s) {', '.join(bad) or '(none)'}: use {', '.join(CONTROLLERS)}")
+    kw.update(duration=args.duration, controllers=ctrls, workers=workers, allow_cross=not args.no_cross)
+    cfg = SweepConfig.quick(**kw) if args.quick else SweepConfig(**kw)
+    writable_dir(args.out, "--out")
     csv_path = os.path.join(args.out, "sweep.csv")
     png_path = os.path.join(args.out, "spider.png")
-    write_csv(rows, csv_path)
-    plot_spider(rows, png_path)
+    try:
+        _mpc_note("stl-mpc" if "stl-mpc" in ctrls else "")
+        rows = run_sweep(cfg, progress=not args.no_progress)
+    except ImportError as exc:
+        return report(option_error("E706", f"{exc}", "install the locomotion extras: pip install -e '.[loco]' "
+                                   "(and backends/casadi)"))
+    try:
+        write_csv(rows, csv_path)
+        plot_spider(rows, png_path)
+    except OSError as exc:
+        raise write_failed("the results to", args.out, exc) from None
     print(summarise(rows))
     print(f"wrote {csv_path}, {png_path}")
     return EXIT_OK

@@ -60,24 +60,11 @@ class Push:
 
     @classmethod
     def parse(cls, text: str) -> "Push":
-        """``FORCE,DIRECTION_DEG,PHASE,DURATION`` (the last two optional)."""
-        parts = [p.strip() for p in text.split(",") if p.strip()]
-        if not 2 <= len(parts) <= 4:
-            raise ValueError(f"--push expects FORCE,DIRECTION_DEG[,PHASE[,DURATION]], got {text!r}")
-        try:
-            vals = [float(p) for p in parts]
-        except ValueError:
-            raise ValueError(f"--push values must be numbers, got {text!r}") from None
-        if any(not math.isfinite(v) for v in vals):
-            raise ValueError(f"--push values must be finite, got {text!r}")
-        push = cls(*vals)
-        if not 0.0 <= push.phase < 1.0:
-            raise ValueError(f"push phase must be in [0, 1), got {push.phase}")
-        if push.duration <= 0:
-            raise ValueError(f"push duration must be positive, got {push.duration}")
-        if push.force < 0:
-            raise ValueError(f"push force must be >= 0 (use the direction to reverse it), got {push.force}")
-        return push
+        """``FORCE,DIRECTION_DEG[,PHASE[,DURATION]]`` (the form of every command's ``--push``, see
+        :func:`stlc.loco.options.parse_push`); raises :class:`~stlc.loco.options.OptionError`, a ``ValueError``."""
+        from .options import parse_push
+
+        return cls(*parse_push(text))
 
 
 @dataclass

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 from typing import Iterable
 
 __all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "run_sweep", "write_csv", "read_csv", "plot_spider",
-           "summarise"]
+           "spider_figure", "summarise"]
 
 CONTROLLERS = ("stl-mpc", "alip")
 
@@ -186,38 +186,52 @@ def read_csv(path) -> list:
 
 
 def plot_spider(rows: list, path, title: str = "") -> None:
-    """Polar plot of the max recoverable force per direction, one panel per phase, both controllers
-    (0 deg = forward at the top, 90 deg = left on the left, as seen from above)."""
+    """Polar plot of the max recoverable force per direction, one panel per phase, both controllers,
+    in the convention of :mod:`stlc.loco.style` (STL-MPC blue, ALIP red, 0 deg = forward at the top,
+    counter-clockwise: 90 deg = left on the left, as seen from above), saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = spider_figure(rows, title)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def spider_figure(rows: list, title: str = ""):
+    """The figure of :func:`plot_spider` (for tests and notebooks); the caller closes it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from .style import controller_color, controller_label, style_polar_axes
+
     phases = sorted({r.phase for r in rows})
     ctrls = [c for c in CONTROLLERS if any(r.controller == c for r in rows)]
-    colors = {"stl-mpc": "tab:blue", "alip": "tab:red"}
     fig, axes = plt.subplots(1, len(phases), subplot_kw={"projection": "polar"},
                              figsize=(max(4.2 * len(phases), 5.5), 5.0), squeeze=False)
+    durations = sorted({round(r.max_impulse / r.max_force, 4) for r in rows if r.max_force > 0})
     for ax, ph in zip(axes[0], phases):
-        ax.set_theta_zero_location("N")
-        ax.set_theta_direction(1)
         for c in ctrls:
             rs = sorted((r for r in rows if r.controller == c and r.phase == ph), key=lambda r: r.direction_deg)
             if not rs:
                 continue
             th = np.radians([r.direction_deg for r in rs] + [rs[0].direction_deg])
             f = [r.max_force for r in rs] + [rs[0].max_force]
-            ax.plot(th, f, "-o", color=colors.get(c), label=c, ms=3)
-            ax.fill(th, f, color=colors.get(c), alpha=0.15)
-        ax.set_title(f"phase s = {ph:g}", fontsize=10)
-        ax.set_xticks(np.radians(np.arange(0, 360, 30)))
+            ax.plot(th, f, "-o", color=controller_color(c), label=controller_label(c), ms=3)
+            ax.fill(th, f, color=controller_color(c), alpha=0.15)
+        style_polar_axes(ax)
+        ax.set_title(f"phase s = {ph:g}", fontsize=10, pad=14)
     axes[0][0].legend(loc="lower left", bbox_to_anchor=(-0.15, -0.15), fontsize=8)
-    fig.suptitle(title or "max recoverable push force [N] (0.1 s), during a left stance\n"
-                 "0 deg = forward, 90 deg = left (inward: needs a crossed or a late wide step)", fontsize=10)
+    dur = f" ({durations[0]:g} s)" if len(durations) == 1 else ""
+    fig.suptitle(title or f"max recoverable push force [N]{dur}, during a left stance\n"
+                 "0° = forward (top), counter-clockwise: 90° = left (inward: needs a crossed or a late wide step)",
+                 fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
 
 def summarise(rows: list) -> str:

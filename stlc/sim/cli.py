@@ -1,13 +1,14 @@
 """stlc sim: run Cassie in MuJoCo under the whole-body controller and a planner.
 
-    stlc sim --planner alip|stl-mpc --speed V --push F,DIR_DEG,PHASE,DURATION --duration T
-             [--video out.mp4] [--json] [--out DIR]
+    stlc sim --planner alip|stl-mpc --speed V --push FORCE,DIR_DEG[,PHASE[,DURATION]] --duration T
+             [--steps-after N] [--video out.mp4] [--json] [--out DIR]
 
 Prints the outcome (fall or not, steps, real-time factor, tracking errors) and the spec verdict
 (``phi_loco`` of ``specs/loco/loco.stl`` with the numpy monitor); writes ``trace.csv``, ``com.png``,
 ``footholds.png`` and ``result.json`` into ``--out``, and an offscreen video on request.
 Exit status: 0 no fall and the spec holds (or could not be checked), 1 a fall or a violated spec,
-2 an error (bad arguments, no model, no renderer).  Heavy imports happen inside :func:`run`.
+2 an error (bad arguments, an unwritable output, a push that would not happen inside the run, no
+model, no renderer: a diagnostic E7xx of :mod:`stlc.loco.options`, checked before simulating).  Heavy imports happen inside :func:`run`.
 """
 from __future__ import annotations
 
@@ -20,25 +21,44 @@ import sys
 EXIT_OK, EXIT_FAIL, EXIT_ERROR = 0, 1, 2
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows ``(default: X)`` after every option that has a real default (not None / a flag's False)."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or "%(default)" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``sim`` sub-command on an argparse ``subparsers`` object."""
+    from stlc.loco.options import PUSH_HELP, PUSH_METAVAR
+
     p = subparsers.add_parser("sim", help="simulate Cassie in MuJoCo (whole-body controller + planner)",
-                              description=__doc__.split("\n\n")[0])
+                              description=__doc__.split("\n\n")[0],
+                              formatter_class=_Help)
     p.add_argument("--planner", choices=("alip", "stl-mpc"), default="alip", help="foot-placement planner")
-    p.add_argument("--speed", type=float, default=0.3,
-                   help="desired forward CoM velocity at the step switch [m/s] (0: stepping in place)")
-    p.add_argument("--push", metavar="F,DIR_DEG,PHASE,DURATION", default=None,
-                   help="force [N] on the pelvis, direction [deg] (0 forward, 90 left), stance phase in [0,1) "
-                        "of a left-leg stance, duration [s]")
+    p.add_argument("--speed", type=float, default=0.3, metavar="V",
+                   help=f"desired forward CoM velocity at the step switch [m/s], in [{-SPEED_MAX:g}, {SPEED_MAX:g}] "
+                        "(0: stepping in place; tested: -0.2 to 0.7)")
+    p.add_argument("--push", metavar=PUSH_METAVAR, default=None,
+                   help=PUSH_HELP + "; on the pelvis, in the first left stance that starts at least "
+                        "--push-after s after walking started (the same form as stlc walk --push)")
     p.add_argument("--push-after", type=float, default=3.0, metavar="S",
-                   help="earliest walking time of the push [s] (default 3)")
-    p.add_argument("--duration", type=float, default=10.0, metavar="T", help="walking time [s] (after about 2.2 s "
-                   "of settling and weight shift)")
-    p.add_argument("--video", metavar="PATH", default=None, help="write an offscreen video (.mp4 or .gif)")
+                   help="earliest walking time of the push [s]")
+    p.add_argument("--duration", type=float, default=10.0, metavar="T",
+                   help=f"walking time [s], in (0, {DURATION_MAX:g}] (after about 2.2 s of settling and "
+                        "weight shift); the same option as stlc walk --duration")
+    p.add_argument("--steps-after", type=int, default=None, metavar="N",
+                   help="with --push: stop N touchdowns after the push ends (unset: walk the whole "
+                        "--duration); the same option as stlc walk --steps-after")
+    p.add_argument("--video", metavar="PATH", default=None,
+                   help="write an offscreen video (.mp4 or .gif); the push is drawn as a magenta arrow")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--out", metavar="DIR", default="sim_out", help="output directory (default sim_out)")
+    p.add_argument("--out", metavar="DIR", default="sim_out",
+                   help="output directory (trace.csv, com.png, footholds.png, result.json)")
     p.add_argument("--qp-rate", type=float, default=500.0, metavar="HZ",
-                   help="QP rate [Hz] under the 2 kHz damping layer (2000, 1000, 500, ...; default 500)")
+                   help="QP rate [Hz] under the 2 kHz damping layer (must divide 2000: 2000, 1000, 500, ...)")
     p.add_argument("--monitor", choices=("offline", "online"), default="offline",
                    help="online: also watch the spec sample by sample while running and stop at the first "
                         "sure violation (stlc.online); the offline check of the whole trace always runs")
@@ -48,40 +68,75 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _error(msg: str) -> int:
-    print(f"stlc sim: error: {msg}", file=sys.stderr)
-    return EXIT_ERROR
+SPEED_MAX = 1.5      # [m/s] hard limit of --speed (the tested range is -0.2 to 0.7)
+DURATION_MAX = 600.0  # [s]
+#: The latest start of a push, in walking time: the first left stance at or after --push-after starts
+#: within two nominal steps, then PHASE of a step (the planner may stretch steps: a margin of 10 %).
+_STEP = 0.35
+
+
+def push_latest_start(push, step: float = _STEP) -> float:
+    """Walking time [s] by which the push has surely started (nominal gait, 10 % margin)."""
+    return push.after + 1.1 * (2.0 + push.phase) * step
+
+
+def validate(args):
+    """Check every option before anything is simulated; returns (push, qp_every) or raises OptionError."""
+    from stlc.loco.options import integer, number, option_error, warn, writable_dir, writable_file
+
+    from .run import Push
+
+    number("--duration", args.duration, 0.0, DURATION_MAX, lo_open=True)
+    number("--speed", args.speed, -SPEED_MAX, SPEED_MAX,
+           help="the controller is tested from -0.2 to 0.7 m/s (0.8 m/s falls within 6 s with ALIP)")
+    if not -0.3 <= args.speed <= 0.7:
+        warn(f"--speed {args.speed:g} m/s is outside the tested range -0.2 to 0.7 m/s "
+             "(0.8 m/s falls within 6 s with the ALIP planner)")
+    number("--push-after", args.push_after, 0.0, DURATION_MAX)
+    push = None
+    if args.push:
+        push = Push.parse(args.push, after=args.push_after)
+        latest = push_latest_start(push)
+        if latest + push.duration > args.duration:
+            raise option_error(
+                "E703", f"the push would not fit in the run: it starts by about t = {latest:.2f} s of walking "
+                f"(--push-after {args.push_after:g} s, then the next left stance, phase {push.phase:g}) and lasts "
+                f"{push.duration:g} s, but --duration is {args.duration:g} s",
+                f"use --duration {math.ceil(latest + push.duration + 2.0):g} or more (two steps to recover), "
+                "or a smaller --push-after")
+    if args.steps_after is not None:
+        integer("--steps-after", args.steps_after, 1, 1000)
+        if push is None:
+            raise option_error("E701", "--steps-after counts touchdowns after the push: it needs --push")
+    number("--qp-rate", args.qp_rate, 0.0, 2000.0, lo_open=True)
+    qp_every = int(round(2000.0 / args.qp_rate))
+    if qp_every < 1 or abs(2000.0 / qp_every - args.qp_rate) > 1e-6:
+        raise option_error("E701", f"--qp-rate must divide 2000 Hz (2000, 1000, 500, 400, ...), got {args.qp_rate:g}")
+    if args.video:
+        if os.path.splitext(args.video)[1].lower() not in (".mp4", ".m4v", ".mov", ".gif"):
+            raise option_error("E704", f"--video must end in .mp4 or .gif, got {args.video}")
+        writable_file(args.video, "--video")
+        if os.path.splitext(args.video)[1].lower() != ".gif":
+            try:
+                import imageio_ffmpeg  # noqa: F401
+            except ImportError:
+                raise option_error("E706", "writing .mp4 needs the imageio-ffmpeg package",
+                                   "pip install imageio-ffmpeg, or ask for a .gif") from None
+    writable_dir(args.out, "--out")
+    return push, qp_every
 
 
 def run(args) -> int:
     """Execute ``stlc sim``; returns the exit status."""
-    from .run import Push, SimConfig
+    from stlc.diagnostics import StlcError
+    from stlc.loco.options import option_error, report, warn, write_failed
 
-    if not (args.duration > 0):
-        return _error(f"--duration must be > 0, got {args.duration}")
-    if args.duration > 600:
-        return _error("--duration above 600 s is not supported")
-    if abs(args.speed) > 1.5:
-        return _error(f"--speed {args.speed} m/s is far outside what the controller supports (tested: -0.2 to 0.7 m/s)")
-    if not -0.3 <= args.speed <= 0.7:
-        print(f"stlc sim: warning: --speed {args.speed} m/s is outside the tested range -0.2 to 0.7 m/s "
-              "(0.8 m/s falls within 6 s with the ALIP planner)", file=sys.stderr)
-    push = None
-    if args.push:
-        try:
-            push = Push.parse(args.push)
-        except ValueError as exc:
-            return _error(str(exc))
-        push = Push(push.force, push.direction_deg, push.phase, push.duration, after=args.push_after)
-    qp_every = int(round(2000.0 / args.qp_rate)) if args.qp_rate > 0 else 0
-    if qp_every < 1 or abs(2000.0 / qp_every - args.qp_rate) > 1e-6:
-        return _error(f"--qp-rate must divide 2000 Hz (2000, 1000, 500, 400, ...), got {args.qp_rate}")
-    if args.video and os.path.splitext(args.video)[1].lower() not in (".mp4", ".m4v", ".mov", ".gif"):
-        return _error(f"--video must end in .mp4 or .gif, got {args.video}")
+    from .run import SimConfig
+
     try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as exc:
-        return _error(f"cannot create --out {args.out}: {exc}")
+        push, qp_every = validate(args)
+    except StlcError as exc:  # an unusable option (E70x) or output path (E704)
+        return report(exc)
 
     from .render import FrameRecorder, VideoError, write_video
     from .run import simulate, write_trace_csv
@@ -90,50 +145,85 @@ def run(args) -> int:
     recorder = FrameRecorder() if args.video else None
     cfg = SimConfig(planner=args.planner, speed=args.speed, duration=args.duration, push=push, qp_every=qp_every,
                     record_frames=recorder, progress=not args.quiet,
-                    monitor="online" if args.monitor == "online" else None)
+                    monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after)
+    if args.planner == "stl-mpc" and not args.quiet:
+        print("stlc: building the STL-MPC planner (casadi; a first run also compiles it to C)", file=sys.stderr,
+              flush=True)
     try:
         result = simulate(cfg)
-    except ModelUnavailable as exc:
-        return _error(str(exc))
-    except VideoError as exc:
-        return _error(str(exc))
-    except (RuntimeError, ValueError, ImportError) as exc:
-        return _error(f"{type(exc).__name__}: {exc}")
+    except (ModelUnavailable, VideoError) as exc:
+        return report(option_error("E706", str(exc)))
+    except ImportError as exc:
+        return report(option_error("E706", f"a package is missing: {exc}"))
+    except (RuntimeError, ValueError, FloatingPointError) as exc:
+        return report(option_error("E707", f"the simulation failed: {type(exc).__name__}: {exc}"))
 
     files = {}
-    trace_path = os.path.join(args.out, "trace.csv")
-    write_trace_csv(result.trace, trace_path)
-    files["trace"] = trace_path
-    if not args.no_plots and len(result.trace["time"]) > 1:
-        from .plots import plot_com, plot_footholds
-
-        files["com_plot"] = plot_com(result, os.path.join(args.out, "com.png"))
-        files["footholds_plot"] = plot_footholds(result, os.path.join(args.out, "footholds.png"))
-    if recorder is not None:
+    render_s = 0.0
+    try:
+        trace_path = os.path.join(args.out, "trace.csv")
         try:
-            files["video"] = write_video(recorder.frames, args.video, fps=1.0 / cfg.frame_dt)
-        except VideoError as exc:
-            return _error(str(exc))
-        finally:
-            recorder.close()
-    summary = result.summary()
-    summary["planner"] = args.planner
-    summary["speed"] = args.speed
-    summary["push"] = None if push is None else {"force_N": push.force, "direction_deg": push.direction_deg,
-                                                  "phase": push.phase, "duration_s": push.duration,
-                                                  "impulse_Ns": push.impulse}
-    summary["files"] = files
-    if result.monitor:
-        summary["online_monitor"] = {k: (None if isinstance(v, float) and math.isinf(v) else v)
-                                     for k, v in result.monitor.items()}
-    with open(os.path.join(args.out, "result.json"), "w") as fh:
-        json.dump(summary, fh, indent=2)
+            write_trace_csv(result.trace, trace_path)
+        except ValueError as exc:
+            return report(option_error("E707", f"the simulation produced an unusable trace: {exc}"))
+        files["trace"] = trace_path
+        if not args.no_plots and len(result.trace["time"]) > 1:
+            from .plots import plot_com, plot_footholds
+
+            files["com_plot"] = plot_com(result, os.path.join(args.out, "com.png"))
+            files["footholds_plot"] = plot_footholds(result, os.path.join(args.out, "footholds.png"))
+        if recorder is not None:
+            import time as _time
+
+            t0 = _time.perf_counter()
+            try:
+                files["video"] = write_video(recorder.frames, args.video, fps=1.0 / cfg.frame_dt)
+            except VideoError as exc:
+                return report(option_error("E706", str(exc)))
+            finally:
+                recorder.close()
+            render_s = recorder.render_time + (_time.perf_counter() - t0)
+        summary = result.summary()
+        summary["planner"] = args.planner
+        summary["speed"] = args.speed
+        summary["push"] = None if push is None else {"force_N": push.force, "direction_deg": push.direction_deg,
+                                                      "phase": push.phase, "duration_s": push.duration,
+                                                      "after_s": push.after, "impulse_Ns": push.impulse}
+        summary["push_applied"] = None if push is None else result.push_time is not None
+        summary["render_time"] = round(render_s, 3) if recorder is not None else None
+        summary["files"] = files
+        if result.monitor:
+            summary["online_monitor"] = {k: (None if isinstance(v, float) and math.isinf(v) else v)
+                                         for k, v in result.monitor.items()}
+        summary = _json_safe(summary)
+        result_path = os.path.join(args.out, "result.json")
+        with open(result_path, "w") as fh:
+            json.dump(summary, fh, indent=2)
+    except OSError as exc:
+        return report(write_failed("the results to", args.out, exc))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_human(summary)
+    if push is not None and result.push_time is None and not result.fell:
+        return report(option_error(
+            "E705", f"the push was never applied: the run ended after {result.sim_time:.2f} s without a left "
+            f"stance at phase {push.phase:g} after --push-after {push.after:g} s", "lengthen --duration"))
+    if push is not None and result.push_time is None:
+        warn("the robot fell before the push was applied")
     failed = result.fell or summary.get("verdict") is False or bool(result.monitor.get("violated"))
     return EXIT_FAIL if failed else EXIT_OK
+
+
+def _json_safe(x):
+    """JSON has no NaN or infinity: such floats become null (never a silent NaN in result.json)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
 
 
 def _print_human(s: dict) -> None:
@@ -142,12 +232,16 @@ def _print_human(s: dict) -> None:
     if s["push"]:
         p = s["push"]
         print(f"push: {p['force_N']:g} N at {p['direction_deg']:g} deg for {p['duration_s']:g} s "
-              f"({p['impulse_Ns']:g} N s), phase {p['phase']:g} of a left stance, at t = {fmt(s['push_time'], '{:.2f}')} s")
+              f"({p['impulse_Ns']:g} N s), phase {p['phase']:g} of a left stance, at t = "
+              f"{fmt(s['push_time'], '{:.2f}') if s['push_time'] is not None else 'never (not applied)'}"
+              + (" s" if s['push_time'] is not None else ""))
     outcome = f"FELL at t = {s['fall_time']:.2f} s ({s['fall_reason']})" if s["fell"] else "no fall"
-    if s["push"]:
-        outcome += "" if s["fell"] else " (recovered)"
+    if s["push"] and not s["fell"]:
+        outcome += " (recovered)" if s.get("push_applied") else " (the push was NOT applied)"
     print(f"outcome: {outcome}; {s['n_steps']} steps; leg-leg contacts: {s['leg_contacts']}")
-    print(f"simulated {s['sim_time']:.2f} s in {s['wall_time']:.2f} s: real-time factor {s['rtf']:.2f}x")
+    print(f"simulated {s['sim_time']:.2f} s in {s['wall_time']:.2f} s: real-time factor {s['rtf']:.2f}x"
+          + ("" if s.get("render_time") is None else
+             f" (simulation only; rendering and encoding the video took another {s['render_time']:.1f} s)"))
     print(f"tracking: CoM height rms {fmt(tr['com_height_rms_m'], '{:.4f}')} m, pelvis tilt rms "
           f"{fmt(tr['pelvis_tilt_rms_deg'], '{:.2f}')} deg, touchdown error mean {fmt(tr['touchdown_error_mean_m'], '{:.4f}')} m "
           f"(max {fmt(tr['touchdown_error_max_m'], '{:.4f}')}), walking speed {fmt(tr['walk_speed_mps'], '{:.2f}')} m/s")

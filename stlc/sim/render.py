@@ -10,32 +10,75 @@ import os
 
 import numpy as np
 
-__all__ = ["FrameRecorder", "write_video", "VideoError"]
+__all__ = ["FrameRecorder", "write_video", "VideoError", "add_push_arrows", "PUSH_ARROW_RGBA"]
 
 
 class VideoError(RuntimeError):
     """The video could not be rendered or written (no EGL, no encoder, ...)."""
 
 
-class FrameRecorder:
-    """Collects RGB frames; call it as ``recorder(model, data)``."""
+#: The push arrow: colour (RGBA), length per newton [m/N], longest arrow [m], shaft width [m].
+from stlc.loco.style import PUSH_RGBA as PUSH_ARROW_RGBA  # noqa: E402  (magenta: the push in every figure)
+PUSH_ARROW_M_PER_N = 0.004
+PUSH_ARROW_MAX_M = 1.2
+PUSH_ARROW_WIDTH = 0.04
 
-    def __init__(self, width: int = 640, height: int = 360, camera: str = "track"):
+
+def add_push_arrows(model, data, scene) -> int:
+    """Draw every external force on a body (``data.xfrc_applied``, the push) as a red arrow into the
+    scene (magenta, :data:`stlc.loco.style.PUSH_RGBA`): it ends at the body (the pelvis), points the way the force pushes, and its length is
+    ``PUSH_ARROW_M_PER_N`` x force (at most ``PUSH_ARROW_MAX_M``); drawn only while the force acts,
+    i.e. from the push's start to its end. Returns the number of arrows drawn."""
+    import mujoco
+
+    forces = np.asarray(data.xfrc_applied[:, :3])
+    n = 0
+    for b in np.flatnonzero(np.linalg.norm(forces, axis=1) > 1e-9):
+        if scene.ngeom >= scene.maxgeom:
+            break
+        f = forces[b]
+        mag = float(np.linalg.norm(f))
+        length = min(PUSH_ARROW_M_PER_N * mag, PUSH_ARROW_MAX_M)
+        head = np.asarray(data.xpos[b], dtype=float) - 0.12 * f / mag  # stop just short of the body
+        tail = head - length * f / mag
+        g = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.zeros(9),
+                            np.asarray(PUSH_ARROW_RGBA, dtype=np.float32))
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW, PUSH_ARROW_WIDTH, tail, head)
+        g.emission = 0.7  # the colour reads the same in light and in shade
+        scene.ngeom += 1
+        n += 1
+    return n
+
+
+class FrameRecorder:
+    """Collects RGB frames; call it as ``recorder(model, data)``. A push (``data.xfrc_applied``) is
+    drawn as a magenta arrow (:func:`add_push_arrows`). ``render_time`` is the wall time spent rendering [s]."""
+
+    def __init__(self, width: int = 640, height: int = 360, camera: str = "track", draw_push: bool = True):
         os.environ.setdefault("MUJOCO_GL", "egl")
         self.width, self.height, self.camera = width, height, camera
+        self.draw_push = draw_push
         self.frames: list = []
+        self.render_time = 0.0
         self._renderer = None
 
     def __call__(self, model, data) -> None:
+        import time
+
         import mujoco
 
+        t0 = time.perf_counter()
         if self._renderer is None:
             try:
                 self._renderer = mujoco.Renderer(model, self.height, self.width)
             except Exception as exc:
                 raise VideoError(f"offscreen rendering failed (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}") from exc
         self._renderer.update_scene(data, camera=self.camera)
+        if self.draw_push:
+            add_push_arrows(model, data, self._renderer.scene)
         self.frames.append(self._renderer.render().copy())
+        self.render_time += time.perf_counter() - t0
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -34,7 +34,7 @@ import numpy as np
 
 from .planner import GRAVITY, ALIPPlanner, Plan, ReducedState
 
-__all__ = ["TRACE_SIGNALS", "EXTRA_SIGNALS", "Push", "SimConfig", "RunResult", "simulate",
+__all__ = ["TRACE_SIGNALS", "EXTRA_SIGNALS", "Push", "SimConfig", "RunResult", "simulate", "SimulationUnstable",
            "check_trace", "write_trace_csv", "make_planner", "DEFAULT_SPEC_FILE", "DEFAULT_SPEC_NAME"]
 
 #: Signals the locomotion specs may name (one place; README_sim.md documents units and meaning).
@@ -47,6 +47,10 @@ DEFAULT_SPEC_FILE = os.path.join("specs", "loco", "loco.stl")
 DEFAULT_SPEC_NAME = "phi_loco"
 
 LEFT, RIGHT = 0, 1
+
+
+class SimulationUnstable(RuntimeError):
+    """MuJoCo reported bad accelerations or the state stopped being finite (never a silent NaN)."""
 
 
 def _side_sign(side: int) -> int:
@@ -70,19 +74,13 @@ class Push:
         return self.force * self.duration
 
     @staticmethod
-    def parse(text: str) -> "Push":
-        parts = [p.strip() for p in text.split(",")]
-        if len(parts) != 4:
-            raise ValueError(f"--push expects F,DIR_DEG,PHASE,DURATION (4 numbers), got {text!r}")
-        try:
-            f, d, ph, du = (float(p) for p in parts)
-        except ValueError:
-            raise ValueError(f"--push expects 4 numbers F,DIR_DEG,PHASE,DURATION, got {text!r}") from None
-        if not 0.0 <= ph < 1.0:
-            raise ValueError(f"push phase must be in [0, 1), got {ph}")
-        if du <= 0 or f < 0:
-            raise ValueError(f"push force must be >= 0 and duration > 0, got F={f}, duration={du}")
-        return Push(f, d, ph, du)
+    def parse(text: str, after: float = 3.0) -> "Push":
+        """``FORCE,DIR_DEG[,PHASE[,DURATION]]``: the same form, meaning and defaults (phase 0, 0.1 s) as
+        ``stlc walk --push`` (:func:`stlc.loco.options.parse_push`); raises
+        :class:`~stlc.loco.options.OptionError`, a ``ValueError``."""
+        from stlc.loco.options import parse_push
+
+        return Push(*parse_push(text), after=after)
 
 
 @dataclass
@@ -117,6 +115,7 @@ class SimConfig:
     check_spec: bool = True  # run check_trace on the trace at the end (verdict + robustness)
     monitor: Optional[str] = None  # "online": watch the spec sample by sample while running (stlc.online)
     stop_on_violation: bool = True  # with monitor="online": end the run at the first sure violation
+    steps_after: Optional[int] = None  # with a push: stop this many touchdowns after the push ends
 
 
 @dataclass
@@ -357,6 +356,8 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
     err_h, err_ori, td_err = [], [], []
     plan_times = []
     render_time = 0.0
+    last_target = None  # the latest planned foothold of the swing foot (trace columns target_x, target_y)
+    bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
     if cfg.record_timing:
         wbc.solve_times = []
     walk_start = None
@@ -497,7 +498,13 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 t_td = d.time
                 keyframe_pending = True
                 plan = None
+                if cfg.steps_after and push_time is not None and d.time >= push_end \
+                        and sum(1 for s_ in steps if s_["time"] >= push_end) >= cfg.steps_after:
+                    break
         if k % 10 == 0:
+            if d.warning[bad_qacc].number > 0 or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+                raise SimulationUnstable(f"the simulation became numerically unstable at t = {d.time:.3f} s "
+                                         "(MuJoCo: bad accelerations); was an input extreme?")
             R = d.xmat[idx.pelvis].reshape(3, 3)
             tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))
             if k >= n_settle:
@@ -521,7 +528,9 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
                 fell, fall_time, fall_reason = True, d.time, reason
                 if cfg.stop_on_fall:
                     break
-        if (swing_ref is not None or cfg.trace_from_start) and (k - (walk_k or 0)) % trace_every == 0:
+        # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
+        anchor = 0 if cfg.trace_from_start else (walk_k or 0)
+        if (swing_ref is not None or cfg.trace_from_start) and (k - anchor) % trace_every == 0:
             com = d.subtree_com[idx.pelvis]
             mujoco.mj_subtreeVel(m, d)
             vcom = d.subtree_linvel[idx.pelvis]
@@ -541,8 +550,12 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
             trace["sigma_y"].append(vcom[1] ** 2 - w * w * (com[1] - stance_foot[1]) ** 2)
             trace["pelvis_z"].append(d.qpos[2])
             trace["contact_left"].append(float(cl)); trace["contact_right"].append(float(cr))
-            tg = plan.footholds[0] if (plan is not None and swing_ref is not None) else (np.nan, np.nan)
-            trace["target_x"].append(float(tg[0])); trace["target_y"].append(float(tg[1]))
+            if plan is not None and swing_ref is not None:
+                last_target = (float(plan.footholds[0][0]), float(plan.footholds[0][1]))
+            # no plan yet (standing) -> the swing foot itself; right after a touchdown, before the next
+            # plan -> the foothold just planned (held): never NaN, so the CSV stays checkable
+            tg = last_target if last_target is not None else (float(sw[0]), float(sw[1]))
+            trace["target_x"].append(tg[0]); trace["target_y"].append(tg[1])
             trace["push_fx"].append(float(d.xfrc_applied[idx.pelvis, 0])); trace["push_fy"].append(float(d.xfrc_applied[idx.pelvis, 1]))
             if watch is not None and violation is None:
                 # Times are re-based on the trace's first sample: the spec's t = 0 is the start of walking.
@@ -589,9 +602,13 @@ def simulate(cfg: SimConfig, planner=None, model=None) -> RunResult:
 
 
 def write_trace_csv(trace: dict, path: str) -> None:
-    """Write a trace as CSV with a ``time`` column first."""
+    """Write a trace as CSV with a ``time`` column first; every value is finite (checked: a NaN would
+    make the file unusable for ``stlc check``), so it can be checked against ``specs/loco/loco.stl``."""
     cols = ["time"] + [c for c in trace if c != "time"]
     n = len(trace["time"])
+    bad = [c for c in cols if not np.isfinite(np.asarray(trace[c], dtype=float)).all()]
+    if bad:
+        raise ValueError(f"the trace has non-finite values in {', '.join(bad)}")
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(cols)

@@ -83,14 +83,20 @@ def build_scene(treadmill: Treadmill = TREADMILL):
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                            rgb1=[0.2, 0.3, 0.4], rgb2=[0.1, 0.2, 0.3], width=300, height=300)
-    mat = spec.add_material(name="grid", texrepeat=[5, 5], reflectance=0.1)
+    # no reflectance: the mirror image of the robot was drawn in the floor *outside* the treadmill box
+    mat = spec.add_material(name="grid", texrepeat=[5, 5], reflectance=0.0)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      rgb1=[0.3, 0.5, 0.7], rgb2=[0.0, 0.0, 0.0], width=512, height=512)
 
     world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    # The sun casts no shadow: a directional light's shadow map is an orthographic box sized by the
+    # model's extent (~32 m here, the treadmill's length), and the floor beyond it, towards the
+    # horizon, sampled the map's border and rendered as dark blocks. The robot's shadow comes from
+    # menagerie's spotlight, which tracks the pelvis. (tests/sim: test_render_horizon_has_no_dark_blocks)
+    world.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                    castshadow=False)
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                    material="grid", contype=0, conaffinity=15, condim=3, friction=[1.0, 0.005, 0.0001])
     cx = 0.5 * (treadmill.x_min + treadmill.x_max)

@@ -60,9 +60,10 @@ def test_compile_casadi_huge_horizon_is_refused_not_bad_alloc(tmp_path):
 
 def test_compile_to_an_unwritable_path(tmp_path):
     write(tmp_path, "s.stl", SPEC)
-    err = error(stlc("compile", "s.stl", "--dt", "0.1", "--backend", "casadi", "-o", tmp_path / "no" / "p.casadi",
-                     cwd=tmp_path), "E250")
-    assert "does not exist" in err
+    write(tmp_path, "a_file", "")  # root may write anywhere, but not below a file
+    err = error(stlc("compile", "s.stl", "--dt", "0.1", "--backend", "casadi", "-o", tmp_path / "a_file" / "p.casadi",
+                     cwd=tmp_path), "E704")
+    assert "is a file" in err
 
 
 def test_compile_writes_every_spec_of_the_file(tmp_path):
@@ -177,7 +178,7 @@ def test_float32_and_jittered_timestamps_are_uniform(tmp_path):
 def test_a_dropped_sample_is_still_irregular(tmp_path):
     times = "".join(f"{t:g},1,1\n" for t in (0, 0.1, 0.2, 0.4, 0.5, 0.6))
     err = error(check(tmp_path, SPEC, "time,x,y\n" + times), "E422")
-    assert err.startswith("t.csv:5:") and "t = 0.4 s" in err
+    assert err.startswith("t.csv:5:") and "the step from t = 0.2 to t = 0.4 is 0.2 s" in err
 
 
 def test_culprit_times_are_the_traces_own(tmp_path):
@@ -207,3 +208,52 @@ def test_division_by_zero_is_an_error_not_satisfied(tmp_path, term):
     r = check(tmp_path, f"signal x\nspec p = always ({term} > -10)\n", "time,x\n2,1\n2.5,0\n3,2\n")
     err = error(r, "E402")
     assert "division by zero at t = 2.5 s (sample 1)" in err and err.startswith("s.stl:2:18:")
+
+
+# ---------------------------------------------------------------------------- anything at all
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+GOOD_SPEC = b"signal x, y\nparam c = 2\ndef near(a) = abs(a - c) < 1\nspec s = always[0, 0.2] (near(x) or y / x > 0)\n"
+GOOD_TRACE = b"time,x,y\n0,1,0\n0.1,2,1\n0.2,3,2\n0.3,1.5,3\n"
+
+
+def mutated(good: bytes):
+    """``good`` with a few bytes replaced, inserted or deleted: inputs near valid ones reach deep."""
+    edit = st.tuples(st.sampled_from(["replace", "insert", "delete"]), st.integers(0, len(good)),
+                     st.binary(min_size=1, max_size=3))
+
+    def apply(edits):
+        out = bytearray(good)
+        for kind, at, data in edits:
+            at = min(at, len(out))
+            if kind == "replace":
+                out[at:at + len(data)] = data
+            elif kind == "insert":
+                out[at:at] = data
+            else:
+                del out[at:at + len(data)]
+        return bytes(out)
+    return st.lists(edit, min_size=1, max_size=4).map(apply)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(spec=st.one_of(mutated(GOOD_SPEC), st.just(GOOD_SPEC)), trace=st.one_of(mutated(GOOD_TRACE), st.just(GOOD_TRACE)),
+       command=st.sampled_from(["check", "check --json", "check --online", "fmt", "compile"]))
+def test_no_input_makes_an_internal_error(tmp_path, spec, trace, command):
+    write(tmp_path, "s.stl", spec)
+    write(tmp_path, "t.csv", trace)
+    args = {"check": ["check", "s.stl", "t.csv"], "check --json": ["check", "s.stl", "t.csv", "--json"],
+            "check --online": ["check", "s.stl", "t.csv", "--online"], "fmt": ["fmt", "s.stl"],
+            "compile": ["compile", "s.stl", "--dt", "0.1"]}[command]
+    r = stlc(*args, cwd=tmp_path)
+    assert "internal error" not in r.stderr, r.stderr
+    assert r.returncode in (0, 1, 2)
+    if r.returncode == 2:
+        assert "error" in r.stderr
+
+
+def test_a_column_the_spec_needs_is_missing(tmp_path):
+    err = error(check(tmp_path, SPEC, "time,z,y\n0,1,0\n0.1,2,0\n0.2,3,0\n"), "E410")
+    assert "no signal 'x'" in err and "z" in err   # names the trace's columns

@@ -185,7 +185,9 @@ CASES = [
     case("E410-missing-signal", {SPEC: "signal x, z\nspec a = x > 0 and z > 0\n", "t.csv": TRACE}, CHECK),
     case("E410-did-you-mean", {SPEC: "signal xx\nspec a = xx > 0\n", "t.csv": TRACE}, CHECK),
     case("E412-nan-in-csv", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,nan,1\n0.2,1,1\n"}, CHECK),
-    case("E412-inf-in-csv", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,-inf\n0.2,1,1\n"}, CHECK),
+    case("E412-inf-in-csv", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,-inf,1\n0.2,1,1\n"}, CHECK),
+    # a NaN in a column the spec does not read cannot change the verdict: no error (here E403 remains)
+    case("E403-nan-in-unread-column", {SPEC: OK, "t.csv": "time,x,y\n0,1,1\n0.1,1,nan\n0.2,1,1\n"}, CHECK),
     case("E414-header-only", {SPEC: OK, "t.csv": "time,x,y\n"}, CHECK),
     case("E414-empty-file", {SPEC: OK, "t.csv": ""}, CHECK),
     case("E420-missing-trace", {SPEC: OK}, ["check", SPEC, "nope.csv"]),

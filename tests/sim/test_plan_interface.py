@@ -87,12 +87,13 @@ def test_cli_errors_exit_2_without_traceback(capsys):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers()
     cli.add_parser(sub)
-    for argv in (["sim", "--push", "1,2"], ["sim", "--duration", "-1"], ["sim", "--qp-rate", "700"],
+    for argv in (["sim", "--push", "1,2,3"], ["sim", "--duration", "-1"], ["sim", "--qp-rate", "700"],
                  ["sim", "--video", "x.avi"]):
         args = parser.parse_args(argv)
         assert args.run(args) == 2
         err = capsys.readouterr().err
-        assert "stlc sim: error:" in err and "Traceback" not in err
+        # one prefix for every command (was "stlc sim: error:"), with a stable E7xx code
+        assert err.startswith("stlc: error[E7") and "stlc sim:" not in err and "Traceback" not in err
 
 
 def _synthetic_trace(n=300, dt=0.01):

@@ -17,7 +17,8 @@ import casadi as ca
 import numpy as np
 
 from stlc import passes
-from stlc.diagnostics import BackendError, Diagnostic, OutputError, SpecError, TraceError, did_you_mean
+from stlc.diagnostics import BackendError, Diagnostic, SpecError, TraceError, did_you_mean
+from stlc.outputs import output_error
 from stlc.semantics import LogSumExp, Semantics, Standard
 
 from .ops import CasadiLowering, CasadiOps
@@ -191,8 +192,7 @@ def compile_to_file(doc, name: str, dt: float, *, samples=None, semantics=None, 
     try:
         f.save(path)
     except RuntimeError as exc:  # casadi reports an unwritable file as a RuntimeError
-        raise OutputError([Diagnostic("E250", f"cannot write {path}: {str(exc).strip().splitlines()[-1]}")]) \
-            from None
+        raise output_error(f"cannot write {path}: {str(exc).strip().splitlines()[-1]}") from None
     n = f.size1_in(0)
     return (f"{name}: wrote {path}: {f.name()}(signals[{n}x{len(info.signals)}: {', '.join(info.signals)}], "
             f"params[{len(info.params)}]) -> (rho0, rho[{n}]); {semantics}, dt = {dt:g} s, "

@@ -1,0 +1,96 @@
+"""``stlc sim``'s options are all checked before anything is simulated (no model, no MuJoCo run):
+unwritable outputs, non-finite or out-of-range numbers, a push that would start after the end of the
+run. Each is a diagnostic with exit status 2, through ``stlc.cli.main`` as a user runs it."""
+
+import time
+
+import pytest
+
+from stlc import cli
+
+
+def _main(argv, capsys):
+    t0 = time.perf_counter()
+    rc = cli.main(argv)
+    wall = time.perf_counter() - t0
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err, wall
+
+
+@pytest.fixture
+def blocker(tmp_path):
+    """A regular file: any path below it cannot be created, even by root."""
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    return f
+
+
+@pytest.mark.parametrize("argv, code, needle", [
+    (["--speed", "nan"], "E701", "--speed"),
+    (["--speed", "inf"], "E701", "--speed"),
+    (["--speed", "3"], "E701", "--speed"),
+    (["--duration", "nan"], "E701", "--duration"),
+    (["--duration", "0"], "E701", "--duration"),
+    (["--push-after", "nan"], "E701", "--push-after"),
+    (["--qp-rate", "nan"], "E701", "--qp-rate"),
+    (["--push", "nan,90,0.25,0.1"], "E702", "finite"),
+    (["--push", "100,inf"], "E702", "finite"),
+    (["--push", "100,90,0.25,0.1,7"], "E702", "2 to 4"),
+    (["--push=-5,90"], "E702", "force"),
+    (["--push", "100,90,1.2"], "E702", "phase"),
+    (["--push", "100,90,0.25,0"], "E702", "duration"),
+    # the push would start after the end of the run: reported "no fall (recovered)" with exit 0 before
+    (["--push", "100,90,0.25,0.1", "--duration", "2"], "E703", "would not fit"),
+    (["--push", "100,90,0.25,0.1", "--duration", "8", "--push-after", "7.5"], "E703", "would not fit"),
+    (["--steps-after", "2"], "E701", "needs --push"),
+    (["--steps-after", "0", "--push", "100,90"], "E701", "--steps-after"),
+])
+def test_bad_numbers_exit_2_before_simulating(argv, code, needle, tmp_path, capsys):
+    rc, out, err, wall = _main(["sim", *argv, "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert rc == 2, err
+    assert err.startswith(f"stlc: error[{code}]") and needle in err
+    assert "Traceback" not in err and "stlc sim:" not in err
+    assert wall < 10  # nothing was simulated (a run takes minutes)
+
+
+def test_unwritable_video_fails_before_the_simulation(blocker, tmp_path, capsys):
+    """--video under a path that cannot be created: exit 2 at once (it failed ~140 s later, after the
+    whole run, with a traceback)."""
+    rc, out, err, wall = _main(["sim", "--video", str(blocker / "d" / "v.mp4"), "--out", str(tmp_path / "o"),
+                                "--quiet"], capsys)
+    assert rc == 2 and err.startswith("stlc: error[E704]") and "--video" in err and "is a file" in err
+    assert "Traceback" not in err and wall < 10
+    assert not (tmp_path / "o" / "trace.csv").exists()
+
+
+def test_unwritable_out_fails_before_the_simulation(blocker, capsys):
+    rc, out, err, wall = _main(["sim", "--out", str(blocker / "o"), "--quiet"], capsys)
+    assert rc == 2 and err.startswith("stlc: error[E704]") and "--out" in err and "Traceback" not in err
+
+
+def test_sim_help_shows_defaults_and_every_option_has_help():
+    import argparse
+
+    from stlc.sim import cli as sim_cli
+
+    parser = argparse.ArgumentParser()
+    p = sim_cli.add_parser(parser.add_subparsers())
+    missing = [a.option_strings for a in p._actions if a.option_strings and not a.help]
+    assert not missing
+    text = p.format_help()
+    assert "(default: 10.0)" in text and "(default: sim_out)" in text and "(default: 3.0)" in text
+    # the same --push form and help as stlc walk
+    from stlc.loco.options import PUSH_METAVAR
+
+    assert PUSH_METAVAR in text
+
+
+def test_sim_and_walk_push_have_the_same_form_and_defaults():
+    from stlc.loco.reduced_sim import Push as WalkPush
+    from stlc.sim.run import Push as SimPush
+
+    for text in ("150,90", "150,90,0.25", "150,90,0.25,0.2"):
+        w, s = WalkPush.parse(text), SimPush.parse(text)
+        assert (w.force, w.direction_deg, w.phase, w.duration) == (s.force, s.direction_deg, s.phase, s.duration)
+    s = SimPush.parse("150,90")
+    assert (s.phase, s.duration) == (0.0, 0.1)
