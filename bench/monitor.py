@@ -167,7 +167,7 @@ def smooth_table(sizes, repeat, loop_repeat):
     header = "| formula | N | scan median | scan p95 | loop median | loop p95 | loop / scan |"
     print(header)
     print("|" + "|".join(["---"] * (header.count("|") - 1)) + "|")
-    scan = NumpyOps.until_scan
+    scan = NumpyOps.moebius_scan
 
     def loop(self, f, g, semantics, future):
         return self.recurrence(f, g, semantics, future)
@@ -183,12 +183,12 @@ def smooth_table(sizes, repeat, loop_repeat):
 
             fast = run()
             fast_t = median_p95(timed(run, repeat))
-            NumpyOps.until_scan = loop
+            NumpyOps.moebius_scan = loop
             try:
                 slow = run()
                 slow_t = median_p95(timed(run, loop_repeat))
             finally:
-                NumpyOps.until_scan = scan
+                NumpyOps.moebius_scan = scan
             finite = np.isfinite(slow)
             assert np.array_equal(np.isinf(fast), np.isinf(slow)) and np.array_equal(fast[~finite], slow[~finite])
             assert np.allclose(fast[finite], slow[finite], rtol=1e-9, atol=1e-9), name

@@ -120,89 +120,19 @@ def get_backend(name: str) -> Backend:
     return REGISTRY.get(name)
 
 
+def check_semantics(backend: Backend, semantics) -> None:
+    """E505 unless ``backend`` declares ``semantics`` (its ``semantics`` tuple of names): the declared
+    capability is enforced here, once, before any lowering."""
+    if semantics.name not in backend.semantics:
+        raise BackendError([Diagnostic(
+            "E505", f"the {backend.name} backend does not support the {semantics} semantics "
+                    f"(it supports: {', '.join(backend.semantics)})",
+            help="`stlc backends` lists what each backend supports")])
+
+
 def unsupported_error(node, backend: str, reason: str, help: Optional[str] = None) -> BackendError:
     """E510: the smallest offending sub-formula, with its span, and what would work instead."""
     from .printer import print_formula
 
     return BackendError([Diagnostic("E510", f"the {backend} backend cannot express '{print_formula(node, limit=200)}': {reason}",
                                     getattr(node, "span", None) or NOSPAN, help)])
-
-
-# ---------------------------------------------------------------- CLI
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("backends", help="list the installed backends and what each supports")
-    p.add_argument("--json", action="store_true", help="print the list as JSON")
-    p.set_defaults(run=run_backends)
-
-
-def run_backends(args) -> int:
-    import json
-    from importlib.metadata import PackageNotFoundError, version
-
-    rows = []
-    eps = REGISTRY.entry_points()
-    for name in REGISTRY.names():
-        dist = "stlc" if name == "numpy" else (eps[name].dist.name if eps[name].dist else "?")
-        try:
-            ver = version(dist)
-        except PackageNotFoundError:
-            ver = "?"
-        try:
-            b = get_backend(name)
-            rows.append({"name": name, "distribution": f"{dist} {ver}", "ok": True, "description": b.description,
-                         "semantics": list(b.semantics), "encodings": list(b.encodings),
-                         "unsupported": dict(b.unsupported)})
-        except BackendError as exc:
-            rows.append({"name": name, "distribution": f"{dist} {ver}", "ok": False,
-                         "error": exc.diagnostics[0].message})
-    if args.json:
-        print(json.dumps({"backends": rows}, indent=2))
-        return 0
-    for r in rows:
-        if not r["ok"]:
-            print(f"{r['name']:<8} {r['distribution']:<22} NOT USABLE: {r['error']}")
-            continue
-        print(f"{r['name']:<8} {r['distribution']:<22} {r['description']}")
-        print(f"{'':<8} semantics: {', '.join(r['semantics'])};  encodings: {', '.join(r['encodings'])}")
-        for node, why in r["unsupported"].items():
-            print(f"{'':<8} unsupported: {node} ({why})")
-    return 0
-
-
-def compile_to_file(doc, names, args) -> int:
-    """``stlc compile --backend NAME -o FILE``: ask the backend to build and save an artefact."""
-    from .cli import _semantics
-
-    backend = get_backend(args.backend)
-    build = getattr(backend, "compile", None)
-    if build is None:
-        raise BackendError([Diagnostic("E503", f"backend '{args.backend}' cannot write compiled artefacts",
-                                       help="use the casadi backend: stlc compile --backend casadi -o spec.casadi")])
-    outputs = [output_path(args.output, name, len(names) > 1) for name in names]
-    from .outputs import writable_file
-
-    for out in outputs:
-        if out is not None:
-            writable_file(out, "-o")
-    for name, out in zip(names, outputs):
-        print(build(doc, name, args.dt, samples=args.samples, semantics=_semantics(args.semantics), output=out))
-    return 0
-
-
-def output_path(output: Optional[str], name: str, several: bool) -> Optional[str]:
-    """Where ``-o OUTPUT`` writes spec ``name``: ``{name}`` in OUTPUT is replaced by the spec's name;
-    with several specs and no ``{name}``, each spec goes to ``STEM.NAME.SUFFIX`` beside OUTPUT
-    (``-o spec.casadi`` writes ``spec.safe.casadi``, ``spec.reach.casadi``, ...), never one file
-    overwritten by the next."""
-    if output is None:
-        return None
-    if "{name}" in output:
-        return output.replace("{name}", name)
-    if not several:
-        return output
-    stem, dot, suffix = output.rpartition(".")
-    if not dot or "/" in suffix:
-        return f"{output}.{name}"
-    return f"{stem}.{name}.{suffix}"

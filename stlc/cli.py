@@ -23,7 +23,6 @@ CORE_CHARS = 1_000_000    # and `stlc compile`'s core formula in this many (shar
 # the command being run is imported (it registers its own arguments), so `stlc --help` and `stlc check`
 # never import numpy, casadi or mujoco through them.
 _EXTENSIONS = [
-    ("backends", "list the installed backends and what each supports", "stlc.backend", "add_parser"),
     ("walk", "reduced-order walk with a push (STL-MPC or ALIP)", "stlc.loco.cli", "add_walk_parser"),
     ("sweep", "push-recovery campaign: STL-MPC vs ALIP, spider plot", "stlc.loco.cli", "add_sweep_parser"),
     ("sim", "Cassie in MuJoCo with the 2 kHz whole-body controller", "stlc.sim.cli", "add_parser"),
@@ -71,6 +70,10 @@ def build_parser(argv: Optional[Sequence[str]] = None) -> argparse.ArgumentParse
     comp.add_argument("--samples", type=int, default=None,
                       help="with --backend: number of samples N (default: the spec's horizon + 1)")
     comp.set_defaults(run=run_compile)
+
+    backends = sub.add_parser("backends", help="list the installed backends and what each supports")
+    backends.add_argument("--json", action="store_true", help="print the list as JSON")
+    backends.set_defaults(run=run_backends)
 
     fmt = sub.add_parser("fmt", help="print a spec file canonically")
     fmt.add_argument("files", nargs="+", metavar="FILE", help="the .stl files to format")
@@ -230,8 +233,6 @@ def run_compile(args) -> int:
     doc = load(args.spec, parse_params(args.param))
     names = args.names or doc.specs
     if args.backend:
-        from .backend import compile_to_file
-
         return compile_to_file(doc, names, args)
     for name in names:
         info = doc.info(name)
@@ -256,6 +257,80 @@ def run_compile(args) -> int:
         if info.history:
             print(f"  history: {_seconds(info.history)} s (past operators look back this far)")
     return EXIT_OK
+
+
+def run_backends(args) -> int:
+    import json
+    from importlib.metadata import PackageNotFoundError, version
+
+    from .backend import REGISTRY, get_backend
+    from .diagnostics import BackendError
+
+    rows = []
+    eps = REGISTRY.entry_points()
+    for name in REGISTRY.names():
+        dist = "stlc" if name == "numpy" else (eps[name].dist.name if eps[name].dist else "?")
+        try:
+            ver = version(dist)
+        except PackageNotFoundError:
+            ver = "?"
+        try:
+            b = get_backend(name)
+            rows.append({"name": name, "distribution": f"{dist} {ver}", "ok": True, "description": b.description,
+                         "semantics": list(b.semantics), "encodings": list(b.encodings),
+                         "unsupported": dict(b.unsupported)})
+        except BackendError as exc:
+            rows.append({"name": name, "distribution": f"{dist} {ver}", "ok": False,
+                         "error": exc.diagnostics[0].message})
+    if args.json:
+        print(json.dumps({"backends": rows}, indent=2))
+        return 0
+    for r in rows:
+        if not r["ok"]:
+            print(f"{r['name']:<8} {r['distribution']:<22} NOT USABLE: {r['error']}")
+            continue
+        print(f"{r['name']:<8} {r['distribution']:<22} {r['description']}")
+        print(f"{'':<8} semantics: {', '.join(r['semantics'])};  encodings: {', '.join(r['encodings'])}")
+        for node, why in r["unsupported"].items():
+            print(f"{'':<8} unsupported: {node} ({why})")
+    return 0
+
+
+def compile_to_file(doc, names, args) -> int:
+    """``stlc compile --backend NAME -o FILE``: ask the backend to build and save an artefact."""
+    from .backend import get_backend
+    from .diagnostics import BackendError, Diagnostic
+    from .outputs import writable_file
+
+    backend = get_backend(args.backend)
+    build = getattr(backend, "compile", None)
+    if build is None:
+        raise BackendError([Diagnostic("E503", f"backend '{args.backend}' cannot write compiled artefacts",
+                                       help="use the casadi backend: stlc compile --backend casadi -o spec.casadi")])
+    outputs = [output_path(args.output, name, len(names) > 1) for name in names]
+    for out in outputs:
+        if out is not None:
+            writable_file(out, "-o")
+    for name, out in zip(names, outputs):
+        print(build(doc, name, args.dt, samples=args.samples, semantics=_semantics(args.semantics), output=out))
+    return 0
+
+
+def output_path(output: Optional[str], name: str, several: bool) -> Optional[str]:
+    """Where ``-o OUTPUT`` writes spec ``name``: ``{name}`` in OUTPUT is replaced by the spec's name;
+    with several specs and no ``{name}``, each spec goes to ``STEM.NAME.SUFFIX`` beside OUTPUT
+    (``-o spec.casadi`` writes ``spec.safe.casadi``, ``spec.reach.casadi``, ...), never one file
+    overwritten by the next."""
+    if output is None:
+        return None
+    if "{name}" in output:
+        return output.replace("{name}", name)
+    if not several:
+        return output
+    stem, dot, suffix = output.rpartition(".")
+    if not dot or "/" in suffix:
+        return f"{output}.{name}"
+    return f"{stem}.{name}.{suffix}"
 
 
 def _seconds(x: float) -> str:

@@ -452,9 +452,11 @@ class Document:
         dt = _check_dt(dt, self.file)
         signals = _as_mapping(signals)
         if backend not in (None, "numpy"):
-            from .backend import get_backend
+            from .backend import check_semantics, get_backend
 
-            return get_backend(backend).robustness(self, name, signals, dt, semantics=semantics,
+            chosen = get_backend(backend)
+            check_semantics(chosen, semantics)
+            return chosen.robustness(self, name, signals, dt, semantics=semantics,
                                                    params=params, check_horizon=check_horizon, **options)
         from .monitor import robustness_signal
 
@@ -557,14 +559,20 @@ class Document:
         if n == 0:
             raise TraceError([Diagnostic("E414", "the trace is empty")])
         if check_horizon:
-            hor = passes.horizon(self.discretised(name, dt))
-            if math.isfinite(hor) and n < hor + 1:
-                raise TraceError([Diagnostic(
-                    "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "
-                            f"horizon is {hor:g} samples ({hor * dt:g} s), so {int(hor) + 1} samples are needed",
-                    self.scope.specs[name].span, "record a longer trace, or shorten the spec's intervals")],
-                    self.sources)
+            self.check_length(name, n, dt)
         return CheckedSignals(arrays, n)
+
+    def check_length(self, name: str, n: int, dt: float) -> None:
+        """E403 if ``n`` samples are fewer than spec ``name``'s finite horizon needs (every backend
+        asks here, so the rule and its message live in one place)."""
+        hor = passes.horizon(self.discretised(name, dt))
+        if math.isfinite(hor) and n < hor + 1:
+            raise TraceError([Diagnostic(
+                "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "
+                        f"horizon is {hor:g} samples ({hor * dt:g} s), so {int(hor) + 1} samples are needed",
+                self.scope.specs[name].span,
+                "record a longer trace, or shorten the spec's intervals (in Python, check_horizon=False "
+                "evaluates on clipped windows)")], self.sources)
 
     # ---- online monitoring (stlc.online)
     def online(self, name: str, dt: float, semantics: Semantics = Standard(), **options):

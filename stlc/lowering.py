@@ -14,17 +14,13 @@ against that API:
   (``O(n log L)`` elementwise operations; exact for any associative aggregation, log-sum-exp included).
   The numpy backend overrides min/max with the ``O(n)`` van Herk / Gil-Werman algorithm;
 * an unbounded window is a prefix/suffix scan;
-* ``until`` and ``since`` use, for a window ``[a, b]``,
-
-  .. math::  (f\,U_{[a,b]}\,g)(k) = \min\big(\min_{[k, k+a-1]} f,\; (f\,U_{[0,b-a]}\,g)(k+a)\big),
-  .. math::  (f\,U_{[0,w]}\,g)(k) = \min\big(\max_{[k, k+w]} g,\; (f\,U\,g)(k)\big),
-
-  both exact in the max-min lattice, and the unbounded ``(f U g)(k) = max(g_k, min(f_k, (f U g)(k+1)))``,
-  a recurrence of clamp maps ``u -> max(A, min(B, u))`` that compose in closed form, so it is an
-  associative scan (``O(n log n)`` vectorised). Under the smooth semantics the maps are Moebius maps of
-  ``e^{kU}``, which compose too: backends override :meth:`ArrayOps.until_scan` with the scan of
-  :mod:`stlc.smooth_until` (numpy and torch do); the generic fallback is :meth:`ArrayOps.recurrence`, a
-  loop.
+* ``until`` and ``since`` are defined once, in :meth:`stlc.semantics.Semantics.until` (the composition
+  of the maps ``u -> disj(g_j, conj(f_j, u))`` over the window); a semantics says how its maps compose
+  through the array primitives here: clamp maps ``u -> max(A, min(B, u))`` in closed form
+  (:meth:`ArrayOps.clamp_scan`, an ``O(n log n)`` associative scan, and :meth:`ArrayOps.clamp_window`),
+  Moebius maps of ``e^{kU}`` for the smooth semantics (:meth:`ArrayOps.moebius_scan` /
+  :meth:`ArrayOps.moebius_window`, vectorised by numpy and torch in :mod:`stlc.smooth_until`), and the
+  sequential :meth:`ArrayOps.recurrence` otherwise.
 """
 
 from __future__ import annotations
@@ -33,7 +29,7 @@ import math
 from typing import Any, Callable, Mapping, Optional
 
 from . import ir
-from .semantics import Semantics, Standard
+from .semantics import Semantics
 
 INF = math.inf
 
@@ -170,25 +166,44 @@ class ArrayOps:
                 size *= 2
         return result
 
-    def until_scan(self, f, g, semantics: Semantics, future: bool):
-        """Unbounded ``f until g`` (future) or ``f since g`` (past):
-        ``U(k) = disj(g_k, conj(f_k, U(k+-1)))`` with ``U = -inf`` outside the trace."""
-        if isinstance(semantics, Standard):
-            # Compose the clamp maps h_k(u) = max(A_k, min(B_k, u)) by doubling:
-            # h1 o h2 = (max(A1, min(B1, A2)), min(B1, B2)); the identity map is (-inf, +inf).
-            step = 1 if future else -1
-            a, b = self.broadcast(g), self.broadcast(f)
-            size = 1
-            while size < self.n:
-                a2, b2 = self.shift(a, step * size, -INF), self.shift(b, step * size, INF)
-                a = self.maximum(a, self.minimum(b, a2))
-                b = self.minimum(b, b2)
-                size *= 2
-            return a
+    # ---- until / since: how the maps u -> disj(g_j, conj(f_j, u)) compose (see Semantics.until)
+    def clamp_scan(self, f, g, future: bool):
+        """Standard unbounded ``f until g`` (``future``) or ``f since g``: the clamp maps
+        ``h_k(u) = max(g_k, min(f_k, u))`` composed to the trace's end by doubling,
+        ``h1 o h2 = (max(A1, min(B1, A2)), min(B1, B2))`` with the identity ``(-inf, +inf)``."""
+        step = 1 if future else -1
+        a, b = self.broadcast(g), self.broadcast(f)
+        size = 1
+        while size < self.n:
+            a2, b2 = self.shift(a, step * size, -INF), self.shift(b, step * size, INF)
+            a = self.maximum(a, self.minimum(b, a2))
+            b = self.minimum(b, b2)
+            size *= 2
+        return a
+
+    def clamp_window(self, f, g, length: int, future: bool):
+        """Standard ``f until[0, length-1] g``: ``min(max of g over the window, f until g)``, the
+        max-min lattice's identity for the composition of the window's clamp maps."""
+        return self.minimum(self.window_extremum(g, 0, length - 1, "max", future), self.clamp_scan(f, g, future))
+
+    def moebius_scan(self, f, g, semantics: Semantics, future: bool):
+        """Smooth unbounded until: backends with a vectorised Moebius-map scan override this
+        (:mod:`stlc.smooth_until`); the fallback is the sequential recurrence."""
         return self.recurrence(f, g, semantics, future)
 
+    def moebius_window(self, f, g, semantics: Semantics, length: int, future: bool):
+        """Smooth ``f until[0, length-1] g``: the window's maps composed, here as the recurrence
+        cut after ``length`` steps (``length`` vectorised passes); numpy and torch override it with
+        the ``O(n log length)`` product of :func:`stlc.smooth_until.smooth_until_window`."""
+        step = 1 if future else -1
+        u = self.broadcast(g)
+        for _ in range(length - 1):
+            u = semantics.disj2(self, g, semantics.conj2(self, f, self.shift(u, step, -INF)))
+        return u
+
     def recurrence(self, f, g, semantics: Semantics, future: bool):
-        """The same recurrence, one sample at a time (for semantics whose maps do not compose)."""
+        """``U(k) = disj(g_k, conj(f_k, U(k+-1)))``, one sample at a time (for semantics whose maps
+        do not compose)."""
         raise TypeError(f"{type(self).__name__} cannot evaluate until/since under {semantics}")
 
 
@@ -304,26 +319,5 @@ class Lowering:
         return self._until(node)
 
     def _until(self, node):
-        """See the module docstring for the decomposition."""
-        ops, sem, future = self.ops, self.semantics, node.future
-        f, g = self.lower(node.lhs), self.lower(node.rhs)
         lo, hi = node.interval.lo, node.interval.hi
-        unbounded = ops.until_scan(f, g, sem, future)
-        if hi is None:
-            core = unbounded
-        else:
-            core = sem.conj2(ops, sem.window(ops, g, 0, hi - lo, "max", future), unbounded)
-        if lo == 0:
-            return core
-        sign = 1 if future else -1
-        shifted = ops.shift(core, sign * lo, -INF)
-        # f must hold on [k, k+lo-1] (future) or [k-lo+1, k] (past).
-        held = sem.window(ops, f, 0, lo - 1, "min", future)
-        return sem.conj2(ops, held, shifted)
-
-
-def core_node_classes() -> list[type]:
-    """Every class that may appear in a discretised core formula (tests check each has a rule)."""
-    return [ir.Const, ir.SignalRef, ir.ParamRef, ir.Neg, ir.BinOp, ir.Pow, ir.Call, ir.Predicate,
-            ir.BoolConst, ir.Not, ir.And, ir.Or, ir.Iff, ir.Always, ir.Eventually, ir.Historically,
-            ir.Once, ir.Until, ir.Since]
+        return self.semantics.until(self.ops, self.lower(node.lhs), self.lower(node.rhs), lo, hi, node.future)

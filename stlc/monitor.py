@@ -18,8 +18,8 @@ import numpy as np
 from . import ir
 from .diagnostics import Diagnostic, TraceError
 from .lowering import INF, ArrayOps, Lowering
-from .semantics import LogSumExp, Semantics, Standard
-from .smooth_until import smooth_until_scan
+from .semantics import Semantics, Standard
+from .smooth_until import smooth_until_scan, smooth_until_window
 
 
 class NumpyOps(ArrayOps):
@@ -94,20 +94,22 @@ class NumpyOps(ArrayOps):
             return sliding_extremum(x[::-1], length, ufunc, identity)[::-1]
         return sliding_extremum(x, length, ufunc, identity)
 
-    def until_scan(self, f, g, semantics, future):
-        """Unbounded ``until``/``since``: the clamp-map scan of :mod:`stlc.lowering` under
-        :class:`Standard`; under :class:`LogSumExp` the Moebius-map doubling scan of
-        :mod:`stlc.smooth_until` (``log2 n`` vectorised steps, float64), the same code the torch
-        backend runs. :meth:`recurrence` is the sequential loop it is tested against."""
-        if isinstance(semantics, LogSumExp):
-            f = np.asarray(self.broadcast(f), dtype=np.float64)
-            g = np.asarray(self.broadcast(g), dtype=np.float64)
-            return smooth_until_scan(f, g, semantics.k, future)
-        return super().until_scan(f, g, semantics, future)
+    def moebius_scan(self, f, g, semantics, future):
+        """Smooth unbounded until: the Moebius-map doubling scan of :mod:`stlc.smooth_until`
+        (vectorised, float64), the same code the torch backend runs. :meth:`recurrence` is the
+        sequential loop it is tested against."""
+        f, g = self._float64(f), self._float64(g)
+        return smooth_until_scan(f, g, semantics.k, future)
+
+    def moebius_window(self, f, g, semantics, length, future):
+        return smooth_until_window(self._float64(f), self._float64(g), semantics.k, length, future)
+
+    def _float64(self, x):
+        return np.asarray(self.broadcast(x), dtype=np.float64)
 
     def recurrence(self, f, g, semantics, future):
         """``U(k) = disj(g_k, conj(f_k, U(k+-1)))``, one sample at a time: the reference for
-        :meth:`until_scan` (``n`` sequential Python steps)."""
+        :meth:`moebius_scan` (``n`` sequential Python steps)."""
         f, g = self.broadcast(f), self.broadcast(g)
         out = np.empty(self.n)
         order = range(self.n - 1, -1, -1) if future else range(self.n)

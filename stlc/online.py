@@ -73,8 +73,8 @@ Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O
   :mod:`stlc.monitor`; an undefined term is E402 at the sample where it appears, with the same message.
 
 Semantics: :class:`stlc.Standard` everywhere. :class:`stlc.LogSumExp` for the connectives, the windows
-(a two-stack sliding log-sum-exp, exact up to rounding) and ``since``; its smooth ``until`` is defined
-offline through the unbounded until over the whole trace, so it is rejected online (E603).
+(a two-stack sliding log-sum-exp, exact up to rounding) and ``since`` (the window's maps composed, as
+offline); its smooth ``until`` is not streamed yet (E603).
 
 Errors: E601 unbounded future operator; E602 time stamps that do not advance by ``dt`` (a gap, a repeat or
 time going backwards); E603 an operator the online monitor cannot evaluate under the chosen semantics;
@@ -96,13 +96,11 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 from . import ir
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError
 from .lowering import integer_power
-from .semantics import LogSumExp, Semantics, Standard
+from .semantics import LogSumExp, Semantics, Standard, logaddexp
+from .trace import TIME_TOLERANCE  # sample j may sit this fraction of dt off t0 + j dt, as offline
 
 INF = math.inf
 NAN = math.nan
-LOGE2 = math.log(2.0)
-#: A time step may differ from ``dt`` by this much, relative (the offline trace reader's tolerance).
-TIME_TOLERANCE = 1e-6
 
 __all__ = ["OnlineMonitor", "stream_signal", "ViolationWatch", "early_stop", "TIME_TOLERANCE"]
 
@@ -496,12 +494,14 @@ def _until(a: int, b: int, realtime: bool = False) -> _Op:
 
 
 def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
-    """``f since[a, b] g`` (final at once): ``conj(historically[0,a-1] f, core(k-a))`` with
-    ``core = conj(once[0, b-a] g, unbounded since)`` and the forward recurrence
-    ``U(k) = disj(g_k, conj(f_k, U(k-1)))``, ``U(-1) = -inf``."""
+    """``f since[a, b] g`` (final at once): ``conj(historically[0,a-1] f, core(k-a))`` with, for the
+    standard semantics, ``core = min(once[0, b-a] g, unbounded since)`` and the forward recurrence
+    ``U(k) = max(g_k, min(f_k, U(k-1)))``, ``U(-1) = -inf``; for a smooth one the window's maps
+    composed (:meth:`stlc.semantics.Semantics.until`)."""
     conj2, disj2 = sem.conj2, sem.disj2
     U = -INF
-    window = None if b is None else sem.past_window(0, b - a, False)
+    window = None if b is None or not sem.exact else sem.past_window(0, b - a, False)
+    recent: deque = deque(maxlen=1 if b is None else b - a + 1)   # the smooth window's (f, g)
     held = sem.past_window(0, a - 1, True) if a else None
     delay: deque = deque()
     wpush = window.push if window is not None else None
@@ -519,17 +519,22 @@ def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
             U = disj2(g, conj2(f, U))
             return U
 
-    if wpush is None:
+    if b is None:
         core = unbounded
-    elif sem.exact:
+    elif not sem.exact:
+        # Semantics.until: the window's maps composed, h_k(h_{k-1}(... h_{k-w}(-inf))), oldest
+        # innermost; O(w) per sample (a smooth 'since' reads nothing older than its bound)
+        def core(f, g):
+            recent.append((f, g))
+            u = -INF
+            for fj, gj in recent:
+                u = disj2(gj, conj2(fj, u))
+            return u
+    else:
         def core(f, g):
             u = unbounded(f, g)
             m = wpush(g)
             return m if m < u else u
-    else:
-        def core(f, g):
-            u = unbounded(f, g)
-            return conj2(wpush(g), u)
 
     if hpush is None:
         push = core
@@ -548,7 +553,7 @@ def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
             return conj2(h, v)
 
     def sizes():
-        out = [len(delay)]
+        out = [len(delay), len(recent)]
         for op in (window, held):
             if op is not None:
                 out.extend(op.sizes())
@@ -559,18 +564,6 @@ def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
 
 
 # ---- log-sum-exp windows (two-stack sliding aggregation: O(1) amortised, no subtraction)
-
-def _logaddexp(x, y):
-    """numpy's ``logaddexp`` on two floats, operation for operation."""
-    if x == y:
-        return x + LOGE2
-    tmp = x - y
-    if tmp > 0:
-        return x + math.log1p(math.exp(-tmp))
-    if tmp <= 0:
-        return y + math.log1p(math.exp(tmp))
-    return tmp
-
 
 def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> _Op:
     """Flat log-sum-exp over ``[k+a, k+b]`` (future) or ``[k-b, k-a]`` (past), as :class:`LogSumExp`:
@@ -585,21 +578,21 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
     def qpush(x):
         nonlocal back_agg
         back.append(x)
-        back_agg = _logaddexp(back_agg, x)
+        back_agg = logaddexp(back_agg, x)
 
     def qpop():
         nonlocal back_agg
         if not front:
             agg = -INF
             while back:
-                agg = _logaddexp(back.pop(), agg)
+                agg = logaddexp(back.pop(), agg)
                 front.append(agg)
             back_agg = -INF
         front.pop()
 
     def query():
         if front:
-            return _logaddexp(front[-1], back_agg) * inv if back else front[-1] * inv
+            return logaddexp(front[-1], back_agg) * inv if back else front[-1] * inv
         return back_agg * inv if back else empty
 
     def size():
@@ -610,7 +603,7 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
 
         def push(x):
             nonlocal acc
-            acc = _logaddexp(acc, x * scale)
+            acc = logaddexp(acc, x * scale)
             return acc * inv
 
         return _delayed(_Op(push, _no_outputs, lambda: [0], 1, 0), a, empty)
@@ -662,32 +655,16 @@ class _SemanticsCode:
         self.semantics = semantics
         self.realtime = realtime
         self.helpers: dict[str, Any] = {}
-        if isinstance(semantics, Standard):
-            self.exact = True
-            self.conj2 = lambda x, y: x if x < y else y
-            self.disj2 = lambda x, y: x if x > y else y
-        elif isinstance(semantics, LogSumExp):
-            self.exact = False
-            kk = float(semantics.k)
-            inv = 1.0 / kk
-
-            def disj2(x, y):
-                return _logaddexp(x * kk, y * kk) * inv
-
-            def conj2(x, y):
-                return -disj2(-x, -y)
-
-            def iff(x, y):
-                d = 0.0 if x == y else x - y   # the lowering's ``difference``: 0 for equal infinities
-                return -disj2(d, -d)
-
-            self.conj2, self.disj2, self.iff2 = conj2, disj2, iff
-            self.helpers = {"_conj2": conj2, "_disj2": disj2, "_iff2": iff}
-            self.k = kk
-        else:
+        try:
+            self.conj2, self.disj2, self.iff2 = semantics.scalar_rules()
+        except TypeError:
             raise SpecError([Diagnostic("E603", f"the online monitor supports the standard and logsumexp "
                                                 f"semantics, not {semantics}",
-                                        help="check the trace offline, or use Standard()/LogSumExp(k)")])
+                                        help="check the trace offline, or use Standard()/LogSumExp(k)")]) from None
+        self.exact = semantics.exact
+        if not self.exact:
+            self.helpers = {"_conj2": self.conj2, "_disj2": self.disj2, "_iff2": self.iff2}
+            self.k = float(semantics.k)   # the sliding log-sum-exp windows work on k x
 
     # ---- source for the connectives (target, args) -> lines
     def fold(self, target: str, args: Sequence[str], kind: str) -> list[str]:
@@ -747,7 +724,7 @@ class _SemanticsCode:
         kk = self.k
         scale = -kk if is_min else kk
         inv = -1.0 / kk if is_min else 1.0 / kk
-        return make(a, b, _logaddexp, -INF, lambda x: x * scale, lambda v: v * inv)
+        return make(a, b, logaddexp, -INF, lambda x: x * scale, lambda v: v * inv)
 
 
 # =========================================================================== term helpers
@@ -859,9 +836,8 @@ class _Compiler:
             if isinstance(node, ir.Until) and not self.sem.exact and node.interval is not None:
                 if node.interval.hi is not None:
                     self.diags.error(
-                        "E603", f"'until' cannot be monitored online under {self.sem.semantics}: the smooth "
-                                "until is defined through the unbounded until over the whole rest of the trace, "
-                                "so its value is final only when the trace ends", node.span,
+                        "E603", f"'until' cannot be monitored online under {self.sem.semantics} yet: the "
+                                "online monitor streams only the standard until", node.span,
                         "use the standard semantics online, a 'since' (past) instead, or check offline")
             for c in node.children():
                 if isinstance(c, ir.Formula):
@@ -1074,8 +1050,8 @@ class _Compiler:
                "        prev = t_prev",
                "        if t is not None:",
                "            if prev is not None:",
-               "                _e = t - prev",
-               "                if _e > STEP_HI or _e < STEP_LO: _time_error(t, prev, j)",
+               "                _e = t - t0 - j * DT",
+               "                if _e > OFF_GRID or _e < -OFF_GRID: _time_error(t, prev, j)",
                "            else:",
                "                t0 = t - j * DT",
                "            t_prev = t",
@@ -1218,7 +1194,7 @@ class OnlineMonitor:
         ns = dict(comp.ns)
         ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
                   _bad_input=self._bad_input, _nan_found=self._nan_found, DT=self.dt,
-                  STEP_HI=self.dt * (1 + TIME_TOLERANCE), STEP_LO=self.dt * (1 - TIME_TOLERANCE))
+                  OFF_GRID=self.dt * TIME_TOLERANCE)
         for n in comp.order:
             if n.op is not None:
                 ns[f"_push{n.index}"] = n.op.push

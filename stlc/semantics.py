@@ -24,10 +24,14 @@ offline semantics exactly. :class:`LogSumExp` replaces them with
 
 a consistent pair (``min_k(x) = -max_k(-x)`` exactly, so ``not`` commutes as in the standard case) with
 ``min(x) - log(m)/k <= min_k(x) <= min(x)`` and ``max(x) <= max_k(x) <= max(x) + log(m)/k`` for ``m``
-values. Windows aggregate flat (one log-sum-exp over the whole window, not nested pairs). The smooth
-``until`` uses the same window decomposition as the exact one with smooth ``conj``/``disj``; its
-unbounded core, the recurrence ``U_k = disj(g_k, conj(f_k, U_{k+1}))``, is evaluated exactly (to
-rounding) by a vectorised scan of Moebius maps (:mod:`stlc.smooth_until`), not a loop.
+values. Windows aggregate flat (one log-sum-exp over the whole window, not nested pairs).
+
+``until``/``since`` are defined once, for every semantics, in :meth:`Semantics.until`: the composition of
+the maps ``u -> disj(g_j, conj(f_j, u))`` over the window (so the value at ``k`` reads ``k .. k+b`` and
+nothing later). Each semantics says how its maps compose on arrays: clamp maps for :class:`Standard`
+(:meth:`ArrayOps.clamp_scan`), Moebius maps of ``e^{kU}`` for :class:`LogSumExp`
+(:meth:`ArrayOps.moebius_scan`, a vectorised scan in :mod:`stlc.smooth_until`), a sequential
+recurrence for any other.
 """
 
 from __future__ import annotations
@@ -73,6 +77,40 @@ class Semantics(abc.ABC):
     def iff(self, ops, a, b):
         """Combine two robustness arrays."""
 
+    # ---- until and since: the one definition, for every semantics and every array backend
+    def until(self, ops, f, g, lo: int, hi, future: bool):
+        r"""``f until[lo, hi] g`` (``future``) or ``f since[lo, hi] g`` at every sample.
+
+        With the clipped maps ``h_j(u) = disj(g_j, conj(f_j, u))``,
+
+        .. math:: (f\,U_{[0,w]}\,g)(k) = h_k \circ h_{k+1} \circ \dots \circ h_{k+w}(-\infty), \qquad
+                  (f\,U_{[a,b]}\,g)(k) = \mathrm{conj}\big(\mathrm{conj}_{[k,k+a-1]} f,\ (f\,U_{[0,b-a]}\,g)(k+a)\big),
+
+        and the unbounded ``f U g`` composes every map to the end of the trace. ``since`` mirrors it
+        in time. So ``f`` is needed on ``[k, k'-1]``, not at the instant ``k'`` where ``g`` is met, and
+        the value at ``k`` reads samples ``k .. k+b`` only (the horizon is ``b``, whatever the
+        semantics). Under the standard semantics this is exactly the textbook
+        ``max_{k'} min(g(k'), min f[k, k'-1])``."""
+        core = self.until_core(ops, f, g, future) if hi is None else self.until_window(ops, f, g, hi - lo + 1, future)
+        if lo == 0:
+            return core
+        shifted = ops.shift(core, (1 if future else -1) * lo, -math.inf)
+        held = self.window(ops, f, 0, lo - 1, "min", future)   # f on [k, k+lo-1] (future) or [k-lo+1, k]
+        return self.conj2(ops, held, shifted)
+
+    def until_core(self, ops, f, g, future: bool):
+        """The unbounded ``U(k) = disj(g_k, conj(f_k, U(k +- 1)))``, ``-inf`` outside the trace."""
+        return ops.recurrence(f, g, self, future)
+
+    def until_window(self, ops, f, g, length: int, future: bool):
+        """``f until[0, length-1] g``: by default the lattice identity
+        ``conj(disj of g over the window, unbounded until)`` (exact for min/max)."""
+        return self.conj2(ops, self.window(ops, g, 0, length - 1, "max", future), self.until_core(ops, f, g, future))
+
+    def scalar_rules(self):
+        """``(conj2, disj2, iff)`` on plain floats, for the online monitor's stream."""
+        raise TypeError(f"the semantics {self} has no scalar rules for streaming")
+
 
 @dataclass(frozen=True)
 class Standard(Semantics):
@@ -92,6 +130,18 @@ class Standard(Semantics):
 
     def iff(self, ops, a, b):
         return ops.neg_abs_difference(a, b)
+
+    # the clamp maps u -> max(g, min(f, u)) compose in closed form: array backends scan them
+    def until_core(self, ops, f, g, future):
+        return ops.clamp_scan(f, g, future)
+
+    def until_window(self, ops, f, g, length, future):
+        return ops.clamp_window(f, g, length, future)
+
+    def scalar_rules(self):
+        def iff(x, y):
+            return -abs(0.0 if x == y else x - y)
+        return (lambda x, y: x if x < y else y), (lambda x, y: x if x > y else y), iff
 
     def __str__(self) -> str:
         return "standard"
@@ -134,8 +184,48 @@ class LogSumExp(Semantics):
         d = ops.difference(a, b)
         return ops.neg(self.disj2(ops, d, ops.neg(d)))
 
+    # the maps are Moebius maps of e^{kU} (see stlc.smooth_until): they compose too
+    def until_core(self, ops, f, g, future):
+        return ops.moebius_scan(f, g, self, future)
+
+    def until_window(self, ops, f, g, length, future):
+        # The composition of the window's maps, not the lattice identity: under a smooth disj that
+        # identity would read the whole rest of the trace, past the spec's horizon.
+        return ops.moebius_window(f, g, self, length, future)
+
+    def scalar_rules(self):
+        kk = float(self.k)
+        inv = 1.0 / kk
+
+        def disj2(x, y):
+            return logaddexp(x * kk, y * kk) * inv
+
+        def conj2(x, y):
+            return -disj2(-x, -y)
+
+        def iff(x, y):
+            d = 0.0 if x == y else x - y   # the lowering's ``difference``: 0 for equal infinities
+            return -disj2(d, -d)
+        return conj2, disj2, iff
+
     def __str__(self) -> str:
         return f"logsumexp(k={self.k:g})"
+
+
+def logaddexp(x: float, y: float) -> float:
+    """numpy's ``logaddexp`` on two floats, operation for operation (so streamed values equal the
+    arrays' to the bit)."""
+    if x == y:
+        return x + _LOG2
+    tmp = x - y
+    if tmp > 0:
+        return x + math.log1p(math.exp(-tmp))
+    if tmp <= 0:
+        return y + math.log1p(math.exp(tmp))
+    return tmp
+
+
+_LOG2 = math.log(2.0)
 
 
 def parse_semantics(text: str) -> Semantics:

@@ -3,7 +3,7 @@ r"""Unbounded ``until``/``since`` under :class:`~stlc.semantics.LogSumExp` as a 
 One implementation for every array library whose module offers numpy's names (``where``,
 ``logaddexp``, ``isfinite``, ``maximum``, ``minimum``, ``amax``/``amin`` with ``axis``/``keepdims``,
 ``concatenate``, ``full_like``, ``zeros_like``): numpy for the reference
-monitor (:meth:`stlc.monitor.NumpyOps.until_scan`) and torch >= 2 for the differentiable backend
+monitor (:meth:`stlc.monitor.NumpyOps.moebius_scan`) and torch >= 2 for the differentiable backend
 (``stlc_torch.ops.smooth_until_scan``). Time is the *last* axis; leading axes are a batch.
 
 The math. With ``disj(a, b) = log(e^{ka} + e^{kb})/k`` and ``conj(a, b) = -disj(-a, -b)``, the
@@ -101,25 +101,63 @@ def smooth_until_scan(f, g, k: float, future: bool, xp: Any = np,
     return xp.where(u >= top, INF, xp.where(u <= bottom, -INF, u))
 
 
+def smooth_until_window(f, g, k: float, length: int, future: bool, xp: Any = np,
+                        detach: Callable[[Any], Any] = _identity):
+    """Smooth ``f until[0, length-1] g`` (``future``) or ``f since[0, length-1] g``: the product
+    ``M_i M_{i+1} ... M_{i+length-1}`` of the window's Moebius maps applied to ``z = 0``, so the value
+    at ``i`` reads samples ``i .. i+length-1`` only. The product of the window is combined from the
+    disjoint power-of-two blocks of ``length`` (``O(n log length)``; the maps do not commute, so the
+    blocks multiply in time order). Arguments as :func:`smooth_until_scan`."""
+    if not future:
+        reverse = (-1,)
+        return xp.flip(smooth_until_window(xp.flip(f, reverse), xp.flip(g, reverse), k, length, True, xp, detach),
+                       reverse)
+    n = f.shape[-1]
+    f, g, top, bottom = finite_stand_ins(f, g, k, n, xp, detach)
+    kf, kg = f * k, g * k
+    zero = xp.zeros_like(kf)
+    block = (xp.logaddexp(kg - kf, zero), kg, -kf)    # M_i, log space, normalised by M_22 = 1
+
+    def later(m, s: int):  # the map at i + s; the identity (0, -inf, -inf) past the end
+        fills = (0.0, -INF, -INF)
+        return tuple(xp.concatenate([t[..., s:], xp.full_like(t[..., :min(s, n)], v)], axis=-1)[..., :n]
+                     for t, v in zip(m, fills))
+
+    result, offset, size, remaining = None, 0, 1, length
+    while remaining:
+        if remaining & 1:
+            part = later(block, offset) if offset else block
+            result = part if result is None else _compose(result, part, xp)
+            offset += size
+        remaining >>= 1
+        if remaining:
+            block = _compose(block, later(block, size), xp)
+            size *= 2
+    u = result[1] / k     # (M z)_1 / (M z)_2 at z = 0 is M_12 / M_22: k U = q
+    return xp.where(u >= top, INF, xp.where(u <= bottom, -INF, u))
+
+
+def _compose(a, b, xp):
+    """The product ``A B`` of two Moebius maps in log space, each normalised by its ``(2,2)`` entry."""
+    (p, q, r), (p2, q2, r2) = a, b
+    zero = xp.zeros_like(p)
+    c22 = xp.logaddexp(r + q2, zero)
+    return (xp.logaddexp(p + p2, q + r2) - c22, xp.logaddexp(p + q2, q) - c22, xp.logaddexp(r + p2, r2) - c22)
+
+
 def _suffix_products(m, xp):
     """Doubling scan along the last axis: ``M_i M_{i+1} ... M_{L-1}`` for every ``i``, each map
     ``(p, q, r)`` in log space normalised by its ``(2,2)`` entry; the identity ``(0, -inf, -inf)``
     past the end. ``ceil(log2 L)`` steps of four ``logaddexp``; every entry stays finite."""
     p, q, r = m
     length = p.shape[-1]
-    zero = xp.zeros_like(p[..., :1])
 
     def later(t, s: int, fill: float):  # t at i + s, fill (the identity's entry) past the end
         return xp.concatenate([t[..., s:], xp.full_like(t[..., :s], fill)], axis=-1)
 
     size = 1
     while size < length:
-        p2, q2, r2 = later(p, size, 0.0), later(q, size, -INF), later(r, size, -INF)
-        c22 = xp.logaddexp(r + q2, zero)
-        c11 = xp.logaddexp(p + p2, q + r2)
-        c12 = xp.logaddexp(p + q2, q)
-        c21 = xp.logaddexp(r + p2, r2)
-        p, q, r = c11 - c22, c12 - c22, c21 - c22
+        p, q, r = _compose((p, q, r), (later(p, size, 0.0), later(q, size, -INF), later(r, size, -INF)), xp)
         size *= 2
     return p, q, r
 

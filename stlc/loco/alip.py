@@ -30,7 +30,7 @@ import numpy as np
 
 from .lipm import G, Gait
 
-__all__ = ["AlipFootPlacement", "alip_foothold", "FootCommand"]
+__all__ = ["AlipFootPlacement", "alip_foothold", "clip_foothold", "FootCommand"]
 
 
 @dataclass
@@ -54,31 +54,43 @@ class FootCommand:
         return self.u_knots[k]
 
 
-def alip_foothold(p: np.ndarray, v: np.ndarray, t_remaining: float, side: int, gait: Gait) -> np.ndarray:
+def alip_foothold(p: np.ndarray, v: np.ndarray, t_remaining: float, side: int, gait: Gait, *,
+                  ang_mom=None, v_des: float | None = None, vy_des: float = 0.0,
+                  mass: float | None = None) -> np.ndarray:
     """Unclipped ALIP foothold (relative to the stance foot) for CoM offset ``p`` and velocity ``v``.
 
-    Written in the brief's (x_c, L) variables so that each line can be compared with section 4.
+    The one ALIP law of the project (the reduced-order baseline and :class:`stlc.sim.planner.ALIPPlanner`
+    on Cassie both call it). Written in the brief's (x_c, L) variables so that each line can be
+    compared with section 4. ``ang_mom`` (L_x, L_y) about the contact when measured (else the
+    point-mass m H (-yd, xd)); ``v_des`` the sagittal step-switch velocity (default ``gait.v_des``);
+    ``vy_des`` a lateral velocity command added to the periodic gait's; ``mass`` (default ``gait.mass``).
     """
-    m, H = gait.mass, gait.H
+    m = gait.mass if mass is None else mass
+    H = gait.H
     l = math.sqrt(G / H)
     T = gait.T
     Tr = max(t_remaining, 0.0)
     ch_r, sh_r = math.cosh(l * Tr), math.sinh(l * Tr)
     ch, sh = math.cosh(l * T), math.sinh(l * T)
+    v_des = gait.v_des if v_des is None else v_des
 
     # sagittal, (x_c, L_y)
-    x_c, L_y = p[0], m * H * v[0]
+    x_c = p[0]
+    L_y = m * H * v[0] if ang_mom is None else ang_mom[1]
     L_y_hat = m * H * l * sh_r * x_c + ch_r * L_y
     x_c_hat = ch_r * x_c + sh_r * L_y / (m * H * l)
-    L_y_des = m * H * gait.v_des
+    L_y_des = m * H * v_des
     x_c_plus = (L_y_des - ch * L_y_hat) / (m * H * l * sh)
 
     # lateral, (y_c, -L_x): the same equations with L' = -L_x = m H yd_c
-    y_c, Lp = p[1], m * H * v[1]
+    y_c = p[1]
+    Lp = m * H * v[1] if ang_mom is None else -ang_mom[0]
     Lp_hat = m * H * l * sh_r * y_c + ch_r * Lp
     y_c_hat = ch_r * y_c + sh_r * Lp / (m * H * l)
     # next stance is -side; at its end the CoM moves towards the following (side) foot
     Lp_des = side * 0.5 * m * H * gait.width * l * math.tanh(l * T / 2)
+    if vy_des:
+        Lp_des = Lp_des + m * H * vy_des
     y_c_plus = (Lp_des - ch * Lp_hat) / (m * H * l * sh)
 
     return np.array([x_c_hat - x_c_plus, y_c_hat - y_c_plus])
@@ -100,7 +112,7 @@ def clip_foothold(f: np.ndarray, side: int, gait: Gait, allow_cross: bool) -> np
 class AlipFootPlacement:
     """ALIP foot placement, recomputed every tick; fixed step period ``gait.T``.
 
-    ``__call__(state)`` takes a :class:`stlc.loco.reduced_sim.ReducedState`-like object (fields
+    ``__call__(state)`` takes a :class:`stlc.loco.state.ReducedState` (fields
     ``p, v, s`` relative to the stance foot, ``side``, ``t_step``) and returns a :class:`FootCommand`
     whose swing velocity drives the foot straight to the target, arriving at touchdown.
     """

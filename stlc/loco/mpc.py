@@ -1,63 +1,10 @@
-"""The STL-MPC (Gu et al.): three walking steps of the enhanced LIPM, step durations as decision
-variables, cost = control effort - robustness of ``phi_loco``, constraint ``rho >= 0``.
+"""The STL-MPC (Gu et al.) controller: ``StlMpc(gait, MpcConfig())(state) -> FootCommand``.
 
-Decision variables (single shooting: the LIPM flow is exact, so the knot states are closed-form
-functions of the durations and the inputs and need not be variables)::
-
-    z = [T_1, T_2, T_3, u_{1,0..N-1}, u_{2,0..N-1}, u_{3,0..N-1}]      (3 + 6N numbers)
-
-``T_1`` is the time left in the current step (its bounds follow from the time already spent in
-it: T_1 in [max(T_min - t_step, dt_min), T_max - t_step]), T_2, T_3 in [T_min, T_max]; u_{j,k} is the
-swing-foot velocity, constant over the k-th of N equal knots of step j, |u| <= u_max per axis.
-Parameters (set per tick, the problem is built once): the reduced state
-x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy, the
-keyframe references, and an observed push (acceleration, how long it is assumed to go on; see "Pushes").
-
-Knot states: x_{j,k+1} = flow(x_{j,k}, u_{j,k}, T_j / N) and x_{j+1,0} = reset(x_{j,N})
-(:mod:`stlc.loco.lipm`, the same function the simulator integrates).
-
-Specification samples: one sample per knot, k = 0..N of each step (k = N and the next step's k = 0
-are the two sides of a touchdown), plus the state after the third touchdown: 3 (N + 1) + 1 samples.
-The signals of ``specs/loco/signals.stl`` are computed at each sample in world coordinates and the
-robustness of ``phi_loco`` is compiled from the ``.stl`` files with the casadi backend on this
-sample axis with dt = 1 (the knot grid is not uniform in time: the durations are variables).
-That is sound because ``phi_loco`` uses only unbounded ``always``/``eventually``, which depend on
-the order of the samples and not on their times. The NLP uses the smooth ``LogSumExp(50)``
-semantics (with the exact min/max IPOPT stalled at the kinks in a probe); its value is within
-log(m)/k of the exact robustness, and the tests re-check the plans with the exact numpy monitor. ``keyframe`` is 1 on the first sample after each
-predicted touchdown (the current state is excluded: the plan must recover a gait in the future).
-
-Constraints: rho(phi_loco) >= rho_min (rho_min = 0: correct by construction), footholds in the
-kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -side s_y in
-[-cross_max, width_max]), CoM within ``reach_mpc`` of the stance foot (checked at both ends of each
-step, which is exact because |p|^2 is convex in time along a LIPM orbit), and leg
-self-collision. Crossed-leg steps are allowed (``allow_cross``) with a conservative analytic
-stand-in for the learned collision network: the swing foot stays outside an ellipse around the
-stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot; this keeps it at least min(a, b) from the
-stance foot, which is more than the simulator's contact distance, and forces crossings to pass in
-front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
-
-Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
-      + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
-      + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho.
-The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
-receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
-in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
-(parameters v_des and sigma_y,ref = -w^2 d_apex^2) removes that without touching the spec. The
-sagittal reference is the touchdown velocity rather than sigma_x, whose sign-blindness let a probe
-settle into walking backwards after a backward push.
-The ``phi_step`` term (the compiled robustness signal of ``specs/loco/loco.stl``'s one-step spec,
-read at each predicted keyframe) asks every keyframe of the horizon to be back in the region as
-early as possible: ``eventually`` over three steps is content with a recovery at the third step,
-while the push protocol asks for two.
-
-Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
-previous solution (IPOPT also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers
-start cold, ``mu_init`` 0.1, see MpcConfig); the NLP's functions are
-compiled to C (``codegen=True``, cached on disk). A solve that fails
-(the solver's status, or a non-finite value) is retried (see below), then the shifted previous plan
-is used, then the ALIP step.
-Every outcome is counted in ``stats``; a command is never NaN.
+Three walking steps of the enhanced LIPM, step durations as decision variables, cost = control
+effort - robustness of ``phi_loco``, constraint ``rho >= 0``: the NLP (variables, parameters, knots,
+spec samples, constraints, cost, solvers) is built once by :func:`stlc.loco.nlp.build_nlp` and
+described there; this module holds its configuration and what happens at each tick (the NaN
+evaluations IPOPT backtracks from are counted in ``stats["nan_evals"]``, see there).
 
 Touchdown commitment (``commit_window``, 0.05 s): once the previous tick's plan lands the swing foot
 within ``commit_window``, the new plan may keep or advance that touchdown but not postpone it
@@ -67,8 +14,7 @@ slightly later touchdown that slid past the end of the push.
 
 Pushes (``disturbance_accel``, ``push_persist``): the model is exact for the reduced plant and close for
 Cassie, so the CoM velocity observed at a tick against the one predicted from the previous tick reveals
-an external acceleration (:meth:`StlMpc._disturbance`: a = (v_meas - v_pred) w / sinh(w h) for a
-constant a over the interval h, also across a touchdown). Above ``disturbance_accel`` it is a push, and
+an external acceleration (:mod:`stlc.loco.observer`). Above ``disturbance_accel`` it is a push, and
 the NLP's parameters tell the model that it goes on for ``push_persist`` more seconds (each knot
 integrates the pushed part of its interval with the acceleration, then the rest without; tau = 0 is the
 unpushed model exactly). Only the knots of the current step and the first of the next can overlap the
@@ -82,10 +28,6 @@ keyframe, while a quick step (touchdown kept, then a short step) recovers 10 % l
 outward push the longer step is the better one; comparing the two plans lets the spec decide instead of
 a rule.
 
-NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
-prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
-``stats["nan_evals"]`` instead of printed (``_CountEvalWarnings``); other output passes through.
-
 The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
 IPOPT with the robustness constraint released ("relaxed": the spec is infeasible from this state
@@ -97,99 +39,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
 from .alip import AlipFootPlacement, FootCommand
-from .lipm import NUMPY, Gait, apex_of_gait, casadi_ops, flow, orbital_energy, reset
+from .codegen import compile_nlp
+from .lipm import Gait, apex_of_gait
+from .observer import Observation, observed_acceleration
+from .nlp import PARAMS, CountEvalWarnings, MpcPlan, build_nlp
+from .spec import spec_robustness
 
-__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp"]
-
-
-def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
-    """Generate C for the solver's NLP functions and compile it to a shared library, cached by the
-    hash of the source under ``$STLC_CACHE_DIR`` (default ``~/.cache/stlc``). Returns the library's
-    path, or None when no C compiler works (the caller then keeps the SX virtual machine).
-
-    Why: the exact Hessian of the robustness dominates a tick in the SX VM (~0.7 ms per evaluation in
-    a probe, ~0.03 ms compiled); compiling costs minutes on a cold cache, hence the cache.
-    A cold compile says so on stderr (what, where the cache is, a heartbeat every 30 s, the time it
-    took): without that a first ``stlc walk --controller stl-mpc`` is silent for minutes.
-    """
-    import hashlib
-    import os
-    import shutil
-    import subprocess
-    import tempfile
-
-    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if cc is None:
-        return None
-    cache = os.path.expanduser(os.environ.get("STLC_CACHE_DIR", "~/.cache/stlc"))
-    with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)  # generate_dependencies writes into the working directory
-            solver.generate_dependencies("stl_mpc_nlp.c")
-        finally:
-            os.chdir(cwd)
-        src = os.path.join(tmp, "stl_mpc_nlp.c")
-        digest = hashlib.sha256(open(src, "rb").read() + " ".join(flags).encode()).hexdigest()[:16]
-        so = os.path.join(cache, f"stl_mpc_{digest}.so")
-        if os.path.exists(so):
-            return so
-        try:
-            os.makedirs(cache, exist_ok=True)
-        except OSError as exc:
-            _say(f"cannot create the STL-MPC cache {cache} ({exc.strerror}); set STLC_CACHE_DIR to a writable "
-                 "directory. Using the slower casadi virtual machine instead")
-            return None
-        tmp_so = os.path.join(tmp, "out.so")
-        size_mb = os.path.getsize(src) / 1e6
-        _say(f"compiling the STL-MPC's NLP ({getattr(solver, 'name', lambda: 'nlp')()}, {size_mb:.0f} MB of C) "
-             f"with {os.path.basename(cc)} {' '.join(flags)}: first run only, about 0.5-2 min per solver "
-             f"(2 solvers) on one core; cached in {cache} (STLC_CACHE_DIR)")
-        t0 = time.perf_counter()
-        proc = None
-        try:
-            proc = subprocess.Popen([cc, *flags, "-fPIC", "-shared", src, "-o", tmp_so, "-lm"],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-            while True:
-                try:
-                    _, err = proc.communicate(timeout=30.0)
-                    break
-                except subprocess.TimeoutExpired:
-                    elapsed = time.perf_counter() - t0
-                    if elapsed > 1200:
-                        proc.kill()
-                        proc.communicate()
-                        raise subprocess.TimeoutExpired(cc, 1200) from None
-                    _say(f"  ... still compiling ({elapsed:.0f} s)")
-            if proc.returncode != 0:
-                raise subprocess.CalledProcessError(proc.returncode, cc, stderr=err)
-        except (OSError, subprocess.SubprocessError) as exc:
-            _say(f"compiling the STL-MPC's NLP failed ({type(exc).__name__}); using the slower casadi "
-                 "virtual machine instead")
-            return None
-        finally:
-            if proc is not None and proc.poll() is None:  # interrupted: do not leave the compiler running
-                proc.kill()
-                proc.wait()
-        _say(f"  compiled in {time.perf_counter() - t0:.0f} s: {so}")
-        # atomic publish: concurrent workers may compile the same library
-        part = so + f".{os.getpid()}.part"
-        shutil.copyfile(tmp_so, part)
-        os.replace(part, so)
-        return so
+__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp", "PARAMS"]
 
 
-def _say(message: str) -> None:
-    """A progress line on stderr (never stdout: ``--json`` output stays clean)."""
-    import sys
-
-    print(f"stlc: {message}", file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)
@@ -245,87 +109,9 @@ class MpcConfig:
     spec_name: str = "phi_loco"
 
 
-@dataclass
-class MpcPlan:
-    """One solution: durations (3,), footholds in world xy (3, 2), inputs (3, N, 2), knot CoM in
-    world (3 (N+1) + 1, 2), the robustness, and how it was obtained."""
-
-    durations: np.ndarray
-    footholds: np.ndarray
-    inputs: np.ndarray
-    com: np.ndarray
-    rho: float
-    status: str
-    z: np.ndarray = field(repr=False, default=None)
-    params: np.ndarray = field(repr=False, default=None)   # the NLP's parameters it was solved for
-    solve_time: float = 0.0
-    iterations: int = 0
-
-
-def spec_robustness(doc, spec_name: str, semantics: str, signal: bool = False) -> Callable:
-    """A builder signals -> casadi rho at the first sample (or, with ``signal``, at every sample),
-    from the compiled ``.stl`` files."""
-    import stlc
-
-    if semantics == "standard":
-        sem = stlc.Standard()
-    elif semantics.startswith("lse:"):
-        sem = stlc.LogSumExp(float(semantics.split(":", 1)[1]))
-    else:
-        raise ValueError(f"unknown semantics {semantics!r}: use 'standard' or 'lse:<k>'")
-
-    def build(signals: dict):
-        rho = doc.robustness(spec_name, signals, 1.0, semantics=sem, backend="casadi")
-        return rho if signal else rho[0]
-
-    return build
-
-
-class _CountEvalWarnings:
-    """Route casadi's evaluation warnings ("nlp_g failed: NaN detected for output g ...") during a
-    solve into ``stats["nan_evals"]`` instead of stderr. IPOPT treats such an evaluation as a failed
-    trial point and backtracks, so they are not errors, but they cluttered ``stlc walk``'s output.
-    casadi writes its messages through Python's ``sys.stderr`` in pieces; they are collected into
-    lines, the NaN/Inf warnings counted and any other line passed on unchanged."""
-
-    def __init__(self, stats: dict):
-        self.stats = stats
-
-    def write(self, text: str) -> int:
-        self._buf += text
-        while "\n" in self._buf:
-            line, self._buf = self._buf.split("\n", 1)
-            self._line(line + "\n")
-        return len(text)
-
-    def _line(self, line: str) -> None:
-        if "NaN detected" in line or "Inf detected" in line:
-            self.stats["nan_evals"] = self.stats.get("nan_evals", 0) + 1
-        else:
-            self._stderr.write(line)
-
-    def flush(self) -> None:
-        pass
-
-    def __enter__(self):
-        import sys
-
-        self._stderr, self._buf = sys.stderr, ""
-        sys.stderr = self
-        return self
-
-    def __exit__(self, *exc):
-        import sys
-
-        sys.stderr = self._stderr
-        if self._buf:
-            self._line(self._buf)
-        return False
-
-
 class StlMpc:
     """The STL-MPC controller: ``__call__(state) -> FootCommand`` on a reduced state
-    (:class:`stlc.loco.reduced_sim.ReducedState`)."""
+    (:class:`stlc.loco.state.ReducedState`)."""
 
     name = "stl-mpc"
 
@@ -339,7 +125,7 @@ class StlMpc:
         self.control_dt = control_dt
         if robustness is None:
             if doc is None:
-                from .reduced_sim import load_loco_spec
+                from .spec import load_loco_spec
 
                 doc = load_loco_spec(self.gait)
             robustness = spec_robustness(doc, self.cfg.spec_name, self.cfg.semantics)
@@ -352,188 +138,15 @@ class StlMpc:
 
     # ------------------------------------------------------------------ problem construction
     def _build(self, robustness: Callable, step_robustness: Callable | None = None) -> None:
-        import casadi as ca
-
-        g, c = self.gait, self.cfg
-        N, S = c.knots, c.steps
-        w = g.w
-        ops = casadi_ops()
-        nz = S + S * N * 2
-        self._nz_pending = nz
-        z = ca.SX.sym("z", nz)
-        P = ca.SX.sym("P", 15)
-        x0, t_step0, side0, foot0, ref = P[0:6], P[6], P[7], P[8:10], P[10:12]
-        # an observed push (_disturbance): acceleration a, assumed to act for tau more seconds
-        push_a, push_tau = P[12:14], P[14]
-        if c.push_persist > g.T_min / N:
-            raise ValueError(f"push_persist {c.push_persist} s must not exceed T_min / knots = {g.T_min / N:g} s "
-                             "(the model integrates the push over the current step and the next one's first knot)")
-        T = [z[j] for j in range(S)]
-        U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
-
-        sig = {n: [] for n in ("com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x",
-                               "swing_y", "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z")}
-
-        tracking = 0
-
-        def sample(X, foot, side, ts, kf):
-            nonlocal tracking
-            if kf:
-                # keyframe states near the nominal gait's (a reference where the spec is indifferent):
-                # the sagittal velocity at touchdown, not sigma_x, which is blind to its sign (a probe
-                # kept walking backwards after a backward push at the nominal |v|)
-                tracking += (X[2] - ref[0]) ** 2 + (orbital_energy(X[1], X[3], w) - ref[1]) ** 2
-            sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
-            sig["com_vx"].append(X[2]); sig["com_vy"].append(X[3])
-            sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])
-            sig["stance"].append(side)
-            sig["swing_x"].append(foot[0] + X[4]); sig["swing_y"].append(foot[1] + X[5])
-            sig["t_step"].append(ts); sig["keyframe"].append(float(kf))
-            sig["sigma_x"].append(orbital_energy(X[0], X[2], w)); sig["sigma_y"].append(orbital_energy(X[1], X[3], w))
-            sig["pelvis_z"].append(g.H + g.pelvis_offset)
-
-        g_list, lbg, ubg, tags = [], [], [], []
-
-        def con(expr, lo, hi, tag):
-            # tag = (step, kind, knot): lets the warm start shift multipliers across a touchdown
-            g_list.append(expr); lbg.append(lo); ubg.append(hi); tags.append(tag)
-
-        X = x0
-        foot = foot0
-        side = side0
-        effort = 0
-        footholds, coms = [], []
-        elapsed = 0    # time from now to the current knot
-        for j in range(S):
-            dtj = T[j] / N
-            t_base = t_step0 if j == 0 else 0
-            if j > 0:
-                # CoM reach right after touchdown. Along a LIPM orbit (p^2)'' = 2 p'^2 + 2 w^2 p^2 >= 0,
-                # so |p|^2 is convex in time and its maximum over a step is at one of its two ends:
-                # checking the ends is exact for the model, no need for every knot.
-                con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reach0", 0))
-            for k in range(N + 1):
-                sample(X, foot, side, t_base + k * dtj, kf=(k == 0 and j > 0))
-                coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
-                if k == N:
-                    break
-                u = U[:, j * N + k]
-                effort += ca.sumsqr(u) * dtj
-                if j == 0 or (j == 1 and k == 0):
-                    # the part of this knot still under the push, then the rest (identity when tau = 0).
-                    # Only these knots can be: every later knot starts after T_1 + T_min / N >= tau.
-                    h = ca.fmin(ca.fmax(push_tau - elapsed, 0), dtj)
-                    X = flow(X, u, w, h, accel=(push_a[0], push_a[1]), ops=ops)
-                    X = flow(X, u, w, dtj - h, ops=ops)
-                else:
-                    X = flow(X, u, w, dtj, ops=ops)
-                elapsed = elapsed + dtj
-                q = -side * X[5]      # lateral swing offset on the swing leg's own side
-                if c.allow_cross:
-                    con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf, (j, "keepout", k))
-                else:
-                    con(q, g.width_min, ca.inf, (j, "nocross", k))
-            con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reachN", 0))
-            # foothold: kinematic box
-            q = -side * X[5]
-            con(X[4], -g.step_max_x, g.step_max_x, (j, "box_x", 0))
-            con(q, -g.cross_max if c.allow_cross else g.width_min, g.width_max, (j, "box_q", 0))
-            footholds.append(ca.vertcat(foot[0] + X[4], foot[1] + X[5]))
-            foot = ca.vertcat(foot[0] + X[4], foot[1] + X[5])
-            X = reset(X, ops=ops)
-            side = -side
-        con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (S, "reach0", 0))
-        sample(X, foot, side, 0, kf=True)
-        coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
-
-        signals = {n: ca.vertcat(*v) for n, v in sig.items()}
-        rho = robustness(signals)
-        # early recovery: the compiled robustness *signal* of the one-step spec (phi_step: a keyframe
-        # in the region), read at the keyframe samples; violations are penalised softly (softplus)
-        early = 0
-        if step_robustness is not None and c.w_step > 0:
-            rho_step = step_robustness(signals)
-            kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
-            ks = c.softplus_k
-            for i in kf_idx:
-                x = -ks * rho_step[i]
-                # softplus(x) = log(1 + e^x), written so that it never overflows
-                early += (ca.fmax(x, 0) + ca.log(1 + ca.exp(-ca.fabs(x)))) / ks
-        self._rho_index = len(g_list)
-        con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
-        # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)
-        index = {t: i for i, t in enumerate(tags)}
-        shift = []
-        for i, (j, kind, k) in enumerate(tags):
-            if j < 0:
-                shift.append(i)
-            else:
-                src = (min(j + 1, S - 1 if kind != "reach0" else S), kind, k)
-                shift.append(index.get(src, i))
-        self._shift_g = np.array(shift, dtype=int)
-
-        dur = [t_step0 + T[0]] + T[1:]
-        J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
-             + c.w_step * early - c.w_rho * rho)
-
-        nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
-        self.nlp = nlp
-        self.solvers = {}
-        self.codegen_paths = {}
-        for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
-            opts = self._solver_options(name, len(g_list))
-            solver = ca.nlpsol("stl_mpc_" + name, name, nlp, opts)
-            if c.codegen:
-                so = compile_nlp(solver)
-                if so is not None:
-                    # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
-                    solver = ca.nlpsol("stl_mpc_" + name, name, so, opts)
-                    self.codegen_paths[name] = so
-            self.solvers[name] = solver
-        self.solver = self.solvers[c.solver]
-        self.codegen_path = self.codegen_paths.get(c.solver)
-        self._lbg = np.array(lbg, dtype=float)
-        self._ubg = np.array(ubg, dtype=float)
-        self._nz, self._ng = nz, len(g_list)
-        self._N, self._S = N, S
-        self._plan_fn = ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho])
-        self._rho_fn = ca.Function("rho", [z, P], [rho])
-        self._signals_fn = ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])])
-        self.signal_names = tuple(sig)
-
-    def _solver_options(self, name: str, ng: int) -> dict:
-        c = self.cfg
-        if name == "fatrop":
-            # FATROP on the NLP as one dense stage (no dynamics: single shooting): its Riccati
-            # recursion degenerates to one dense KKT solve with BLASFEO, much cheaper per iteration
-            # than IPOPT + MUMPS on a problem this small (0.3 vs 0.8 ms in a probe).
-            return {
-                "print_time": False,
-                "structure_detection": "manual", "N": 1, "nx": [0, 0], "nu": [self._nz_pending, 0], "ng": [ng, 0],
-                "fatrop.print_level": 0,
-                "fatrop.mu_init": c.mu_init,
-                "fatrop.tol": c.tol,
-                "fatrop.tol_acceptable": 10 * c.tol,
-                "fatrop.max_iter": c.max_iter,
-                **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
-            }
-        if name == "ipopt":
-            return {
-                "print_time": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-                "ipopt.warm_start_slack_bound_push": 1e-6,
-                "ipopt.tol": c.tol,
-                "ipopt.acceptable_tol": 10 * c.tol,
-                "ipopt.acceptable_iter": 2,
-                "ipopt.max_iter": c.max_iter,
-                "ipopt.hessian_approximation": "exact",
-            }
-        raise ValueError(f"unknown solver {name!r}: use 'fatrop' or 'ipopt'")
+        p = build_nlp(self.gait, self.cfg, robustness, step_robustness)
+        self.problem = p
+        self.nlp, self.solvers, self.codegen_paths = p.nlp, p.solvers, p.codegen_paths
+        self.solver = self.solvers[self.cfg.solver]
+        self.codegen_path = self.codegen_paths.get(self.cfg.solver)
+        self._lbg, self._ubg, self._nz, self._ng, self._N, self._S = p.lbg, p.ubg, p.nz, p.ng, p.N, p.S
+        self._rho_index, self._shift_g = p.rho_index, p.shift_g
+        self._plan_fn, self._rho_fn, self._signals_fn = p.plan_fn, p.rho_fn, p.signals_fn
+        self.signal_names = p.signal_names
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
@@ -552,7 +165,8 @@ class StlMpc:
         ref = [self.gait.v_des, -(self.gait.w * d_apex) ** 2]
         a = np.zeros(2) if push is None else push
         tau = 0.0 if push is None else self.cfg.push_persist
-        return np.concatenate([state.p, state.v, state.s, [state.t_step, float(state.side)], state.foot, ref, a, [tau]])
+        return PARAMS.pack(x0=np.concatenate([state.p, state.v, state.s]), t_step=state.t_step, side=float(state.side),
+                           foot=state.foot, ref=ref, push_a=a, push_tau=tau)
 
     def _bounds(self, t_step: float):
         g, c = self.gait, self.cfg
@@ -609,39 +223,15 @@ class StlMpc:
 
     def _disturbance(self, state) -> Optional[np.ndarray]:
         """The external acceleration [m/s^2] that explains the CoM velocity observed now against the
-        model's prediction from the previous observation, or None when it is below
-        ``disturbance_accel``. With a constant a over the interval h the LIPM gives
-        v_meas - v_pred = a sinh(w h) / w (:func:`stlc.loco.lipm.flow` with ``accel``), so
-        a = (v_meas - v_pred) w / sinh(w h). The CoM flow does not depend on the swing input.
-
-        Across a touchdown (the side changed) the prediction flows about the old stance foot up to the
-        touchdown (h1 = t - t_step - t_last), moves the pivot to the new foot (world CoM and velocity are
-        continuous), and flows h2 = t_step about it. The push's share of the velocity is still
-        a sinh(w (h1 + h2)) / w: the deviation from the unpushed orbit obeys the same linear equation
-        d'' = w^2 d + a whatever the pivot, so the formula holds with h = h1 + h2. Without this the
-        first tick of a stance that starts under a push planned as if the push were over."""
+        model's prediction from the previous observation (:func:`stlc.loco.observer.observed_acceleration`),
+        or None when it is below ``disturbance_accel`` (or in the first ``disturbance_settle`` s of a stance)."""
         last = self._last_obs
-        self._last_obs = (state.t, state.side, np.array(state.p, float), np.array(state.v, float),
-                          np.array(state.foot, float))
+        self._last_obs = Observation.of(state)
         thr = self.cfg.disturbance_accel
-        if (thr <= 0 or last is None or state.t - last[0] <= 1e-9
-                or state.t_step < self.cfg.disturbance_settle):
+        if thr <= 0 or last is None or state.t_step < self.cfg.disturbance_settle:
             return None
-        t_last, side_last, p_last, v_last, foot_last = last
-        w = self.gait.w
-        x = np.concatenate([p_last, v_last, [0.0, 0.0]])
-        if side_last == state.side:
-            x = flow(x, (0.0, 0.0), w, state.t - t_last, ops=NUMPY)
-        else:
-            h1 = state.t - state.t_step - t_last
-            if h1 < -1e-9:   # more than one touchdown since the last observation: no prediction
-                return None
-            x = np.array(flow(x, (0.0, 0.0), w, max(h1, 0.0), ops=NUMPY), dtype=float)
-            x[0:2] += foot_last - np.asarray(state.foot, float)   # the pivot moves to the new foot
-            x = flow(x, (0.0, 0.0), w, state.t_step, ops=NUMPY)
-        h = state.t - t_last
-        a = (np.asarray(state.v, float) - x[2:4]) * w / math.sinh(w * h)
-        return a if float(np.hypot(*a)) > thr else None
+        a = observed_acceleration(last, state, self.gait.w)
+        return a if a is not None and float(np.hypot(*a)) > thr else None
 
     def solve(self, state) -> MpcPlan:
         """Solve once for ``state`` (see the module docstring for the fall-back chain and the
@@ -716,7 +306,7 @@ class StlMpc:
                 args["lam_g0"] = self._lam_g
                 args["lam_x0"] = self._lam_x
             try:
-                with _CountEvalWarnings(self.stats):
+                with CountEvalWarnings(self.stats):
                     out = solver(**args)
             except RuntimeError:  # casadi raises on evaluation errors (e.g. NaN in a function)
                 continue
@@ -793,3 +383,4 @@ class StlMpc:
         P = plan.params if plan.params is not None else self._params(state)
         M = np.asarray(self._signals_fn(plan.z, P))
         return {n: M[:, i].copy() for i, n in enumerate(self.signal_names)}
+

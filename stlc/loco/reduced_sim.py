@@ -24,73 +24,27 @@ import csv
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
 
+from .limits import Recovery, judge_recovery
 from .lipm import NUMPY, Gait, flow, orbital_energy, periodic_touchdown_state, reset
+from .push import Push
+from .spec import default_spec_path, load_loco_spec, signal_names, spec_params
+from .state import ReducedState
 
 __all__ = [
     "SIGNALS", "Push", "ReducedState", "Trace", "SimResult", "simulate", "default_spec_path",
-    "load_loco_spec", "evaluate_recovery", "Recovery",
+    "load_loco_spec", "spec_params", "evaluate_recovery", "Recovery",
 ]
 
-SIGNALS = (
-    "com_x", "com_y", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
-    "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z",
-)
 
-
-@dataclass(frozen=True)
-class Push:
-    """A horizontal force of ``force`` newtons towards ``direction_deg`` (0 = forward/+x, 90 = left/+y),
-    starting ``phase`` x T_nominal after the touchdown that begins the ``step``-th stance (a left stance
-    with the default step = 2), lasting ``duration`` seconds. Impulse = force x duration."""
-
-    force: float
-    direction_deg: float
-    phase: float = 0.0
-    duration: float = 0.1
-    step: int = 2
-
-    @property
-    def impulse(self) -> float:
-        return self.force * self.duration
-
-    @classmethod
-    def parse(cls, text: str) -> "Push":
-        """``FORCE,DIRECTION_DEG[,PHASE[,DURATION]]`` (the form of every command's ``--push``, see
-        :func:`stlc.loco.options.parse_push`); raises :class:`~stlc.loco.options.OptionError`, a ``ValueError``."""
-        from .options import parse_push
-
-        return cls(*parse_push(text))
-
-
-@dataclass
-class ReducedState:
-    """The reduced state every controller sees (the Plan interface's reduced state).
-
-    ``p, v``: CoM position and velocity relative to the stance foot; ``s``: swing foot relative to the
-    stance foot; ``side``: +1 left stance, -1 right; ``t_step``: time since touchdown; ``foot``: stance
-    foot in world xy; ``t``: time.
-    """
-
-    p: np.ndarray
-    v: np.ndarray
-    s: np.ndarray
-    side: int
-    t_step: float
-    foot: np.ndarray
-    t: float = 0.0
-
-    @property
-    def x6(self) -> np.ndarray:
-        return np.concatenate([self.p, self.v, self.s])
-
-    @property
-    def com(self) -> np.ndarray:
-        return self.foot + self.p
+def __getattr__(name):
+    # ``SIGNALS``: the names of specs/loco/signals.stl, read on first use (it loads the spec)
+    if name == "SIGNALS":
+        return signal_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -108,11 +62,12 @@ class Trace:
         return np.flatnonzero(self.signals["keyframe"] > 0.5)
 
     def write_csv(self, path: str | os.PathLike) -> None:
-        cols = ["time", *SIGNALS]
+        names = signal_names()
+        cols = ["time", *names]
         with open(path, "w", newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(cols)
-            data = np.column_stack([self.time] + [self.signals[n] for n in SIGNALS])
+            data = np.column_stack([self.time] + [self.signals[n] for n in names])
             for row in data:
                 wr.writerow([f"{v:.9g}" for v in row])
 
@@ -134,14 +89,14 @@ def _record(rec: dict, st: ReducedState, gait: Gait, keyframe: bool) -> None:
     w = gait.w
     com = st.foot + st.p
     sw = st.foot + st.s
-    vals = (
-        com[0], com[1], st.v[0], st.v[1], st.foot[0], st.foot[1], float(st.side), sw[0], sw[1],
-        st.t_step, 1.0 if keyframe else 0.0,
-        orbital_energy(st.p[0], st.v[0], w), orbital_energy(st.p[1], st.v[1], w),
-        gait.H + gait.pelvis_offset,
-    )
-    for name, val in zip(SIGNALS, vals):
-        rec[name].append(float(val))
+    vals = {
+        "com_x": com[0], "com_y": com[1], "com_vx": st.v[0], "com_vy": st.v[1], "foot_x": st.foot[0],
+        "foot_y": st.foot[1], "stance": float(st.side), "swing_x": sw[0], "swing_y": sw[1], "t_step": st.t_step,
+        "keyframe": 1.0 if keyframe else 0.0, "sigma_x": orbital_energy(st.p[0], st.v[0], w),
+        "sigma_y": orbital_energy(st.p[1], st.v[1], w), "pelvis_z": gait.H + gait.pelvis_offset,
+    }
+    for name in rec:
+        rec[name].append(float(vals[name]))
 
 
 def simulate(
@@ -172,7 +127,7 @@ def simulate(
     # centred on the treadmill: the feet at +-W/2
     st = ReducedState(p=x0[0:2].copy(), v=x0[2:4].copy(), s=x0[4:6].copy(), side=initial_side, t_step=0.0,
                       foot=np.array([0.0, initial_side * 0.5 * gait.width]), t=0.0)
-    rec = {n: [] for n in SIGNALS}
+    rec = {n: [] for n in signal_names()}
     times = []
     _record(rec, st, gait, keyframe=True)
     times.append(0.0)
@@ -183,8 +138,7 @@ def simulate(
     push_t0 = push_t1 = math.nan
     accel_push = np.zeros(2)
     if push is not None:
-        th = math.radians(push.direction_deg)
-        accel_push = push.force / gait.mass * np.array([math.cos(th), math.sin(th)])
+        accel_push = push.force / gait.mass * np.array(push.unit())
         if push.step == 0:
             push_t0 = push.phase * gait.T
             push_t1 = push_t0 + push.duration
@@ -285,73 +239,12 @@ def simulate(
 
 
 # --------------------------------------------------------------------------------------------
-# Checking a trace against the specification
-
-
-def default_spec_path() -> Path:
-    """``specs/loco/loco.stl`` of the repository (override with ``STLC_LOCO_SPEC``)."""
-    env = os.environ.get("STLC_LOCO_SPEC")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "specs" / "loco" / "loco.stl"
-
-
-def spec_params(gait: Gait) -> dict:
-    """The spec parameters that must agree with the gait (one source of truth for w)."""
-    return {"w": gait.w}
-
-
-def load_loco_spec(gait: Gait | None = None, path: str | os.PathLike | None = None, params: dict | None = None):
-    """Compile the locomotion specs (raises :class:`stlc.SpecError` with diagnostics)."""
-    import stlc
-
-    merged = spec_params(gait or Gait())
-    merged.update(params or {})
-    return stlc.load(str(path or default_spec_path()), params=merged)
-
-
-@dataclass
-class Recovery:
-    """Verdict of one pushed walk. ``success`` = no fall, no leg contact, every foothold on the
-    treadmill (``always phi_foot``), one of the first two keyframes after the push a proper apex
-    keyframe inside the Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last two
-    keyframes too (walking on)."""
-
-    success: bool
-    reason: str
-    rho_loco_after_push: float
-    rho_foot: float
-    riem_at_keyframes: list
+# Checking a trace against the specification (the criterion itself: stlc.loco.limits)
 
 
 def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
-    """Check a pushed walk with the numpy reference monitor.
-
-    ``phi_step`` (a keyframe whose state is in the Riemannian region) is evaluated at every sample
-    and read at the keyframe samples (first sample after each touchdown) that follow the end of the
-    push; ``phi_loco`` is reported at the end of the
-    push (its ``eventually`` then ranges over the rest of the trace).
-    """
+    """:func:`stlc.loco.limits.judge_recovery` of a reduced-model walk (a fall or a leg contact fails it)."""
     tr = result.trace
-    sig = tr.signals
-    riem = np.asarray(doc.robustness("phi_step", sig, tr.dt), dtype=float)
-    foot = np.asarray(doc.robustness("phi_foot", sig, tr.dt), dtype=float)
-    loco = np.asarray(doc.robustness("phi_loco", sig, tr.dt), dtype=float)
-    rho_foot = float(np.min(foot))
-    t1 = result.push_window[1] if math.isfinite(result.push_window[1]) else 0.0
-    k1 = min(int(math.ceil(t1 / tr.dt - 1e-9)), len(tr) - 1)
-    kf = [k for k in tr.keyframe_indices() if tr.time[k] >= t1 - 1e-9]
-    riem_kf = [float(riem[k]) for k in kf]
-    rho_loco = float(loco[k1])
-    if result.fallen or result.collided:
-        return Recovery(False, result.reason, rho_loco, rho_foot, riem_kf)
-    if rho_foot < 0:
-        return Recovery(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})", rho_loco, rho_foot, riem_kf)
-    if len(riem_kf) < recovery_steps + walk_on_keyframes:
-        return Recovery(False, f"only {len(riem_kf)} steps after the push", rho_loco, rho_foot, riem_kf)
-    if max(riem_kf[:recovery_steps]) < 0:
-        return Recovery(False, f"keyframe not back in the region within {recovery_steps} steps "
-                        f"(phi_step {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
-    if min(riem_kf[-walk_on_keyframes:]) < 0:
-        return Recovery(False, "did not walk on inside the region", rho_loco, rho_foot, riem_kf)
-    return Recovery(True, "recovered", rho_loco, rho_foot, riem_kf)
+    return judge_recovery(tr.time, tr.signals, tr.dt, doc, result.push_window[1],
+                          failed=result.fallen or result.collided, reason=result.reason,
+                          recovery_steps=recovery_steps, walk_on_keyframes=walk_on_keyframes)

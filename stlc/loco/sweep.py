@@ -1,11 +1,10 @@
 """Push-recovery campaign (brief section 6): directions x stance phases, bisection on the push force.
 
 For each controller, direction and phase of a left-leg stance, the largest force F (fixed duration,
-default 0.1 s) such that the walk recovers (:func:`stlc.loco.reduced_sim.evaluate_recovery`: no fall,
-no leg contact, footholds on the treadmill, a keyframe back in the Riemannian region within two steps,
-and walking on) is found by bisection on [0, f_max], assuming success is monotone in F. The result
-is the largest force that was *seen* to succeed (``lo`` of the final bracket); ``f_max`` itself is tried
-first, so a controller that survives it is reported as ">= f_max" (``capped``).
+default 0.1 s) such that the walk recovers is found by :func:`stlc.loco.limits.push_limit` (bisection
+on [0, f_max]) with the criterion of :func:`stlc.loco.limits.judge_recovery` (no fall, no leg contact,
+footholds on the treadmill, a keyframe back in the Riemannian region within two steps, and walking
+on); the Cassie protocol (:mod:`stlc.sim.limits`) uses the same search and criterion.
 
 The stance phase is measured in units of the nominal step duration from the touchdown that starts
 the third stance (a left stance), for both controllers, even though the STL-MPC may shorten or
@@ -106,26 +105,13 @@ def trial(controller_name: str, force: float, direction: float, phase: float, du
 
 def max_recoverable_force(controller_name: str, direction: float, phase: float, cfg: SweepConfig,
                           gait=None) -> SweepRow:
-    """Bisection on the force (see the module docstring)."""
-    n = 0
+    """:func:`stlc.loco.limits.push_limit` on the reduced model (see the module docstring)."""
+    from .limits import push_limit
 
-    def ok(f):
-        nonlocal n
-        n += 1
-        return trial(controller_name, f, direction, phase, cfg.duration, gait, cfg.allow_cross)
-
-    top = ok(cfg.f_max)
-    if top.success:
-        return SweepRow(controller_name, direction, phase, cfg.f_max, cfg.f_max * cfg.duration, True, n, "")
-    lo, hi, why = 0.0, cfg.f_max, top.reason
-    for _ in range(cfg.iterations):
-        mid = 0.5 * (lo + hi)
-        r = ok(mid)
-        if r.success:
-            lo = mid
-        else:
-            hi, why = mid, r.reason
-    return SweepRow(controller_name, direction, phase, lo, lo * cfg.duration, False, n, why)
+    lim = push_limit(lambda f: trial(controller_name, f, direction, phase, cfg.duration, gait, cfg.allow_cross),
+                     cfg.f_max, cfg.iterations)
+    return SweepRow(controller_name, direction, phase, lim.max_force, lim.max_force * cfg.duration, lim.capped,
+                    lim.simulations, lim.reason_above)
 
 
 def _task(args):

@@ -151,6 +151,8 @@ def run(args) -> int:
               flush=True)
     try:
         result = simulate(cfg)
+    except StlcError as exc:  # e.g. an unavailable whole-body controller (E706)
+        return report(exc)
     except (ModelUnavailable, VideoError) as exc:
         return report(option_error("E706", str(exc)))
     except ImportError as exc:

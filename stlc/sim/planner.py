@@ -1,103 +1,50 @@
-"""The plan interface between reduced-order planners and the whole-body controller, and the ALIP planner.
+"""Planners for the Cassie closed loop: the ALIP baseline and the STL-MPC, behind the plan interface.
 
-Interface (shared with the STL-MPC in ``stlc.loco``)
----------------------------------------------------
-A planner is any object with ``plan(state: ReducedState, t: float) -> Plan`` (the :class:`Planner`
-protocol).  The closed loop calls it at ``rate_hz`` (30 Hz by default; the paper's MPC rate) during
-walking and right after every touchdown, and holds the last :class:`Plan` between calls; an optional
-``reset()`` is called at the start of each run.  Everything is in world coordinates, SI units.
-
-* :class:`ReducedState` is what a LIPM-style planner needs: CoM position and velocity, the stance foot
-  position and side (+1 left, -1 right), the time since the last touchdown, the swing foot position,
-  and the angular momentum about the stance contact point (ALIP's state; ``None`` if unknown).
-* :class:`Plan` holds ``footholds`` (k, 2): ``footholds[0]`` is where the *current swing foot* lands,
-  ``footholds[1]`` the step after, and so on; ``step_durations`` (k,): ``step_durations[0]`` is the
-  total duration of the *current* step measured from its touchdown (so the planned touchdown time is
-  ``t_plan - state.t_in_step + step_durations[0]``), the rest are the durations of the following steps;
-  ``com_height`` is the CoM height reference and ``com_vel`` (2,) the horizontal CoM velocity the plan
-  is aiming for.  Optional ``swing_path`` (n, 3) rows ``(t, x, y)``: where the swing foot should be
-  horizontally at absolute time t until touchdown (the STL-MPC's knots: a path that keeps out of the
-  stance foot's collision ellipse when legs cross); without it the controller uses a min-jerk straight
-  line to ``footholds[0]``.  The controller uses footholds[0], step_durations[0], com_height and
-  swing_path; later entries are information for logging and plotting.
+Interface (shared with ``stlc.loco``)
+-------------------------------------
+The plan interface is :mod:`stlc.loco.planning` (:class:`Plan`, the :class:`Planner` protocol) and the
+state is :class:`stlc.loco.state.ReducedState` (built by the closed loop with
+:meth:`~stlc.loco.state.ReducedState.from_world`, with the measured angular momentum about the stance
+contact point and the robot's mass); both are re-exported here. The closed loop calls ``plan(state, t)``
+at ``rate_hz`` (30 Hz by default; the paper's MPC rate) during walking and right after every touchdown,
+holds the last :class:`Plan` between calls, and calls an optional ``reset()`` at the start of each run.
+The controller uses footholds[0], step_durations[0], com_height and swing_path; later entries are
+information for logging, plotting and a delayed plan's continuation.
 
 ALIP foot placement (Gong & Grizzle; brief section 4)
 ----------------------------------------------------
-State about the stance contact point: x_c, y_c (CoM relative to the contact), L_x, L_y (angular
-momentum about the contact).  With l = sqrt(g/H) the ALIP flow over a time tau is
-    x_c(tau) = cosh(l tau) x_c + sinh(l tau) L_y / (m H l),   L_y(tau) = m H l sinh(l tau) x_c + cosh(l tau) L_y
-and the same for (y_c, -L_x).  Every replan, with T_r the time left in the step:
-  1. predict the end-of-step state (x^_c, L^_y) with tau = T_r;
-  2. choose the post-impact CoM offset  x_c+ = (L_y^des - cosh(l T) L^_y) / (m H l sinh(l T))  so that
-     L_y reaches L_y^des = m H v_des at the end of the next step (L is continuous through impact);
-  3. the foot goes to  p_stance + x^_c - x_c+  (the CoM at touchdown minus the wanted offset).
-Lateral: the same on (y_c, -L_x) with  L_x^des = +/- (1/2) m H W l tanh(l T / 2) - m H v_y: the sign is that of
-the desired angular momentum at the end of the next step: + when the next stance foot is the left one
-(the CoM then moves right at the end of that step), - for a right stance.  W is the step width; the
-brief's probe needed W >= 0.3 m to keep the feet apart.  Footholds are clipped to a kinematic box
-relative to the stance foot.  Two slow outer loops (ALIP alone regulates only the step-switch
-velocity, and does so with a steady error on the real robot): v_x = v_des + I with
-I += k_i (v_des - v_x at each step switch) removes the drift that model error leaves (``switch_ki = 0``
-gives pure ALIP); v_y = v_y,des - k (y_com - y_centre) (clipped) keeps the gait on the treadmill's
-centre line.  The lateral clip keeps at least ``min_width`` between the feet, which is why ALIP never
-crosses its legs (and what the STL-MPC can improve on).
+The law is the one of :func:`stlc.loco.alip.alip_foothold` (predict the end-of-step state about the
+stance contact, choose the post-impact CoM offset that reaches L^des at the end of the next step),
+fed with the *measured* angular momentum about the stance contact point, and the foothold is clipped
+by :func:`stlc.loco.alip.clip_foothold` without crossing (at least ``min_width`` between the feet,
+which is why ALIP never crosses its legs, and what the STL-MPC can improve on). :class:`ALIPPlanner`
+adds two slow outer loops (ALIP alone regulates only the step-switch velocity, and does so with a
+steady error on the real robot): v_x = v_des + I with I += k_i (v_des - v_x at each step switch)
+removes the drift that model error leaves (``switch_ki = 0`` gives pure ALIP); v_y = v_y,des -
+k (y_com - y_centre) (clipped) keeps the gait on the treadmill's centre line. W is the step width;
+the brief's probe needed W >= 0.3 m to keep the feet apart.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Optional, Protocol, runtime_checkable
+from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 
-__all__ = ["ReducedState", "Plan", "Planner", "ALIPPlanner", "GRAVITY"]
+from stlc.loco.alip import alip_foothold, clip_foothold
+from stlc.loco.lipm import G as GRAVITY
+from stlc.loco.lipm import Gait
+from stlc.loco.planning import LocoPlanner, Plan, Planner
+from stlc.loco.state import ReducedState
 
-GRAVITY = 9.81
-
-
-@dataclass(frozen=True)
-class ReducedState:
-    """Reduced-order state given to planners (world frame)."""
-
-    t: float
-    com_pos: np.ndarray  # (3,)
-    com_vel: np.ndarray  # (3,)
-    stance_foot: np.ndarray  # (2,) xy of the stance foot (centre of the line foot)
-    stance_side: int  # +1 left, -1 right
-    t_in_step: float  # time since the current stance foot touched down [s]
-    swing_foot: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) xy of the swing foot
-    ang_mom: Optional[np.ndarray] = None  # (2,) L_x, L_y about the stance contact point [kg m^2/s]
-    mass: float = 33.31
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A plan from a reduced-order planner; see the module docstring for the conventions."""
-
-    footholds: np.ndarray  # (k, 2) world xy; [0] = where the current swing foot lands
-    step_durations: np.ndarray  # (k,) [0] = total duration of the current step
-    com_height: float
-    com_vel: np.ndarray  # (2,) horizontal CoM velocity aimed for
-    stance_side: int  # stance side the plan was made for (+1 left, -1 right)
-    t_plan: float  # time the plan was made
-    swing_path: Optional[np.ndarray] = None  # optional (n, 3): absolute time, world x, y of the swing foot
-
-    def touchdown_time(self, t_in_step_at_plan: float) -> float:
-        return self.t_plan - t_in_step_at_plan + float(self.step_durations[0])
-
-
-@runtime_checkable
-class Planner(Protocol):
-    """What the closed loop needs from a planner."""
-
-    rate_hz: float
-
-    def plan(self, state: ReducedState, t: float) -> Plan:  # pragma: no cover - protocol
-        ...
+__all__ = ["ReducedState", "Plan", "Planner", "ALIPPlanner", "StlMpcPlanner", "GRAVITY"]
 
 
 @dataclass
 class ALIPPlanner:
-    """Angular-momentum-based (ALIP) foot placement with a fixed step period (see module docstring).
+    """Angular-momentum-based (ALIP) foot placement with a fixed step period (see module docstring):
+    the law is :func:`stlc.loco.alip.alip_foothold` (with the measured angular momentum), the clip
+    :func:`stlc.loco.alip.clip_foothold` (no crossing); this class adds the two outer loops.
 
     Parameters: ``speed`` (vx, vy) desired walking velocity [m/s]; ``com_height`` H [m]; ``period`` T [s];
     ``width`` W [m]; kinematic clip of the foothold relative to the stance foot: ``max_step`` in x,
@@ -131,27 +78,18 @@ class ALIPPlanner:
     def omega(self) -> float:
         return float(np.sqrt(GRAVITY / self.com_height))
 
-    def _angular_momentum(self, s: ReducedState) -> np.ndarray:
-        if s.ang_mom is not None:
-            return np.asarray(s.ang_mom, dtype=float)
-        # LIP approximation: L = m H (-yd, xd) about the contact
-        m, H = s.mass, self.com_height
-        return np.array([-m * H * s.com_vel[1], m * H * s.com_vel[0]])
+    @property
+    def switch_integral(self) -> float:
+        """The step-switch velocity integral I (v_x = v_des + I)."""
+        return self._v_int
+
+    def gait(self) -> Gait:
+        """The :class:`~stlc.loco.lipm.Gait` the ALIP law and clip run with."""
+        return Gait(H=self.com_height, T=self.period, width=self.width, v_des=self.speed[0],
+                    step_max_x=self.max_step, width_min=self.min_width, width_max=self.max_width)
 
     def plan(self, state: ReducedState, t: float) -> Plan:
-        m, H, T, l = state.mass, self.com_height, self.period, self.omega
-        mHl = m * H * l
-        Tr = max(T - state.t_in_step, 0.0)
-        ch, sh = np.cosh(l * Tr), np.sinh(l * Tr)
-        cT, sT = np.cosh(l * T), np.sinh(l * T)
-        rel = np.asarray(state.com_pos[:2]) - np.asarray(state.stance_foot)
-        Lx, Ly = self._angular_momentum(state)
-        # 1. end-of-step prediction; lateral pair is (y_c, -L_x)
-        xe = ch * rel[0] + sh * Ly / mHl
-        Lye = mHl * sh * rel[0] + ch * Ly
-        ye = ch * rel[1] + sh * (-Lx) / mHl
-        nLxe = mHl * sh * rel[1] + ch * (-Lx)
-        # 2. desired end-of-next-step momenta
+        T = self.period
         next_stance = -state.stance_side  # the swing foot becomes the stance foot
         vy = self.speed[1]
         if self.center_y is not None:
@@ -166,18 +104,10 @@ class ALIPPlanner:
             self._v_int = float(np.clip(self._v_int + self.switch_ki * (self.speed[0] - state.com_vel[0]),
                                         -self.switch_imax, self.switch_imax))
         self._last_side = state.stance_side
-        Ly_des = m * H * (self.speed[0] + self._v_int)
-        Lx_des = next_stance * 0.5 * m * H * self.width * l * np.tanh(l * T / 2.0) - m * H * vy
-        xc_plus = (Ly_des - cT * Lye) / (mHl * sT)
-        yc_plus = (-Lx_des - cT * nLxe) / (mHl * sT)
-        # 3. foothold = CoM at touchdown - wanted offset, clipped to the kinematic box
-        dx = np.clip(xe - xc_plus, -self.max_step, self.max_step)
-        dy = ye - yc_plus
-        if next_stance > 0:  # new stance foot is the left one: it must be left of the stance foot
-            dy = np.clip(dy, self.min_width, self.max_width)
-        else:
-            dy = np.clip(dy, -self.max_width, -self.min_width)
-        f0 = np.asarray(state.stance_foot) + np.array([dx, dy])
+        g = self.gait()
+        f = alip_foothold(state.p, state.v, T - state.t_step, state.side, g, ang_mom=state.ang_mom,
+                          v_des=self.speed[0] + self._v_int, vy_des=vy, mass=state.mass)
+        f0 = np.asarray(state.stance_foot) + clip_foothold(f, state.side, g, allow_cross=False)
         # later footholds: the nominal periodic gait continued from f0 (for logging / plots)
         k = self.horizon_steps
         fh = [f0]
@@ -187,31 +117,25 @@ class ALIPPlanner:
             prev = fh[-1]
             fh.append(prev + np.array([self.speed[0] * T, side * self.width + self.speed[1] * T]))
         footholds = np.array(fh)
-        return Plan(footholds=footholds, step_durations=np.full(k, T), com_height=H,
+        return Plan(footholds=footholds, step_durations=np.full(k, T), com_height=self.com_height,
                     com_vel=np.array(self.speed, dtype=float), stance_side=state.stance_side, t_plan=t)
 
 
-class StlMpcPlanner:
-    """Adapter: the STL-MPC of ``stlc.loco.mpc`` (``StlMpc``) behind the :class:`Planner` protocol.
-
-    The loco package's controllers take a stance-foot-frame state ``(p, v, s, side, t_step, foot, t)``
-    and return a ``FootCommand`` (foothold relative to the stance foot, time to touchdown, and the
-    full ``MpcPlan``).  This class converts one into the other; the MPC itself, its gait and its spec
-    are the loco engineer's.  ``speed`` is the gait's ``v_des`` (CoM velocity at the step switch),
-    the same meaning as :class:`ALIPPlanner`'s ``speed``.
+class StlMpcPlanner(LocoPlanner):
+    """The STL-MPC of ``stlc.loco.mpc`` (``StlMpc``) behind the :class:`Planner` protocol: a
+    :class:`~stlc.loco.planning.LocoPlanner` (the one adapter) around an MPC tuned for Cassie.
+    ``speed`` is the gait's ``v_des`` (CoM velocity at the step switch), the same meaning as
+    :class:`ALIPPlanner`'s ``speed``.
     """
 
     def __init__(self, speed: float = 0.6, com_height: float = 0.80, period: float = 0.35, width: float = 0.32,
                  rate_hz: float = 30.0, follow_swing_path: bool = True, **mpc_options):
-        from dataclasses import replace
-
-        from stlc.loco.lipm import Gait
         from stlc.loco.mpc import MpcConfig, StlMpc
 
         gait = replace(Gait(), H=com_height, T=period, width=width, v_des=speed)
-        self.gait = gait
         # The full robot differs from the reduced plant the MpcConfig defaults were tuned on (measured
-        # with stlc.sim.run.find_push_limit at 0.6 m/s, phase 0.25, 5 bisection steps):
+        # with stlc.sim.limits.find_push_limit at 0.6 m/s, phase 0.25, 5 bisection steps, under the
+        # earlier Cassie criterion: no fall, no leg contact):
         # - push detection (see "Pushes" in stlc/loco/mpc.py): skip the touchdown transient, and a
         #   threshold above the model mismatch (LIPM vs Cassie: < 1.8 m/s^2 40 ms after touchdown,
         #   up to 8 m/s^2 before; 3 m/s^2 is 100 N);
@@ -225,42 +149,10 @@ class StlMpcPlanner:
         #   (the same with 1e-8) against 175 / 137.5 / 75 N with 1e-4.
         mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 1.0,
                        "tol": 1e-6, **mpc_options}
-        self.mpc = StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz)
-        self.rate_hz = rate_hz
+        super().__init__(StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz), gait, rate_hz,
+                         follow_swing_path=follow_swing_path)
         self.speed = speed
-        self.follow_swing_path = follow_swing_path
 
     @property
-    def stats(self) -> dict:
-        return self.mpc.stats
-
-    def reset(self) -> None:
-        self.mpc.reset()
-
-    def plan(self, state: ReducedState, t: float) -> Plan:
-        from stlc.loco.reduced_sim import ReducedState as LocoState
-
-        foot = np.asarray(state.stance_foot, dtype=float)
-        ls = LocoState(p=np.asarray(state.com_pos[:2]) - foot, v=np.asarray(state.com_vel[:2], dtype=float),
-                       s=np.asarray(state.swing_foot, dtype=float) - foot, side=int(state.stance_side),
-                       t_step=float(state.t_in_step), foot=foot, t=float(t))
-        cmd = self.mpc(ls)
-        mp = cmd.plan
-        if mp is not None and getattr(mp, "footholds", None) is not None:
-            footholds = np.asarray(mp.footholds, dtype=float).reshape(-1, 2)
-            durs = np.asarray(mp.durations, dtype=float).copy()
-            footholds[0] = foot + np.asarray(cmd.foothold, dtype=float)
-            durs[0] = state.t_in_step + float(cmd.t_remaining)
-        else:
-            footholds = (foot + np.asarray(cmd.foothold, dtype=float))[None, :]
-            durs = np.array([state.t_in_step + float(cmd.t_remaining)])
-        # the swing-foot path of the plan: piecewise-constant velocities u_k over knot_dt from now
-        path = None
-        u = np.asarray(cmd.u_knots, dtype=float).reshape(-1, 2)
-        if self.follow_swing_path and len(u) > 1 and cmd.knot_dt > 0 and np.all(np.isfinite(u)):
-            pts = np.asarray(state.swing_foot, dtype=float) + np.vstack([np.zeros(2), np.cumsum(u * cmd.knot_dt, axis=0)])
-            pts[-1] = footholds[0]  # end exactly on the planned foothold
-            times = t + cmd.knot_dt * np.arange(len(pts))
-            path = np.column_stack([times, pts])
-        return Plan(footholds=footholds, step_durations=durs, com_height=self.gait.H,
-                    com_vel=np.array([self.speed, 0.0]), stance_side=state.stance_side, t_plan=t, swing_path=path)
+    def mpc(self):
+        return self.controller

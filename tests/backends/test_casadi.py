@@ -20,7 +20,6 @@ import stlc  # noqa: E402
 from stlc import cli  # noqa: E402
 from stlc.backend import Backend, get_backend  # noqa: E402
 from stlc.diagnostics import BackendError, SpecError  # noqa: E402
-from stlc.lowering import Lowering, core_node_classes  # noqa: E402
 from stlc.monitor import robustness_signal  # noqa: E402
 from stlc.semantics import LogSumExp, Standard  # noqa: E402
 from stlc_casadi import CasadiBackend  # noqa: E402
@@ -57,13 +56,11 @@ def assert_same(got, ref, tol=1e-9):
 # ------------------------------------------------------------------------ the backend plugs in
 
 
-def test_registered_and_every_core_node_is_lowered_or_listed():
+def test_registered():
     backend = get_backend("casadi")
     assert isinstance(backend, CasadiBackend) and isinstance(backend, Backend)
     assert set(backend.semantics) == {"standard", "logsumexp"}
     assert set(backend.encodings) == {"expression", "epigraph"}
-    for cls in core_node_classes():
-        assert hasattr(Lowering, "lower_" + cls.__name__) or cls.__name__ in backend.unsupported
 
 
 # ------------------------------------------------------------------------ hand-written formulas

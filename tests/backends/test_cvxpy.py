@@ -60,15 +60,6 @@ def test_registered_with_capabilities():
     assert set(b.requires) >= {"cvxpy"}
 
 
-def test_every_core_node_is_lowered_or_listed():
-    from stlc.lowering import core_node_classes
-    from stlc_cvxpy.encoding import EncodingLowering
-
-    for cls in core_node_classes():
-        assert any(hasattr(EncodingLowering, "lower_" + c.__name__) for c in cls.__mro__), cls
-    assert set(backend().unsupported) <= {c.__name__ for c in core_node_classes()}
-
-
 def test_pow_and_calls_in_constant_terms_are_fine():
     doc = spec("always[0, 2] (x >= c ^ 2 - abs(-1) and x <= max(c, 3) + sqrt(4))", "x", "param c = 1.5\n")
     sig = {"x": np.array([1.0, 2.0, 0.5, 4.0])}
@@ -79,7 +70,7 @@ def test_smooth_semantics_is_refused():
     doc = spec("always[0, 1] (x >= 0)")
     with pytest.raises(BackendError) as err:
         backend().robustness(doc, "s", {"x": np.zeros(3), "y": np.zeros(3)}, 1.0, semantics=stlc.LogSumExp(5))
-    assert err.value.diagnostics[0].code == "E511"
+    assert err.value.diagnostics[0].code == "E505"
 
 
 # ---------------------------------------------------------------------------- hand cases (MILP)

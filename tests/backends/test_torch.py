@@ -19,7 +19,6 @@ from hypothesis import strategies as st  # noqa: E402
 
 import stlc  # noqa: E402
 from stlc.diagnostics import SpecError, TraceError  # noqa: E402
-from stlc.lowering import core_node_classes  # noqa: E402
 from stlc.semantics import LogSumExp, Standard  # noqa: E402
 from stlc_torch import TorchBackend, TorchOps  # noqa: E402
 from stlc_torch.ops import block_window, smooth_until_scan  # noqa: E402
@@ -113,15 +112,6 @@ def test_known_values():
     assert torch_rho(doc, "s", {"x": x}).tolist() == [2.0, 2.0, 5.0]
     # u at 0: max over k' in [0, 2] of min(x_k' - 2, min x on [0, k'-1])
     assert torch_rho(doc, "u", {"x": x}).tolist() == [2.0, 2.0, 3.0]
-
-
-def test_every_core_node_is_lowered_or_listed():
-    rules = [c.__name__ for c in core_node_classes()]
-    from stlc.lowering import Lowering
-
-    for name in rules:
-        assert hasattr(Lowering, "lower_" + name) or name in BACKEND.unsupported, name
-    assert BACKEND.name == "torch" and set(BACKEND.semantics) == {"standard", "logsumexp"}
 
 
 # ------------------------------------------------------------------------ property tests

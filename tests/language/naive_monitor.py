@@ -151,22 +151,19 @@ def evaluate(f, sig: Mapping[str, Sequence[float]], n: int, agg=StandardAgg) -> 
 
 
 def _smooth_until(op, lo, hi, f, g, n, agg) -> list[float]:
-    """Smooth until/since as stlc defines it (semantics.py: "the same window decomposition as the
-    exact one with smooth conj/disj", lowering.py's docstring), written as plain loops:
-    U(k) = disj(g_k, conj(f_k, U(k+1))); bounded: conj(disj g over [k, k+hi-lo], U)(k+lo) with
-    conj f over [k, k+lo-1] in front (mirrored in time for since)."""
+    """Smooth until/since as stlc defines it (``Semantics.until``), written as plain loops: with
+    ``h_j(u) = disj(g_j, conj(f_j, u))``, ``core(k) = h_k(h_{k+1}(... h_{k+hi-lo}(-inf)))`` (to the
+    trace's end when unbounded), then ``conj(conj f over [k, k+lo-1], core(k+lo))`` (mirrored in time
+    for since). Every window is composed afresh: O(n * w)."""
     if op == "since":  # mirror time
         return _smooth_until("until", lo, hi, f[::-1], g[::-1], n, agg)[::-1]
-    unbounded = [0.0] * n
-    nxt = -INF
-    for k in range(n - 1, -1, -1):
-        nxt = agg.disj([g[k], agg.conj([f[k], nxt])])
-        unbounded[k] = nxt
-    if hi is None:
-        core = unbounded
-    else:
-        core = [agg.conj([agg.disj([g[j] for j in range(k, min(n, k + hi - lo + 1))]), unbounded[k]])
-                for k in range(n)]
+    core = []
+    for k in range(n):
+        last = n - 1 if hi is None else min(n - 1, k + hi - lo)
+        u = -INF
+        for j in range(last, k - 1, -1):
+            u = agg.disj([g[j], agg.conj([f[j], u])])
+        core.append(u)
     if lo == 0:
         return core
     out = []

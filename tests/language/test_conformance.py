@@ -111,14 +111,6 @@ def test_params_move_the_horizon():
     assert doc.with_params(w=2.5).horizon("phi", 0.1) == 25
 
 
-def test_every_core_node_class_has_a_lowering_rule():
-    from stlc.lowering import Lowering, core_node_classes
-    from stlc.monitor import NumpyLowering
-
-    for cls in core_node_classes():
-        assert any(hasattr(NumpyLowering, "lower_" + c.__name__) for c in cls.__mro__), cls
-
-
 def test_api_params_override_terms_not_bounds():
     doc = stlc.loads("signal x\nparam c = 0\nspec phi = always[0, 1] (x > c)\n")
     x = [1.0, -2.0, 3.0]

@@ -23,7 +23,7 @@ values = st.one_of(st.floats(-50, 50), st.sampled_from([INF, -INF, 0.0]))
 def both(f, g, k, future):
     f, g = np.asarray(f, dtype=float), np.asarray(g, dtype=float)
     ops = NumpyOps(len(f))
-    return ops.until_scan(f, g, LogSumExp(k), future), ops.recurrence(f, g, LogSumExp(k), future)
+    return ops.moebius_scan(f, g, LogSumExp(k), future), ops.recurrence(f, g, LogSumExp(k), future)
 
 
 def assert_equal_to_rounding(scan, loop):
@@ -90,25 +90,74 @@ LN15, LN16 = math.log(1.5), math.log(1.6)
 ])
 def test_hand_computed_cases(f, g, k, future, expected):
     f, g = np.array(f), np.array(g)
-    scan = NumpyOps(len(f)).until_scan(f, g, LogSumExp(k), future)
+    scan = NumpyOps(len(f)).moebius_scan(f, g, LogSumExp(k), future)
     assert_equal_to_rounding(scan, np.array(expected))
     assert_equal_to_rounding(NumpyOps(len(f)).recurrence(f, g, LogSumExp(k), future), np.array(expected))
 
 
 def test_bounded_smooth_until_through_the_monitor():
-    """Bounded smooth until/since (an unbounded scan plus windows) equals the same decomposition
-    evaluated with the loop."""
+    """Bounded smooth until/since through the monitor (the window product) equals the generic
+    fallback (the recurrence cut after the window's length), on a long trace."""
+    from stlc.lowering import ArrayOps
+
     doc = stlc.loads("signal x, y\nspec u = (x > -1) until[0.1, 0.5] (y > 1)\n"
                      "spec s = (x > -1) since[0, 0.3] (y > 1)\n")
     rng = np.random.default_rng(3)
     signals = {"x": rng.normal(size=2000), "y": rng.normal(size=2000)}
     sem = stlc.LogSumExp(5.0)
     fast = {name: doc.robustness(name, signals, 0.01, semantics=sem, check_horizon=False) for name in "us"}
-    original = NumpyOps.until_scan
+    original = NumpyOps.moebius_window
     try:
-        NumpyOps.until_scan = lambda self, f, g, semantics, future: self.recurrence(f, g, semantics, future)
+        NumpyOps.moebius_window = ArrayOps.moebius_window
         slow = {name: doc.robustness(name, signals, 0.01, semantics=sem, check_horizon=False) for name in "us"}
     finally:
-        NumpyOps.until_scan = original
+        NumpyOps.moebius_window = original
     for name in "us":
         assert_equal_to_rounding(fast[name], slow[name])
+
+
+# ---------------------------------------------------------------------------- bounded: the window's maps
+
+
+def truncated_recurrence(f, g, k, length, future):
+    """``h_i o ... o h_{i+length-1}(-inf)`` one sample at a time: the definition of the bounded until."""
+    sem, n = LogSumExp(k), len(f)
+    ops = NumpyOps(1)
+    step = 1 if future else -1
+    out = np.empty(n)
+    for i in range(n):
+        window = [j for j in range(i, i + step * length, step) if 0 <= j < n]
+        u = -INF
+        for j in reversed(window):
+            u = float(sem.disj2(ops, g[j], sem.conj2(ops, f[j], u)))
+        out[i] = u
+    return out
+
+
+@FAST
+@given(st.integers(1, 40).flatmap(lambda n: st.tuples(
+    st.lists(values, min_size=n, max_size=n), st.lists(values, min_size=n, max_size=n))),
+       st.sampled_from([0.5, 2.0, 20.0]), st.integers(1, 45), st.booleans())
+def test_window_product_equals_the_truncated_recurrence(fg, k, length, future):
+    f, g = (np.array(v) for v in fg)
+    got = NumpyOps(len(f)).moebius_window(f, g, LogSumExp(k), length, future)
+    assert_equal_to_rounding(got, truncated_recurrence(f, g, k, length, future))
+
+
+def test_smooth_bounded_until_reads_nothing_past_its_horizon():
+    # The regression: under LogSumExp(2), rho[0] of until[0, 1] moved by 0.031 when only sample 9
+    # changed, because the window was conj'ed with the unbounded until over the whole trace.
+    doc = stlc.loads("signal x, y\nspec u = (x > 0) until[0, 1] (y > 0)\n")
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(size=10), rng.normal(size=10)
+    sem = LogSumExp(2.0)
+    base = doc.robustness("u", {"x": x, "y": y}, 1.0, semantics=sem)
+    assert doc.horizon("u", 1.0) == 1
+    for j in range(2, 10):
+        x2, y2 = x.copy(), y.copy()
+        x2[j] += 5.0
+        y2[j] -= 7.0
+        assert doc.robustness("u", {"x": x2, "y": y2}, 1.0, semantics=sem)[0] == base[0]
+    # by hand: disj(y0, conj(x0, y1)) with disj(a, b) = log(e^2a + e^2b) / 2
+    conj = -np.logaddexp(-2 * x[0], -2 * y[1]) / 2
+    assert base[0] == pytest.approx(np.logaddexp(2 * y[0], 2 * conj) / 2, rel=1e-12)

@@ -12,6 +12,7 @@ import stlc  # noqa: E402
 from stlc.loco.alip import AlipFootPlacement  # noqa: E402
 from stlc.loco.lipm import Gait, flow, periodic_touchdown_state  # noqa: E402
 from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
+from stlc.loco.nlp import PARAMS, ParamLayout  # noqa: E402
 from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, load_loco_spec, simulate  # noqa: E402
 
 K = 50.0
@@ -212,7 +213,8 @@ def test_pushed_plan_predicts_the_push_going_on(mpc, gait):
     st1 = ReducedState(p=p1, v=v1, s=st0.s, side=1, t_step=0.12, foot=st0.foot, t=st0.t + 0.02)
     plan = mpc.solve(st1)
     assert plan is not None and mpc.stats["disturbed"] == 1
-    assert np.allclose(plan.params[12:14], a, atol=1e-6) and plan.params[14] == mpc.cfg.push_persist
+    par = PARAMS.unpack(plan.params)
+    assert np.allclose(par["push_a"], a, atol=1e-6) and par["push_tau"] == mpc.cfg.push_persist
     N, T1 = mpc.cfg.knots, plan.durations[0]
     for k in range(1, N + 1):
         p, _ = _pushed_cop(st1.p, st1.v, gait.w, a, k * T1 / N, tau=mpc.cfg.push_persist)
@@ -223,14 +225,14 @@ def test_pushed_plan_predicts_the_push_going_on(mpc, gait):
 
 
 def test_nan_evaluation_warnings_are_counted_not_printed(capsys):
-    from stlc.loco.mpc import _CountEvalWarnings
+    from stlc.loco.nlp import CountEvalWarnings
 
     x = ca.SX.sym("x")
     f = ca.if_else(x > 0.5, float("nan"), (x - 2) ** 2)
     solver = ca.nlpsol("nan_probe", "ipopt", {"x": x, "f": f},
                        {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 5})
     stats = {}
-    with _CountEvalWarnings(stats):
+    with CountEvalWarnings(stats):
         solver(x0=0, lbx=-1, ubx=3)
         import sys
         sys.stderr.write("an unrelated line\n")
@@ -319,3 +321,30 @@ def test_late_backward_push_recovered_with_the_push_predicted(gait, doc):
     res_blind = simulate(blind, gait, push)
     assert blind.stats["disturbed"] == 0
     assert not evaluate_recovery(res_blind, doc).success
+
+
+def test_parameter_layout_covers_the_vector_and_round_trips(mpc):
+    """The MPC's parameter vector has one named layout: its blocks tile [0, size) without overlap,
+    pack/unpack round-trip, and it is the vector the NLP was built with."""
+    covered = np.zeros(PARAMS.size, dtype=int)
+    for name, k in PARAMS.blocks:
+        sl = PARAMS.slice(name)
+        assert sl.stop - sl.start == k
+        covered[sl] += 1
+    assert np.all(covered == 1)
+    assert mpc.nlp["p"].numel() == PARAMS.size
+    rng = np.random.default_rng(1)
+    values = {name: (float(rng.normal()) if k == 1 else rng.normal(size=k)) for name, k in PARAMS.blocks}
+    P = PARAMS.pack(**values)
+    back = PARAMS.unpack(P)
+    for name, k in PARAMS.blocks:
+        np.testing.assert_array_equal(np.ravel(back[name]), np.ravel(values[name]))
+    # what the controller packs for a state reads back as that state
+    st = _nominal_state(mpc.gait, 0.1)
+    par = PARAMS.unpack(mpc._params(st))
+    np.testing.assert_array_equal(par["x0"], st.x6)
+    assert par["t_step"] == st.t_step and par["side"] == st.side and np.all(par["push_a"] == 0) and par["push_tau"] == 0
+    with pytest.raises(ValueError):
+        PARAMS.pack(**{**values, "foot": np.zeros(3)})
+    with pytest.raises(ValueError):
+        ParamLayout(("a", 2), ("a", 1))

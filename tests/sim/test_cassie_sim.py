@@ -65,9 +65,7 @@ def test_walk_10s_without_fall_and_spec_check(model):
     dt = np.diff(tr["time"])
     assert np.allclose(dt, dt[0], atol=1e-9)  # uniform sampling
     assert tr["keyframe"].sum() == len(r.steps)
-    if r.check.get("verdict") is None:
-        pytest.skip(f"spec check unavailable: {r.check.get('note')}")
-    assert r.check["verdict"] is True, r.check
+    assert r.check["verdict"] is True, r.check  # None (the check failed to run) is a failure too
 
 
 @pytest.mark.slow
@@ -118,13 +116,10 @@ def test_cli_writes_trace_plots_and_result(model, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_stl_mpc_planner_plugs_into_the_same_interface(model):
-    pytest.importorskip("casadi")
-    try:
-        from stlc.sim.planner import Planner, StlMpcPlanner
+    pytest.importorskip("casadi")  # the one named reason to skip: the optional MPC dependency is absent
+    from stlc.sim.planner import Planner, StlMpcPlanner
 
-        planner = StlMpcPlanner(speed=0.6)
-    except ImportError as exc:
-        pytest.skip(f"STL-MPC not available: {exc}")
+    planner = StlMpcPlanner(speed=0.6)  # any other error is a failure
     assert isinstance(planner, Planner)
     from stlc.sim.run import SimConfig, simulate
 
@@ -134,10 +129,13 @@ def test_stl_mpc_planner_plugs_into_the_same_interface(model):
 
 
 @pytest.mark.slow
-def test_find_push_limit_bisects(model):
-    from stlc.sim.run import find_push_limit
+def test_find_push_limit_uses_the_reduced_sweeps_search_and_criterion(model):
+    from stlc.sim.limits import find_push_limit
 
-    # one bisection step on [0, 40] N: a 20 N (2 N s) push is recovered, so the bracket is [20, 40]
-    res = find_push_limit(0.0, phase=0.5, speed=0.3, f_hi=40.0, iterations=1, after=1.0, walk_after=2.0, model=model)
-    assert res["max_force_N"] == 20.0 and res["first_fail_N"] == 40.0
-    assert res["impulse_Ns"] == pytest.approx(2.0)
+    # f_hi is tried first (a 600 N lateral push is a fall), then one bisection step: 300 N is not
+    # recovered either under the sweep's criterion, so the bracket is [0, 300]
+    res = find_push_limit(-90.0, phase=0.25, speed=0.3, f_hi=600.0, iterations=1, after=2.0, walk_after=2.0,
+                          model=model)
+    assert res["simulations"] == 2 and not res["capped"]
+    assert res["max_force_N"] == 0.0 and res["first_fail_N"] == 300.0 and res["reason_above"]
+    assert res["impulse_Ns"] == 0.0

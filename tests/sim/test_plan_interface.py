@@ -10,6 +10,14 @@ from stlc.sim.planner import GRAVITY, ALIPPlanner, Plan, Planner, ReducedState
 from stlc.sim.run import TRACE_SIGNALS, Push, check_trace
 
 
+def _world(s: ReducedState, **changes) -> ReducedState:
+    """``s`` with world-frame fields changed (com_pos, com_vel, stance_foot, stance_side, t_in_step)."""
+    kw = dict(t=s.t, com_pos=s.com_pos, com_vel=s.com_vel, stance_foot=s.stance_foot, stance_side=s.stance_side,
+              t_in_step=s.t_in_step, swing_foot=s.swing_foot, ang_mom=s.ang_mom, mass=s.mass)
+    kw.update(changes)
+    return ReducedState.from_world(**kw)
+
+
 def _periodic_touchdown_state(pl: ALIPPlanner, side: int, mass=33.31) -> ReducedState:
     """State right after touchdown on the nominal periodic orbit (LIP, no angular-momentum offset)."""
     H, T, W, v = pl.com_height, pl.period, pl.width, pl.speed[0]
@@ -24,8 +32,8 @@ def _periodic_touchdown_state(pl: ALIPPlanner, side: int, mass=33.31) -> Reduced
     vy0 = side * d * l * math.sinh(l * T / 2)
     foot = np.array([1.0, 0.5 * side * W])
     com = np.array([foot[0] + x0, foot[1] + y0, H])
-    return ReducedState(t=0.0, com_pos=com, com_vel=np.array([vx0, vy0, 0.0]), stance_foot=foot, stance_side=side,
-                        t_in_step=0.0, mass=mass)
+    return ReducedState.from_world(t=0.0, com_pos=com, com_vel=np.array([vx0, vy0, 0.0]), stance_foot=foot,
+                                   stance_side=side, t_in_step=0.0, mass=mass)
 
 
 def test_plan_and_state_are_frozen():
@@ -34,6 +42,9 @@ def test_plan_and_state_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.com_height = 1.0
     assert isinstance(ALIPPlanner(), Planner)
+    s = ReducedState.from_world(t=0.0, com_pos=[0.1, 0.0, 0.8], com_vel=[0.0, 0.0], stance_foot=[0.0, 0.1],
+                                stance_side=1, t_in_step=0.0)
+    assert s.com_z == 0.8 and np.allclose(s.p, [0.1, -0.1]) and np.allclose(s.swing_foot, s.stance_foot)
     assert p.touchdown_time(0.1) == pytest.approx(0.25)
 
 
@@ -57,7 +68,7 @@ def test_alip_keeps_the_periodic_orbit(side, speed):
     vel = s.com_vel[:2]
     p2 = rel * ch + vel * sh / l
     v2 = rel * l * sh + vel * ch
-    s2 = dataclasses.replace(s, com_pos=np.r_[s.stance_foot + p2, 0.8], com_vel=np.r_[v2, 0.0], t_in_step=tm)
+    s2 = _world(s, com_pos=np.r_[s.stance_foot + p2, 0.8], com_vel=np.r_[v2, 0.0], t_in_step=tm)
     assert np.allclose(pl.plan(s2, tm).footholds[0], plan.footholds[0], atol=1e-9)
 
 
@@ -65,7 +76,7 @@ def test_alip_never_crosses_the_legs():
     pl = ALIPPlanner(speed=(0.0, 0.0), center_y=None)
     s = _periodic_touchdown_state(pl, side=1)
     # a huge velocity toward the stance (left) side asks for a crossing step; it is clipped
-    s = dataclasses.replace(s, com_vel=np.array([0.0, 2.0, 0.0]))
+    s = _world(s, com_vel=np.array([0.0, 2.0, 0.0]))
     f = pl.plan(s, 0.0).footholds[0]
     assert s.stance_foot[1] - f[1] >= pl.min_width - 1e-12
 
@@ -118,23 +129,19 @@ def test_check_trace_guard():
 
 
 def test_check_trace_with_the_language_core():
-    stlc = pytest.importorskip("stlc")
-    if not hasattr(stlc, "load"):
-        pytest.skip("stlc.load is not available yet")
+    # the language core and specs/loco are part of the package: a verdict of None here is a bug
     res = check_trace(_synthetic_trace(), params={"w": 3.5})
-    if res["verdict"] is None:
-        pytest.skip(f"spec check unavailable: {res['note']}")
-    assert res["verdict"] is True and res["robustness"] > 0
+    assert res["verdict"] is True and res["robustness"] > 0, res["note"]
     bad = _synthetic_trace()
     bad["foot_y"][:] = 5.0  # off the treadmill
     assert check_trace(bad, params={"w": 3.5})["verdict"] is False
 
 
 def test_orientation_error_is_the_log_map():
-    """_orientation_error(q, yaw) is the world-frame rotation vector of R_des R^T."""
+    """orientation_error(q, yaw) is the world-frame rotation vector of R_des R^T."""
     from scipy.spatial.transform import Rotation
 
-    from stlc.sim.wbc import _orientation_error
+    from stlc.sim.cassie import orientation_error
 
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -142,7 +149,7 @@ def test_orientation_error_is_the_log_map():
         yaw = rng.uniform(-1, 1)
         R = Rotation.from_rotvec(rv)
         q = R.as_quat()  # x, y, z, w
-        e = _orientation_error(np.array([q[3], q[0], q[1], q[2]]), yaw)
+        e = orientation_error(np.array([q[3], q[0], q[1], q[2]]), yaw)
         expect = (Rotation.from_euler("z", yaw) * R.inv()).as_rotvec()
         assert np.allclose(e, expect, atol=1e-9)
 
@@ -152,19 +159,19 @@ def test_alip_switch_integral_removes_a_velocity_offset():
     pl = ALIPPlanner(speed=(0.3, 0.0), center_y=None, switch_ki=0.5)
     s = _periodic_touchdown_state(pl, side=1)
     f0 = pl.plan(s, 0.0).footholds[0]
-    slow = dataclasses.replace(s, stance_side=-1, stance_foot=np.array([f0[0], f0[1]]),
-                               com_pos=np.r_[f0 + (s.com_pos[:2] - s.stance_foot) * [1, -1], 0.8],
-                               com_vel=np.array([0.2, -s.com_vel[1], 0.0]))
+    slow = _world(s, stance_side=-1, stance_foot=np.array([f0[0], f0[1]]),
+                  com_pos=np.r_[f0 + (s.com_pos[:2] - s.stance_foot) * [1, -1], 0.8],
+                  com_vel=np.array([0.2, -s.com_vel[1], 0.0]))
     pl.plan(slow, 0.35)
-    assert pl._v_int == pytest.approx(0.5 * (0.3 - 0.2))
+    assert pl.switch_integral == pytest.approx(0.5 * (0.3 - 0.2))
 
 
 def test_swing_reference_follows_a_plan_path_then_lands_on_target():
-    from stlc.sim.run import _SwingRef
+    from stlc.sim.swing import SwingRef
 
     ends0 = np.array([[-0.06, -0.15, 0.02], [0.06, -0.15, 0.02]])
     rel = ends0 - ends0.mean(axis=0)
-    ref = _SwingRef(ends0, height=0.09, z_end=0.014)
+    ref = SwingRef(ends0, height=0.09, z_end=0.014)
     # a path that detours in +x (around a stance foot) before reaching the foothold (0.3, -0.15)
     path = np.array([[0.0, 0.0, -0.15], [0.1, 0.15, -0.05], [0.2, 0.3, -0.05], [0.3, 0.3, -0.15]])
     target = rel.copy()

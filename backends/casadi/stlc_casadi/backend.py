@@ -19,7 +19,7 @@ import numpy as np
 from stlc import passes
 from stlc.diagnostics import BackendError, Diagnostic, SpecError, TraceError, did_you_mean
 from stlc.outputs import output_error
-from stlc.semantics import LogSumExp, Semantics, Standard
+from stlc.semantics import Semantics, Standard
 
 from .ops import CasadiLowering, CasadiOps
 
@@ -27,10 +27,12 @@ SYMBOLIC = (ca.SX, ca.MX)
 
 
 def _semantics(semantics: Optional[Semantics]) -> Semantics:
+    from stlc.backend import check_semantics
+
+    from . import CasadiBackend
+
     semantics = semantics or Standard()
-    if not isinstance(semantics, (Standard, LogSumExp)):
-        raise BackendError([Diagnostic("E505", f"the casadi backend has no rules for the semantics {semantics}",
-                                       help="use Standard() or LogSumExp(k)")])
+    check_semantics(CasadiBackend, semantics)   # the declared capability, one message for every backend
     return semantics
 
 

@@ -103,7 +103,7 @@ class SmoothLowerBound(Semantics):
         count = np.maximum(last - first + 1, 1)
         return ops.sub(value, ca.DM(np.log(count) / self.k))
 
-    def until_scan(self, ops, f, g, future):
+    def until_core(self, ops, f, g, future):
         """The unbounded core of until/since: the plain smooth recurrence minus ``log(m_t)/k``."""
         w = ops.recurrence(f, g, self._lse(), future)
         t = np.arange(ops.n)

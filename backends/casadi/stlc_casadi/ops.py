@@ -264,12 +264,9 @@ class CasadiOps(ArrayOps):
             out = _reverse(out, n)
         return self._wrap(out, ref)
 
-    def until_scan(self, f, g, semantics: Semantics, future: bool):
-        # a semantics may bring its own rule (the epigraph's sound lower bound does)
-        own = getattr(semantics, "until_scan", None)
-        if own is not None:
-            return own(self, f, g, future)
-        return self.recurrence(f, g, semantics, future)
+    def clamp_scan(self, f, g, future: bool):
+        # one mapaccum of n steps (O(n) nodes) beats the doubling scan's O(n log n) in a graph
+        return self.recurrence(f, g, Standard(), future)
 
     def recurrence(self, f, g, semantics: Semantics, future: bool):
         """``U(k) = disj(g_k, conj(f_k, U(k +- 1)))`` with ``U = -inf`` outside the trace, as one

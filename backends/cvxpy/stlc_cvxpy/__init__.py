@@ -25,7 +25,6 @@ cvxpy is imported only when the backend is used (as cvxpy's own optional solvers
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 __all__ = ["CvxpyBackend", "encode", "Encoding", "Stats", "solve_fixed"]
@@ -44,13 +43,11 @@ class CvxpyBackend:
 
     def robustness(self, doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None,
                    params=None, encoding: str = "milp", check_horizon: bool = True, **options):
-        from stlc.diagnostics import BackendError, Diagnostic
-        from stlc.semantics import Standard
+        from stlc.backend import check_semantics
+        from stlc.diagnostics import BackendError
 
-        if semantics is not None and not isinstance(semantics, Standard):
-            raise BackendError([Diagnostic("E511", f"the cvxpy backend encodes only the standard semantics, "
-                                                   f"not {semantics}",
-                                           help="use the casadi or torch backend for smooth semantics")])
+        if semantics is not None:
+            check_semantics(self, semantics)
         import cvxpy as cp
 
         from .encoding import encode
@@ -87,7 +84,6 @@ def _length(signals) -> int:
 def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
     import numpy as np
 
-    from stlc import passes
     from stlc.diagnostics import Collector, TraceError, did_you_mean
 
     diags = Collector()
@@ -108,14 +104,7 @@ def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
     diags.raise_if_any(TraceError, doc.sources)
     n = lengths.pop() if lengths else 1
     if check_horizon:
-        hor = passes.horizon(doc.discretised(name, dt))
-        if math.isfinite(hor) and n < hor + 1:
-            from stlc.diagnostics import Diagnostic
-
-            raise TraceError([Diagnostic(
-                "E403", f"the signals are too short for spec '{name}': {n} samples but its horizon is {hor:g} "
-                        f"samples, so {int(hor) + 1} are needed", doc.scope.specs[name].span,
-                "use more samples, or pass check_horizon=False to evaluate on clipped windows")], doc.sources)
+        doc.check_length(name, n, dt)
 
 
 def solve_fixed(formula, arrays: Mapping[str, Any], *, n: int | None = None, encoding: str = "milp", params=(),

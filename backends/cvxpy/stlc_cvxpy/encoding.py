@@ -493,7 +493,7 @@ class EncodingOps(ArrayOps):
         self.chains[key] = (sig, x)   # keep x alive so its id stays unique
         return sig
 
-    def until_scan(self, f, g, semantics, future):
+    def clamp_scan(self, f, g, future):
         """``U_k = max(g_k, min(f_k, U_{k+-1}))``, ``-inf`` outside the trace."""
         n, model, step = self.n, self.model, (1 if future else -1)
 

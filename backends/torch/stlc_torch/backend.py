@@ -7,7 +7,6 @@ say that torch is missing) without importing it.
 from __future__ import annotations
 
 import functools
-import math
 import weakref
 from typing import Any, Mapping, Optional, Sequence
 
@@ -52,7 +51,9 @@ class TorchBackend:
 
         from stlc.semantics import Standard
 
-        from .ops import TorchLowering, TorchOps
+        from stlc.lowering import Lowering
+
+        from .ops import TorchOps
 
         semantics = semantics if semantics is not None else Standard()
         formula, info, horizon = _compiled(doc, name, dt)
@@ -66,13 +67,13 @@ class TorchBackend:
             dtype = dtype or torch.float64
             tensors = {s: torch.as_tensor(checked[s], dtype=dtype, device=device) for s in info.signals}
         else:
-            tensors, n, dtype, device = _check_tensors(doc, name, info, horizon, signals, dt,
+            tensors, n, dtype, device = _check_tensors(doc, name, info, signals, dt,
                                                        check_horizon, dtype, device)
 
         ops = TorchOps(n, dtype, device)
         env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
         functions = doc.extern_functions(name, "torch")
-        rho = ops.broadcast(TorchLowering(ops, semantics, tensors, env, functions)(formula))
+        rho = ops.broadcast(Lowering(ops, semantics, tensors, env, functions)(formula))
 
         batch = torch.broadcast_shapes(*(t.shape[:-1] for t in tensors.values())) if tensors else ()
         batch = torch.broadcast_shapes(batch, rho.shape[:-1])
@@ -116,7 +117,7 @@ def _compiled(doc, name: str, dt: float):
     return per_doc[key]
 
 
-def _check_tensors(doc, name, info, hor, signals, dt, check_horizon, dtype, device):
+def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
     """Validate tensor signals as :meth:`stlc.Document.check_signals` validates numpy ones (without
     looking at their values, which would cost a device sync)."""
     import torch
@@ -164,11 +165,6 @@ def _check_tensors(doc, name, info, hor, signals, dt, check_horizon, dtype, devi
     if n == 0:
         raise TraceError([Diagnostic("E414", "the trace is empty")])
     if check_horizon:
-        if math.isfinite(hor) and n < hor + 1:
-            raise TraceError([Diagnostic(
-                "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "
-                        f"horizon is {hor:g} samples ({hor * dt:g} s), so {int(hor) + 1} samples are needed",
-                doc.scope.specs[name].span,
-                "record a longer trace, shorten the spec's intervals, or pass check_horizon=False")], doc.sources)
+        doc.check_length(name, n, dt)
     tensors = {s: t.to(device=device, dtype=dtype) for s, t in given.items()}
     return tensors, n, dtype, device

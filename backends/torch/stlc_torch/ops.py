@@ -20,7 +20,7 @@ Every kernel is vectorised over time and uses ``O(n)`` memory whatever the windo
 * ``until``/``since`` under :class:`~stlc.semantics.Standard`: the associative clamp-map scan of
   :mod:`stlc.lowering` (``O(n log n)`` work, ``log n`` vectorised steps) when unbounded; over
   ``[a, b]``, the same maps composed over the ``b - a + 1`` samples of the window from its
-  power-of-two blocks (``O(n log(b - a))``, :class:`TorchLowering`).
+  power-of-two blocks (``O(n log(b - a))``, :meth:`TorchOps.clamp_window`).
 * ``until``/``since`` under :class:`~stlc.semantics.LogSumExp`: the smooth recurrence
   ``U_k = disj_k(g_k, conj_k(f_k, U_{k+1}))`` is a *Moebius map* of ``z = exp(k U)``:
 
@@ -35,8 +35,10 @@ Every kernel is vectorised over time and uses ``O(n)`` memory whatever the windo
   float64 (entries of long products grow like ``n k |g - f|``). Infinite operands (``true``,
   ``false``, empty windows at the trace's end) get finite stand-ins that act exactly like them (see
   :func:`stlc.smooth_until.finite_stand_ins`). The scan is written once, against numpy's names, in
-  :mod:`stlc.smooth_until` (the numpy monitor runs the same code); :meth:`TorchOps.recurrence` is the
-  plain loop, kept as the reference.
+  :mod:`stlc.smooth_until` (the numpy monitor runs the same code); over ``[a, b]`` the window's maps
+  are multiplied from power-of-two blocks (:func:`stlc.smooth_until.smooth_until_window`), so the
+  value never reads past the horizon; :meth:`TorchOps.recurrence` is the plain loop, kept as the
+  reference.
 
 Infinite robustness values never produce NaN gradients here: ``logaddexp`` is written so both
 arguments may be the same infinity, and ``logcumsumexp``'s NaN gradient at infinite entries is
@@ -50,9 +52,10 @@ from typing import Callable, Optional
 import torch
 import torch.nn.functional as F
 
-from stlc.lowering import INF, ArrayOps, Lowering
-from stlc.semantics import LogSumExp, Semantics, Standard
+from stlc.lowering import INF, ArrayOps
+from stlc.semantics import Semantics
 from stlc.smooth_until import smooth_until_scan as _shared_smooth_until_scan
+from stlc.smooth_until import smooth_until_window as _shared_smooth_until_window
 
 
 class TorchOps(ArrayOps):
@@ -168,20 +171,22 @@ class TorchOps(ArrayOps):
         return block_window(x.flip(-1), length, kind, identity).flip(-1)
 
     # ---- until / since ---------------------------------------------------------------------
-    def until_scan(self, f, g, semantics: Semantics, future: bool):
-        if isinstance(semantics, LogSumExp):
-            f, g = torch.broadcast_tensors(self.broadcast(f), self.broadcast(g))
-            return smooth_until_scan(f, g, semantics.k, future).to(self.dtype)
-        return super().until_scan(f, g, semantics, future)
+    def moebius_scan(self, f, g, semantics: Semantics, future: bool):
+        f, g = torch.broadcast_tensors(self.broadcast(f), self.broadcast(g))
+        return smooth_until_scan(f, g, semantics.k, future).to(self.dtype)
 
-    def bounded_until(self, f, g, length: int, future: bool):
+    def moebius_window(self, f, g, semantics: Semantics, length: int, future: bool):
+        f, g = torch.broadcast_tensors(self.broadcast(f), self.broadcast(g))
+        return smooth_until_window(f, g, semantics.k, length, future).to(self.dtype)
+
+    def clamp_window(self, f, g, length: int, future: bool):
         """Standard ``f until[0, length-1] g`` (``future``) or ``f since[0, length-1] g``, exactly: the
         composition ``h_k o h_{k+1} o ... o h_{k+length-1}`` of the clamp maps
         ``h_j(u) = max(g_j, min(f_j, u))`` applied to ``-inf``, slid over the trace from the
         power-of-two blocks of ``length`` (``O(n log length)``, against the ``O(n log n)`` of the
         unbounded scan plus a window that the generic decomposition needs)."""
         if length >= self.n:
-            return self.until_scan(f, g, Standard(), future)
+            return self.clamp_scan(f, g, future)
         a, b = torch.broadcast_tensors(self.broadcast(g), self.broadcast(f))
         step = 1 if future else -1
 
@@ -214,26 +219,6 @@ class TorchOps(ArrayOps):
             previous = semantics.disj2(self, g[..., i], semantics.conj2(self, f[..., i], previous))
             out[i] = previous
         return torch.stack(out, dim=-1)
-
-
-class TorchLowering(Lowering):
-    """The one lowering; only the standard bounded ``until``/``since`` differs: it composes the clamp
-    maps over the window directly (:meth:`TorchOps.bounded_until`), which gives the same values as
-    the generic decomposition with fewer, cheaper passes. The smooth semantics keeps the generic
-    decomposition, which defines its value."""
-
-    def _until(self, node):
-        lo, hi = node.interval.lo, node.interval.hi
-        if hi is None or not isinstance(self.semantics, Standard):
-            return super()._until(node)
-        ops, future = self.ops, node.future
-        f, g = self.lower(node.lhs), self.lower(node.rhs)
-        core = ops.bounded_until(f, g, hi - lo + 1, future)
-        if lo == 0:
-            return core
-        shifted = ops.shift(core, (1 if future else -1) * lo, -INF)
-        held = self.semantics.window(ops, f, 0, lo - 1, "min", future)  # f on [k, k+lo-1]
-        return ops.minimum(held, shifted)
 
 
 # ------------------------------------------------------------------------------------ kernels
@@ -295,5 +280,16 @@ def smooth_until_scan(f: torch.Tensor, g: torch.Tensor, k: float, future: bool) 
     :class:`~stlc.semantics.LogSumExp` (``k``): the Moebius-map scan of the module docstring, the one
     implementation :func:`stlc.smooth_until.smooth_until_scan` that the numpy monitor runs too, here
     on torch tensors in float64 (or a wider input dtype), with the stand-ins' bounds detached."""
-    work = torch.float64 if f.dtype in (torch.float16, torch.bfloat16, torch.float32) else f.dtype
+    work = _work_dtype(f)
     return _shared_smooth_until_scan(f.to(work), g.to(work), k, future, xp=torch, detach=torch.Tensor.detach)
+
+
+def smooth_until_window(f: torch.Tensor, g: torch.Tensor, k: float, length: int, future: bool) -> torch.Tensor:
+    """Smooth ``f until[0, length-1] g``: :func:`stlc.smooth_until.smooth_until_window` on tensors."""
+    work = _work_dtype(f)
+    return _shared_smooth_until_window(f.to(work), g.to(work), k, length, future, xp=torch,
+                                       detach=torch.Tensor.detach)
+
+
+def _work_dtype(f: torch.Tensor) -> torch.dtype:
+    return torch.float64 if f.dtype in (torch.float16, torch.bfloat16, torch.float32) else f.dtype

@@ -1,0 +1,107 @@
+"""Push recovery: the one success criterion and the one push-limit search, for both simulators.
+
+Success (:func:`judge_recovery`, the reduced sweep's protocol, applied to the reduced model and to
+Cassie alike): no fall, no leg-leg contact, every foothold on the treadmill (``always phi_foot``),
+one of the first ``recovery_steps`` (2) keyframes after the push a proper apex keyframe inside the
+Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last ``walk_on_keyframes`` (2)
+keyframes of the trace too (walking on). It reads only the recorded signals (``specs/loco/signals.stl``),
+so any simulator whose trace has them can be judged.
+
+Limit (:func:`push_limit`): the largest force F (fixed duration) such that a trial succeeds, by
+bisection on [0, f_max], assuming success is monotone in F. ``f_max`` itself is tried first, so a
+controller that survives it is reported as ">= f_max" (``capped``); otherwise the result is the
+largest force *seen* to succeed (``lo`` of the final bracket, within f_max / 2^iterations of the
+threshold). The simulator is a parameter: ``trial(force) -> Recovery``
+(:func:`stlc.loco.sweep.trial` on the reduced model, :func:`stlc.sim.limits.cassie_trial` on Cassie).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit"]
+
+
+@dataclass
+class Recovery:
+    """Verdict of one pushed walk (see the module docstring)."""
+
+    success: bool
+    reason: str
+    rho_loco_after_push: float
+    rho_foot: float
+    riem_at_keyframes: list
+
+
+def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, failed: bool = False,
+                   reason: str = "", recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
+    """Judge a pushed walk from its trace (``time`` and the ``signals`` at a uniform ``dt``) with the
+    numpy reference monitor of the compiled locomotion specs ``doc``.
+
+    ``phi_step`` is evaluated at every sample and read at the keyframe samples (first sample after
+    each touchdown) from ``push_end`` on; ``phi_loco`` is reported at the end of the push (its
+    ``eventually`` then ranges over the rest of the trace). ``failed``/``reason``: the simulator's own
+    verdict (a fall or a leg contact), which fails the walk whatever the trace says.
+    """
+    time = np.asarray(time, dtype=float)
+    riem = np.asarray(doc.robustness("phi_step", signals, dt), dtype=float)
+    foot = np.asarray(doc.robustness("phi_foot", signals, dt), dtype=float)
+    loco = np.asarray(doc.robustness("phi_loco", signals, dt), dtype=float)
+    rho_foot = float(np.min(foot))
+    t1 = push_end if math.isfinite(push_end) else float(time[0])
+    k1 = min(int(math.ceil((t1 - time[0]) / dt - 1e-9)), len(time) - 1)
+    kf = [k for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5) if time[k] >= t1 - 1e-9]
+    riem_kf = [float(riem[k]) for k in kf]
+    rho_loco = float(loco[max(k1, 0)])
+    if failed:
+        return Recovery(False, reason, rho_loco, rho_foot, riem_kf)
+    if rho_foot < 0:
+        return Recovery(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})", rho_loco, rho_foot, riem_kf)
+    if len(riem_kf) < recovery_steps + walk_on_keyframes:
+        return Recovery(False, f"only {len(riem_kf)} steps after the push", rho_loco, rho_foot, riem_kf)
+    if max(riem_kf[:recovery_steps]) < 0:
+        return Recovery(False, f"keyframe not back in the region within {recovery_steps} steps "
+                        f"(phi_step {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
+    if min(riem_kf[-walk_on_keyframes:]) < 0:
+        return Recovery(False, "did not walk on inside the region", rho_loco, rho_foot, riem_kf)
+    return Recovery(True, "recovered", rho_loco, rho_foot, riem_kf)
+
+
+@dataclass
+class PushLimit:
+    """The result of :func:`push_limit`: ``max_force`` the largest force seen to succeed (f_max when
+    ``capped``), ``first_fail`` the smallest force seen to fail (inf when capped), the number of
+    trials, and why the smallest failing force failed."""
+
+    max_force: float
+    first_fail: float
+    capped: bool
+    simulations: int
+    reason_above: str
+
+
+def push_limit(trial: Callable[[float], Recovery], f_max: float, iterations: int) -> PushLimit:
+    """Bisection on the push force (module docstring); ``trial(force)`` runs one pushed walk."""
+    n = 0
+
+    def ok(f):
+        nonlocal n
+        n += 1
+        return trial(f)
+
+    top = ok(float(f_max))
+    if top.success:
+        return PushLimit(float(f_max), math.inf, True, n, "")
+    lo, hi, why = 0.0, float(f_max), top.reason
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        r = ok(mid)
+        if r.success:
+            lo = mid
+        else:
+            hi, why = mid, r.reason
+    return PushLimit(lo, hi, False, n, why)

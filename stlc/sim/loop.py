@@ -1,0 +1,400 @@
+"""The closed loop: Cassie + whole-body controller (2 kHz) + a planner (30 Hz), pushes, falls, traces.
+
+Timeline of a run (simulated time), one method of :class:`ClosedLoop` per phase:
+  [0, settle)            ``settle``: double support; the home keyframe has unloaded springs, so the
+                         robot sinks (pelvis 1.006 m -> ~0.92 m) while the WBC holds the CoM over the feet.
+  [settle, settle+shift) ``weight_shift``: a rest-to-rest quintic leans the CoM ~2 cm toward the right foot.
+  launch (<= 0.6 s)      ``launch``: the CoM falls toward the midline as a LIP about a centre of pressure
+                         on the right foot; the lean was chosen by orbital energy so that it reaches the
+                         midline with the periodic orbit's lateral velocity v1 = (W/2) l tanh(l T/2).
+  walking (``duration``) ``walk_tick``: the right foot lifts first; ``replan`` calls the planner at
+                         ``rate_hz`` (a plan takes effect after ``cfg.planner_latency``); the swing foot
+                         follows a min-jerk path to ``plan.footholds[0]`` with a clearance bump;
+                         ``touchdown`` is declared from the swing foot's *normal contact force*
+                         (> ``touchdown_force`` after half the planned step), never from the clock;
+                         ``push`` applies the push force.
+Falls (``check_fall``, :meth:`stlc.sim.plant.CassiePlant.fall_check`): pelvis below ``fall_height``, tilt
+above ``fall_tilt``, or a non-foot geom on the floor; leg-leg contacts are counted. ``record`` samples the
+trace every ``trace_dt`` from the start of walking (the signals of ``specs/loco/signals.stl``, then
+:data:`stlc.sim.trace.EXTRA_SIGNALS`); ``finish`` builds the :class:`~stlc.sim.config.RunResult`.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from collections import deque
+from typing import Optional
+
+import numpy as np
+
+from stlc.loco.planning import Plan
+from stlc.loco.spec import signal_names
+
+from .components import make_planner, make_wbc, planner_delay
+from .config import RunResult, SimConfig, tracking_summary
+from .planner import GRAVITY
+from .plant import LEFT, RIGHT, CassiePlant, side_sign
+from .swing import SwingRef, poly_eval, quintic
+from .trace import EXTRA_SIGNALS, check_trace, online_watch
+
+__all__ = ["ClosedLoop"]
+
+class ClosedLoop:
+    """One closed-loop run (module docstring): ``ClosedLoop(cfg, planner, model).run() -> RunResult``.
+
+    The state of the run lives in attributes; :meth:`tick` advances one 2 kHz step and returns False
+    when the run ends (a fall, a violation, the ``steps_after`` count, the end of walking).
+    """
+
+    def __init__(self, cfg: SimConfig, planner=None, model=None):
+        from .cassie import WbcCommand
+
+        self.cfg = cfg
+        plant = self.plant = CassiePlant(model, cfg.pivot)
+        self.m, self.d = plant.m, plant.d
+        options = {"qp_every": cfg.qp_every} if cfg.wbc == "qp" else {}
+        self.wbc = make_wbc(cfg.wbc, self.m, gains=cfg.gains, **options)
+        self.idx = plant.idx
+        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.speed, cfg)
+        if hasattr(self.planner, "reset"):
+            self.planner.reset()
+        self.dt = dt = self.m.opt.timestep
+        self.H = cfg.com_height
+        self.w = math.sqrt(GRAVITY / self.H)
+        self.r = plant.r
+
+        self.n_settle = int(round(cfg.settle / dt))
+        self.n_shift = int(round(cfg.shift / dt))
+        self.n_walk = int(round(cfg.duration / dt))
+        self.n_launch_max = int(round(0.6 / dt))
+        self.n_total = self.n_settle + self.n_shift + self.n_launch_max + self.n_walk  # walking time is exact
+        self.trace_every = max(1, int(round(cfg.trace_dt / dt)))
+        self.plan_every = max(1, int(round(1.0 / (self.planner.rate_hz * dt))))
+        self.frame_every = max(1, int(round(cfg.frame_dt / dt)))
+        planner_delay(cfg.planner_latency, 0.0)  # a bad value fails before the run
+
+        self.cmd = WbcCommand()
+        self.trace = {k: [] for k in ("time",) + signal_names() + EXTRA_SIGNALS}
+        self.steps = []
+        self.stance = LEFT
+        self.t_td = 0.0
+        self.swing_ref = None
+        self.plan: Optional[Plan] = None
+        self.pending = deque()  # (apply_time, plan) not yet in effect (planner_latency)
+        self.replan_due = True  # right after a touchdown: plan at once
+        self.stance_foot = plant.foot_pivot(LEFT)  # until walking starts: the first stance foot
+        self.keyframe_pending = False
+        self.shift_coef = None
+        self.shift_x = 0.0
+        self.phase = "settle"  # settle -> lean -> launch -> walk
+        self.walk_k = self.launch_k = self.walk_start = None
+        self.launch_v = 0.0
+        self.fell, self.fall_time, self.fall_reason = False, None, ""
+        self.push_time, self.push_vec, self.push_end, self.push_on = None, np.zeros(3), -1.0, False
+        self.leg_contacts = 0
+        self.err_h, self.err_ori, self.td_err, self.plan_times = [], [], [], []
+        self.render_time = 0.0
+        self.last_target = None  # the latest planned foothold of the swing foot (trace target_x, target_y)
+        if cfg.record_timing:
+            self.wbc.solve_times = []
+        self.watch = online_watch(cfg.trace_dt, self.w) if cfg.monitor == "online" else None
+        self.violation = None
+
+    def _new_swing_ref(self, side) -> SwingRef:
+        return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
+
+    # ------------------------------------------------------------------ double support
+    def _double_support(self):
+        fl, fr = self.plant.foot_center(LEFT), self.plant.foot_center(RIGHT)
+        cmd = self.cmd
+        cmd.contact = (True, True)
+        cmd.swing_side = -1
+        cmd.com_xy_feedback = True
+        return fl, fr, 0.5 * (fl + fr)
+
+    def settle(self):
+        _, _, mid = self._double_support()
+        self.cmd.com_pos = np.array([mid[0], mid[1], self.H])
+        self.cmd.com_vel = np.zeros(3)
+        self.cmd.com_acc = np.zeros(3)
+        self.shift_x = mid[0]
+
+    def weight_shift(self, t):
+        """Rest-to-rest quintic to a small lean toward the right foot: from there, with the centre of
+        pressure on the right foot, the LIP reaches the midline with the periodic orbit's lateral
+        velocity v1 (orbital energy: (y_R - y_lean)^2 = (y_R - y_mid)^2 - v1^2/w^2)."""
+        fl, fr, mid = self._double_support()
+        w = self.w
+        if self.shift_coef is None:
+            half = 0.5 * abs(fl[1] - fr[1])
+            com = self.d.subtree_com[self.idx.pelvis]
+            v1 = half * w * math.tanh(w * self.cfg.period / 2.0)
+            cop = fr[1] + 0.02  # centre of pressure a little inside the right foot
+            d0 = mid[1] - cop
+            lean = d0 - math.sqrt(max(d0 * d0 - (v1 / w) ** 2, 0.0))
+            self.shift_coef = quintic(com[1], 0.0, 0.0, mid[1] - lean, 0.0, 0.0, self.cfg.shift)
+            self.launch_v = v1
+        y, vy, ay = poly_eval(self.shift_coef, t - self.n_settle * self.dt)
+        self.cmd.com_pos = np.array([self.shift_x, y, self.H])
+        self.cmd.com_vel = np.array([0.0, vy, 0.0])
+        self.cmd.com_acc = np.array([0.0, ay, 0.0])
+
+    def launch(self, k, t):
+        """Let the CoM fall toward the midline as a LIP about the right foot's CoP; walking starts when
+        it reaches the orbit's lateral velocity or the midline."""
+        _, fr, mid = self._double_support()
+        com = self.d.subtree_com[self.idx.pelvis]
+        vcom = self._last_vcom()
+        cop = fr[1] + 0.02
+        self.cmd.com_pos = np.array([self.shift_x, com[1], self.H])
+        self.cmd.com_vel = np.array([0.0, vcom[1], 0.0])
+        self.cmd.com_acc = np.array([0.0, self.w * self.w * (com[1] - cop), 0.0])
+        if vcom[1] >= self.launch_v or com[1] >= mid[1] or k - self.launch_k >= self.n_launch_max:
+            self.phase, self.walk_k, self.walk_start = "walk", k, t
+
+    def _last_vcom(self):
+        v = getattr(self.wbc, "last_vcom", None)  # the QP's CoM velocity of its last solve
+        return self.plant.com_vel().copy() if v is None else v
+
+    # ------------------------------------------------------------------ walking
+    def start_walking(self, t):
+        """Left stance, the right foot lifts (lift-off from double support is not a touchdown)."""
+        self.stance = LEFT
+        self.t_td = t
+        self.stance_foot = self.plant.foot_pivot(LEFT)
+        self.swing_ref = self._new_swing_ref(RIGHT)
+        self.keyframe_pending = False
+        if hasattr(self.wbc, "reset_integrators"):
+            self.wbc.reset_integrators()
+
+    def replan(self, t):
+        """Call the planner; its plan takes effect now or after ``cfg.planner_latency``."""
+        state = self.plant.reduced_state(t, self.stance, self.stance_foot, self.t_td)
+        tp = _time.perf_counter()
+        plan = self.planner.plan(state, t)
+        took = _time.perf_counter() - tp
+        self.plan_times.append(took)
+        self.replan_due = False
+        delay = planner_delay(self.cfg.planner_latency, took)
+        if delay <= 0 or self.plan is None:
+            # nothing to hold meanwhile (the first plan of the walk, or a one-step plan): use it now
+            self.plan = plan
+        else:
+            self.pending.append((t + delay, plan))
+
+    def _apply_pending(self, t):
+        while self.pending and self.pending[0][0] <= t + 1e-12:
+            _, plan = self.pending.popleft()
+            if plan.stance_side == side_sign(self.stance):  # planned for this stance, else stale
+                self.plan = plan
+
+    def walk_tick(self, k, t, build: bool):
+        if self.swing_ref is None:
+            self.start_walking(t)
+        self._apply_pending(t)
+        if self.replan_due or self.plan is None or (k % self.plan_every == 0 and not self.pending):
+            self.replan(t)
+        plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
+        T = plan.step_durations[0]
+        if build:
+            cmd = self.cmd
+            com = self.d.subtree_com[self.idx.pelvis]
+            tgt_ends = self.plant.rel_ends[swing].copy()
+            tgt_ends[:, :2] += np.asarray(plan.footholds[0], dtype=float)
+            tgt_ends[:, 2] = self.r
+            sp, sv, sa = self.swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, self.plant.rel_ends[swing])
+            cmd.contact = (self.stance == LEFT, self.stance == RIGHT)
+            cmd.swing_side = swing
+            cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = sp, sv, sa
+            # horizontal CoM: only the LIP feed-forward w^2 (c - p) (consistent with the planner's
+            # model, weak weight): balance in single support is the planner's job, by foot placement
+            w2, sf = self.w * self.w, self.stance_foot
+            cmd.com_pos = np.array([com[0], com[1], plan.com_height])
+            cmd.com_acc = np.array([w2 * (com[0] - sf[0]), w2 * (com[1] - sf[1]), 0.0])
+            cmd.com_vel = np.zeros(3)
+            cmd.com_xy_feedback = False
+        self.push_start(t, t_in, T)
+
+    def push_start(self, t, t_in, T):
+        p = self.cfg.push
+        if p is not None and self.push_time is None and self.stance == LEFT and (self.t_td - self.walk_start) >= p.after \
+                and t_in >= p.phase * T:
+            self.push_time = t
+            ang = math.radians(p.direction_deg)
+            self.push_vec = p.force * np.array([math.cos(ang), math.sin(ang), 0.0])
+            self.push_end = t + p.duration
+
+    def push(self, t):
+        """The push force on the pelvis, written only when it changes."""
+        pushing = self.push_time is not None and t < self.push_end
+        if pushing != self.push_on:
+            self.d.xfrc_applied[self.idx.pelvis, :3] = self.push_vec if pushing else 0.0
+            self.push_on = pushing
+
+    def touchdown(self) -> bool:
+        """Declare a touchdown from the swing foot's contact force; returns False to end the run
+        (``steps_after`` touchdowns after the push)."""
+        d, cfg, plan = self.d, self.cfg, self.plan
+        t_in = d.time - self.t_td
+        swing = 1 - self.stance
+        T_plan = float(plan.step_durations[0])
+        # contact force above the threshold after half the step; past the planned touchdown time
+        # any real contact counts (a foot landing on its toe alone can stay under the threshold
+        # while the reference keeps pushing it down)
+        if not (t_in > 0.5 * T_plan and self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan
+                                                                        else cfg.touchdown_force_late)):
+            return True
+        new_c = self.plant.foot_pivot(swing)
+        self.steps.append({"time": d.time, "side": "left" if swing == LEFT else "right",
+                           "x": float(new_c[0]), "y": float(new_c[1]),
+                           "target_x": float(plan.footholds[0][0]), "target_y": float(plan.footholds[0][1]),
+                           "duration": t_in})
+        self.td_err.append(float(np.linalg.norm(new_c[:2] - plan.footholds[0])))
+        self.swing_ref = self._new_swing_ref(self.stance)
+        self.stance = swing
+        self.stance_foot = new_c
+        self.t_td = d.time
+        self.keyframe_pending = True
+        # the plan belonged to the finished step: replan now; until a delayed plan arrives, hold this
+        # plan's next step (with no delay the new plan is in effect at once)
+        self.plan = plan.next_step() if cfg.planner_latency != 0 else None
+        self.pending = deque(p for p in self.pending if p[1].stance_side == side_sign(self.stance))
+        self.replan_due = True
+        if cfg.steps_after and self.push_time is not None and d.time >= self.push_end \
+                and sum(1 for s_ in self.steps if s_["time"] >= self.push_end) >= cfg.steps_after:
+            return False
+        return True
+
+    # ------------------------------------------------------------------ every tick
+    def check_fall(self, k) -> bool:
+        """Instability (raises), fall and leg-contact checks; returns False to end the run on a fall."""
+        cfg = self.cfg
+        tilt = self.plant.tilt()
+        if k >= self.n_settle:
+            self.err_h.append(self.d.subtree_com[self.idx.pelvis][2] - self.H)
+            self.err_ori.append(tilt)
+        reason, contacts = self.plant.fall_check(cfg.fall_height, cfg.fall_tilt, tilt)
+        self.leg_contacts += contacts
+        if reason and not self.fell:
+            self.fell, self.fall_time, self.fall_reason = True, self.d.time, reason
+            if cfg.stop_on_fall:
+                return False
+        return True
+
+    def record(self) -> bool:
+        """One trace sample; returns False to end the run at a sure violation of the online watch."""
+        d, idx, tr = self.d, self.idx, self.trace
+        com = d.subtree_com[idx.pelvis]
+        vcom = self.plant.com_vel()
+        sw = self.plant.foot_pivot(1 - self.stance)
+        sf, w = self.stance_foot, self.w
+        if self.plan is not None and self.swing_ref is not None:
+            self.last_target = (float(self.plan.footholds[0][0]), float(self.plan.footholds[0][1]))
+        # no plan yet (standing) -> the swing foot itself; right after a touchdown, before the next
+        # plan -> the foothold just planned (held): never NaN, so the CSV stays checkable
+        tg = self.last_target if self.last_target is not None else (float(sw[0]), float(sw[1]))
+        row = {
+            "time": d.time, "com_x": com[0], "com_y": com[1], "com_z": com[2], "com_vx": vcom[0], "com_vy": vcom[1],
+            "foot_x": sf[0], "foot_y": sf[1], "stance": float(side_sign(self.stance)), "swing_x": sw[0],
+            "swing_y": sw[1], "t_step": d.time - self.t_td, "keyframe": 1.0 if self.keyframe_pending else 0.0,
+            "sigma_x": vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, "sigma_y": vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
+            "pelvis_z": d.qpos[2], "contact_left": float(self.plant.foot_normal_force(LEFT) > 1.0),
+            "contact_right": float(self.plant.foot_normal_force(RIGHT) > 1.0), "target_x": tg[0], "target_y": tg[1],
+            "push_fx": float(d.xfrc_applied[idx.pelvis, 0]), "push_fy": float(d.xfrc_applied[idx.pelvis, 1]),
+        }
+        for name, column in tr.items():
+            column.append(row[name])
+        self.keyframe_pending = False
+        if self.watch is not None and self.violation is None:
+            # Times are re-based on the trace's first sample: the spec's t = 0 is the start of walking.
+            if self.watch.update(d.time - tr["time"][0], {s: tr[s][-1] for s in self.watch.signals}):
+                self.violation = {"time": d.time, "reason": self.watch.reason}
+                if self.cfg.stop_on_violation:
+                    return False
+        return True
+
+    def tick(self, k) -> bool:
+        """One 2 kHz step; False when the run ends."""
+        cfg, dt = self.cfg, self.dt
+        t = k * dt
+        if self.walk_k is not None and k - self.walk_k >= self.n_walk:
+            return False
+        self.plant.mj.mj_step1(self.m, self.d)
+        will_solve = getattr(self.wbc, "will_solve", None)
+        build = will_solve() if will_solve is not None else True  # the command is only read on QP ticks
+        if self.phase == "settle" and k >= self.n_settle:
+            self.phase = "lean"
+        elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
+            self.phase, self.launch_k = "launch", k
+        if self.phase != "walk" and build:
+            if self.phase == "settle":
+                self.settle()
+            elif self.phase == "lean":
+                self.weight_shift(t)
+            else:
+                self.launch(k, t)
+        if self.phase == "walk":
+            self.walk_tick(k, t, build)
+        self.push(t)
+        self.wbc.control(self.d, self.cmd)
+        self.plant.mj.mj_step2(self.m, self.d)
+        if self.swing_ref is not None and not self.touchdown():
+            return False
+        if k % 10 == 0 and not self.check_fall(k):
+            return False
+        # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
+        anchor = 0 if cfg.trace_from_start else (self.walk_k or 0)
+        if (self.swing_ref is not None or cfg.trace_from_start) and (k - anchor) % self.trace_every == 0:
+            if not self.record():
+                return False
+        if cfg.record_frames is not None and k % self.frame_every == 0:
+            tr0 = _time.perf_counter()
+            cfg.record_frames(self.m, self.d)
+            self.render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
+        return True
+
+    def run(self) -> RunResult:
+        cfg = self.cfg
+        pbar = None
+        if cfg.progress:
+            try:
+                from tqdm import tqdm
+
+                pbar = tqdm(total=round(cfg.settle + cfg.shift + 0.3 + cfg.duration, 1), unit="sim s", leave=False)
+            except ImportError:
+                pbar = None
+        wall0, cpu0 = _time.perf_counter(), _time.process_time()
+        for k in range(self.n_total):
+            if not self.tick(k):
+                break
+            if pbar is not None and k % 2000 == 0 and k:
+                pbar.update(1.0)
+        wall = _time.perf_counter() - wall0 - self.render_time
+        cpu = _time.process_time() - cpu0 - self.render_time
+        if pbar is not None:
+            pbar.close()
+        return self.finish(wall, cpu)
+
+    def finish(self, wall: float, cpu: float) -> RunResult:
+        sim_time = self.d.time
+        trace = {k: np.asarray(v, dtype=float) for k, v in self.trace.items()}
+        steps = self.steps
+        tracking = tracking_summary(trace, steps, self.td_err, self.err_h, self.err_ori)
+        res = RunResult(fell=self.fell, fall_time=self.fall_time, fall_reason=self.fall_reason, sim_time=sim_time,
+                        wall_time=wall, rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace,
+                        push_time=self.push_time, leg_contacts=self.leg_contacts,
+                        qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg)
+        pst = getattr(self.planner, "stats", None)
+        if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
+            res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}
+        res.timing = {"planner_s": np.asarray(self.plan_times), "qp_s": np.asarray(getattr(self.wbc, "solve_times", None) or []),
+                      "cpu_s": cpu, "rtf_cpu": sim_time / cpu if cpu > 0 else float("inf")}
+        if self.watch is not None:
+            self.watch.finish()
+            v = self.violation
+            res.monitor = {"violated": self.watch.violated, "robustness_bound": self.watch.bound,
+                           "reason": self.watch.reason, "skipped": list(self.watch.skipped),
+                           "stopped_at": v["time"] if v else None}
+        if self.cfg.check_spec:
+            res.check = check_trace(trace, params={"w": self.w})
+        return res

@@ -1,0 +1,86 @@
+"""Reference trajectories of the closed loop: the swing foot (:class:`SwingRef`) and the quintic of the
+weight shift (:func:`quintic`, :func:`poly_eval`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["quintic", "poly_eval", "minjerk", "SwingRef"]
+
+
+def quintic(p0, v0, a0, p1, v1, a1, T):
+    """Coefficients of the quintic with the given boundary position/velocity/acceleration on [0, T]."""
+    A = np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 2, 0, 0, 0],
+                  [1, T, T**2, T**3, T**4, T**5], [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
+                  [0, 0, 2, 6 * T, 12 * T**2, 20 * T**3]], dtype=float)
+    return np.linalg.solve(A, np.array([p0, v0, a0, p1, v1, a1], dtype=float))
+
+
+def poly_eval(c, t):
+    p = sum(c[i] * t**i for i in range(6))
+    v = sum(i * c[i] * t ** (i - 1) for i in range(1, 6))
+    a = sum(i * (i - 1) * c[i] * t ** (i - 2) for i in range(2, 6))
+    return p, v, a
+
+
+def minjerk(s):
+    """b(s) = 10 s^3 - 15 s^4 + 6 s^5 and its first two derivatives in s."""
+    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3)
+
+
+class SwingRef:
+    """Swing-foot reference for both capsule end points.
+
+    Horizontal: p(t) = p0 + (p1 - p0) b(t / (0.85 T)) (min-jerk, arrives a little early so the foot comes
+    down vertically), or, when the plan has a ``swing_path``, that path (linear between its knots).  Vertical: z(t) = z0 + (z1 - z0) b(t/T) + h 16 s^2 (1 - s)^2, s = t/T; z1 is a few
+    mm below the floor so the foot reaches it by T, and after T the reference keeps descending at
+    ``v_down`` until the contact force declares touchdown.
+    """
+
+    def __init__(self, ends0: np.ndarray, height: float, z_end: float, v_down: float = 0.3):
+        self.p0 = ends0.copy()
+        self.h = height
+        self.z_end = z_end
+        self.v_down = v_down
+
+    def __call__(self, t: float, T: float, target_ends: np.ndarray, path=None, t_abs: float = 0.0, rel=None):
+        pos = np.empty((2, 3))
+        vel = np.zeros((2, 3))
+        acc = np.zeros((2, 3))
+        if path is not None and len(path) >= 2 and t_abs < path[-1, 0]:
+            # follow the plan's horizontal path (linear between its knots, as the planner's model moves)
+            ts = path[:, 0]
+            x = np.interp(t_abs, ts, path[:, 1])
+            y = np.interp(t_abs, ts, path[:, 2])
+            i = min(max(int(np.searchsorted(ts, t_abs)) - 1, 0), len(ts) - 2)
+            dtk = max(ts[i + 1] - ts[i], 1e-6)
+            vx = (path[i + 1, 1] - path[i, 1]) / dtk
+            vy = (path[i + 1, 2] - path[i, 2]) / dtk
+            pos[:, 0] = x + rel[:, 0]
+            pos[:, 1] = y + rel[:, 1]
+            vel[:, 0] = vx
+            vel[:, 1] = vy
+        else:
+            Th = 0.85 * T
+            sh = min(max(t / Th, 0.0), 1.0)
+            b, db, ddb = minjerk(sh)
+            if sh >= 1.0:
+                db = ddb = 0.0
+            dxy = target_ends[:, :2] - self.p0[:, :2]
+            pos[:, :2] = self.p0[:, :2] + dxy * b
+            vel[:, :2] = dxy * db / Th
+            acc[:, :2] = dxy * ddb / Th**2
+        s = min(max(t / T, 0.0), 1.0)
+        bz, dbz, ddbz = minjerk(s)
+        dz = self.z_end - self.p0[:, 2]
+        bump = 16 * s**2 * (1 - s) ** 2
+        dbump = 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
+        ddbump = 32 * (1 - s) ** 2 - 128 * s * (1 - s) + 32 * s**2
+        if t < T:
+            pos[:, 2] = self.p0[:, 2] + dz * bz + self.h * bump
+            vel[:, 2] = (dz * dbz + self.h * dbump) / T
+            acc[:, 2] = (dz * ddbz + self.h * ddbump) / T**2
+        else:
+            pos[:, 2] = self.z_end - self.v_down * (t - T)
+            vel[:, 2] = -self.v_down
+        return pos, vel, acc
