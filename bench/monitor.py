@@ -161,13 +161,16 @@ SMOOTH = {
 
 
 def smooth_table(sizes, repeat, loop_repeat):
-    """Smooth until: the vectorised scan vs the sequential loop (``NumpyOps.recurrence``)."""
+    """Smooth until: the vectorised Moebius products vs the loops they replace (``NumpyOps.recurrence``
+    for the unbounded until; the recurrence cut after the window's length for the bounded one)."""
     sem = stlc.LogSumExp(10.0)
     print(f"\nsmooth until, {sem}: median / p95 over {repeat} runs (loop {loop_repeat})\n")
     header = "| formula | N | scan median | scan p95 | loop median | loop p95 | loop / scan |"
     print(header)
     print("|" + "|".join(["---"] * (header.count("|") - 1)) + "|")
-    scan = NumpyOps.moebius_scan
+    from stlc.lowering import ArrayOps
+
+    scan, window = NumpyOps.moebius_scan, NumpyOps.moebius_window
 
     def loop(self, f, g, semantics, future):
         return self.recurrence(f, g, semantics, future)
@@ -183,12 +186,14 @@ def smooth_table(sizes, repeat, loop_repeat):
 
             fast = run()
             fast_t = median_p95(timed(run, repeat))
-            NumpyOps.moebius_scan = loop
+            # the reference: the sequential recurrence (unbounded) and the recurrence cut after the
+            # window's length (bounded; ArrayOps' generic fallback)
+            NumpyOps.moebius_scan, NumpyOps.moebius_window = loop, ArrayOps.moebius_window
             try:
                 slow = run()
                 slow_t = median_p95(timed(run, loop_repeat))
             finally:
-                NumpyOps.moebius_scan = scan
+                NumpyOps.moebius_scan, NumpyOps.moebius_window = scan, window
             finite = np.isfinite(slow)
             assert np.array_equal(np.isinf(fast), np.isinf(slow)) and np.array_equal(fast[~finite], slow[~finite])
             assert np.allclose(fast[finite], slow[finite], rtol=1e-9, atol=1e-9), name

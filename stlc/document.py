@@ -29,12 +29,15 @@ from collections import abc
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
 
 from . import ir, passes
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
 from .semantics import Semantics, Standard, as_semantics
 from .syntax import parse
+
+if TYPE_CHECKING:
+    from .compiled import CompiledSpec
 
 SPEC_SUFFIX = ".stl"
 
@@ -343,6 +346,7 @@ class Document:
         self._core: dict[str, Optional[ir.Formula]] = {}
         self._info: dict[str, SpecInfo] = {}
         self._discrete: dict[tuple[str, float], ir.Formula] = {}
+        self._compiled: dict[tuple[str, float], Any] = {}
         if module is not None and not diags:
             elab = passes.Elaborator(scope, params, diags)
             for name in scope.specs:
@@ -408,11 +412,24 @@ class Document:
         self._discrete[key] = out
         return out
 
+    def compiled(self, name: str, dt: float) -> "CompiledSpec":
+        """Spec ``name`` compiled for period ``dt`` (:class:`stlc.compiled.CompiledSpec`: the
+        discretised shared graph, per-node horizons, what it reads), built once and cached."""
+        from .compiled import compile_spec
+
+        dt = _check_dt(dt, self.file)
+        key = (name, dt)
+        spec = self._compiled.get(key)
+        if spec is None:
+            self._check_name(name)
+            spec = self._compiled[key] = compile_spec(self, name, dt)
+        return spec
+
     def horizon(self, name: str, dt: Optional[float] = None) -> float:
         """Future horizon in seconds, or in samples if ``dt`` is given (``inf`` if unbounded)."""
         if dt is None:
-            return passes.horizon(self.formula(name))
-        return passes.horizon(self.discretised(name, dt))
+            return self.info(name).horizon
+        return self.compiled(name, dt).horizon
 
     # ---- extern functions
     def register(self, name: str, implementation: Callable, backend: str = "numpy") -> None:
@@ -565,7 +582,7 @@ class Document:
     def check_length(self, name: str, n: int, dt: float) -> None:
         """E403 if ``n`` samples are fewer than spec ``name``'s finite horizon needs (every backend
         asks here, so the rule and its message live in one place)."""
-        hor = passes.horizon(self.discretised(name, dt))
+        hor = self.compiled(name, dt).horizon
         if math.isfinite(hor) and n < hor + 1:
             raise TraceError([Diagnostic(
                 "E403", f"the trace is too short for spec '{name}': {n} samples ({(n - 1) * dt:g} s) but its "

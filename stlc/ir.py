@@ -311,6 +311,14 @@ class Until(Temporal):
 
 
 @dataclass(frozen=True, slots=True)
+class WeakUntil(Until):
+    """Surface only: ``f wuntil[a, b] g``, ``g`` need not come if ``f`` holds throughout. The
+    elaborator rewrites it as ``(f until[a, b] g) or always[0, b] f``."""
+
+    keyword = "wuntil"
+
+
+@dataclass(frozen=True, slots=True)
 class Since(Temporal):
     lhs: Formula
     rhs: Formula

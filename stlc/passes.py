@@ -357,6 +357,13 @@ class Elaborator:
 
     visit_Until = visit_Since = _binary_temporal
 
+    def visit_WeakUntil(self, node: ir.WeakUntil, bindings) -> Typed:
+        """``f wuntil[a, b] g = (f until[a, b] g) or always[0, b] f`` (``always f`` when unbounded)."""
+        weak = self._binary_temporal(node, bindings).node
+        until = ir.Until(weak.lhs, weak.rhs, weak.interval, node.span)
+        held = ir.Always(until.lhs, ir.Interval(0.0, until.interval.hi, node.interval.span), node.span)
+        return Typed(ir.Or((until, held), node.span), BOOL)
+
     # ---------------------------------------------------------------- constants
 
     def _constant(self, node: ir.Node, bindings, what: str) -> float:
@@ -566,11 +573,17 @@ def discretise(formula: ir.Formula, dt: float, diags: Optional[Collector] = None
 
 
 def fold(root: ir.Node, rule: Callable[[ir.Node, list], Any]) -> Any:
-    """``rule(node, [value of each child])``, bottom-up, each distinct node computed once.
+    """``rule(node, [value of each child])``, bottom-up, each distinct node computed once; the
+    root's value.
 
     Elaborated formulas share sub-formulas (a ``def`` used twice is one node), so a plain recursion
     is exponential in the nesting of such definitions; this walk is linear in the size of the shared
     graph, and iterative, so deep formulas do not exhaust Python's stack."""
+    return fold_all(root, rule)[root]
+
+
+def fold_all(root: ir.Node, rule: Callable[[ir.Node, list], Any]) -> dict:
+    """:func:`fold`'s value of every distinct node, in post-order (children before parents)."""
     memo: dict[ir.Node, Any] = {}
     stack: list[tuple[ir.Node, bool]] = [(root, False)]
     while stack:
@@ -583,10 +596,11 @@ def fold(root: ir.Node, rule: Callable[[ir.Node, list], Any]) -> Any:
             continue
         stack.append((node, True))
         stack.extend((c, False) for c in reversed(kids) if c not in memo)
-    return memo[root]
+    return memo
 
 
-def _reach(look_future: bool) -> Callable[[ir.Node, list], float]:
+def reach_rule(look_future: bool) -> Callable[[ir.Node, list], float]:
+    """The :func:`fold` rule of :func:`horizon` (``look_future``) or :func:`history`."""
     def rule(node: ir.Node, values: list) -> float:
         inner = max((v for c, v in zip(node.children(), values) if isinstance(c, ir.Formula)), default=0)
         if not isinstance(node, ir.Temporal) or node.future != look_future:
@@ -603,13 +617,13 @@ def horizon(formula: ir.Node) -> float:
     ``f until[a,b] g`` adds ``b`` to the max of both; past operators add nothing (they look back).
     Unbounded future operators give ``inf``.
     """
-    return fold(formula, _reach(look_future=True))
+    return fold(formula, reach_rule(look_future=True))
 
 
 def history(formula: ir.Node) -> float:
     """Past horizon: how many samples *before* the current one the value depends on (the mirror
     image of :func:`horizon`: past operators add their bound, future ones nothing)."""
-    return fold(formula, _reach(look_future=False))
+    return fold(formula, reach_rule(look_future=False))
 
 
 def subformulas(formula: ir.Node) -> Iterable[ir.Node]:

@@ -21,7 +21,7 @@ UNARY_TEMPORAL = {
     "historically": ir.Historically, "H": ir.Historically,
     "once": ir.Once, "O": ir.Once,
 }
-BINARY_TEMPORAL = {"until": ir.Until, "U": ir.Until, "since": ir.Since, "S": ir.Since}
+BINARY_TEMPORAL = {"until": ir.Until, "U": ir.Until, "wuntil": ir.WeakUntil, "since": ir.Since, "S": ir.Since}
 KEYWORDS = frozenset(
     {"import", "signal", "param", "def", "extern", "spec", "true", "false", "inf", "not", "and", "or",
      "implies", "iff"} | set(UNARY_TEMPORAL) | set(BINARY_TEMPORAL)

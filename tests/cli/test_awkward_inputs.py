@@ -257,3 +257,13 @@ def test_no_input_makes_an_internal_error(tmp_path, spec, trace, command):
 def test_a_column_the_spec_needs_is_missing(tmp_path):
     err = error(check(tmp_path, SPEC, "time,z,y\n0,1,0\n0.1,2,0\n0.2,3,0\n"), "E410")
     assert "no signal 'x'" in err and "z" in err   # names the trace's columns
+
+
+def test_the_compiled_spec_is_built_once_with_per_node_horizons():
+    doc = stlc_api.loads(nested("and", 22))
+    compiled = doc.compiled("s", 0.1)
+    assert doc.compiled("s", 0.1) is compiled
+    # d_i = d_{i-1} and eventually[0, 1 sample] d_{i-1}: the horizon of d_i is i samples
+    assert compiled.horizon == 22 and compiled.history == 0
+    assert sorted({h for n, h in compiled.horizon_of.items() if isinstance(n, stlc_api.ir.Formula)}) == list(range(23))
+    assert len(compiled.nodes) < 200 and compiled.signals == ("x",)

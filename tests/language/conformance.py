@@ -197,6 +197,15 @@ CONFORMANCE: list[Row] = [
     # k3: k'4 min(6, -1)=-1                                                                -> -1
     # k4: none                                                                             -> -inf
     _row("until_1_inf", "(a > 0) until[1, inf] (b > 0)", [1, 1, -1, -1, -INF], signals=AB),
+    # ---------------------------------------------------------------- weak until = until or always[0, b] f
+    # f = x > 0 = [1, -2, 3, .5, -1], g = y > 3 = [-1, -3, -4, 1, -2]
+    # until[0, 2]: k0 max(-1, min(-3, 1), min(-4, -2)) = -1; k1 max(-3, -4, min(1, -2)) = -2;
+    #   k2 max(-4, min(1, 3), min(-2, .5)) = 1; k3 max(1, min(-2, .5)) = 1; k4 -2
+    # always[0, 2] f = [-2, -2, -1, -1, -1]; max of the two:
+    _row("weak_until_0_2", "(x > 0) wuntil[0, 2] (y > 3)", [-1, -2, 1, 1, -1]),
+    # f = x > -3 = [4, 1, 6, 3.5, 2], g = y > 5 = [-3, -5, -6, -1, -4]: until = [-1, -1, -1, -1, -4],
+    # always f = [1, 1, 2, 2, 2] (g never comes, but f always holds)
+    _row("weak_until_unbounded", "(x > -3) wuntil (y > 5)", [1, 1, 2, 2, 2]),
     # ---------------------------------------------------------------- since
     # f = x > 0 = [1, -2, 3, .5, -1], g = y > 2 = [0, -2, -3, 2, -1];
     # value at k = max over k' in [k-b, k-a] of min(g(k'), f(k'+1) .. f(k))

@@ -22,7 +22,7 @@ def test_numpy_monitor_conforms_logsumexp(row, k):
 def test_table_covers_every_operator():
     text = " ".join(r.spec_text for r in CONFORMANCE)
     for word in ["<", "<=", ">", ">=", "+", "-", "*", "/", "^", "abs(", "min(", "max(", "sqrt(", "true", "false",
-                 "not", "and", "or", "implies", "iff", "always", "eventually", "historically", "once", "until",
+                 "not", "and", "or", "implies", "iff", "always", "eventually", "historically", "once", "until", "wuntil",
                  "since", "G[", "F[", "H[", "O[", " U[", " S[", "param", "def", "inf]"]:
         assert word in text, word
     assert any(math.inf in r.expected for r in CONFORMANCE) and any(-math.inf in r.expected for r in CONFORMANCE)

@@ -7,7 +7,6 @@ say that torch is missing) without importing it.
 from __future__ import annotations
 
 import functools
-import weakref
 from typing import Any, Mapping, Optional, Sequence
 
 from stlc.diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
@@ -56,7 +55,8 @@ class TorchBackend:
         from .ops import TorchOps
 
         semantics = semantics if semantics is not None else Standard()
-        formula, info, horizon = _compiled(doc, name, dt)
+        compiled = doc.compiled(name, dt)   # built once: a training loop calls this thousands of times
+        formula, info = compiled.formula, doc.info(name)
 
         if isinstance(signals, torch.Tensor):
             signals = _split_stacked(signals, list(signal_order or doc.signals))
@@ -102,19 +102,6 @@ def _split_stacked(stacked, order: list[str]) -> dict:
                     f"{', '.join(order)}; got shape {tuple(stacked.shape)}",
             help="pass a dict of tensors, or signal_order=[...] naming the last axis")])
     return {s: stacked[..., i] for i, s in enumerate(order)}
-
-
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def _compiled(doc, name: str, dt: float):
-    """The discretised formula, the spec's info and its horizon in samples, computed once per document,
-    spec and ``dt``: a training loop calls ``robustness`` thousands of times on one spec."""
-    per_doc = _CACHE.setdefault(doc, {})
-    key = (name, float(dt))
-    if key not in per_doc:
-        per_doc[key] = (doc.discretised(name, dt), doc.info(name), doc.horizon(name, dt))
-    return per_doc[key]
 
 
 def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):

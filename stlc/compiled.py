@@ -1,0 +1,66 @@
+"""A spec compiled for one sampling period: what every evaluator and backend starts from.
+
+:meth:`stlc.Document.compiled` builds a :class:`CompiledSpec` once per ``(spec, dt)`` and caches it.
+It holds the discretised core formula (interval bounds in samples) as a shared graph -- a ``def``
+used twice is one node, so a spec of nested shared definitions stays linear in size -- and, computed
+once by linear passes over that graph:
+
+* ``nodes``: every distinct sub-formula and term, children before parents;
+* ``horizon[node]`` / ``history[node]``: how many samples after / before ``k`` the value of ``node``
+  at ``k`` reads (:func:`stlc.passes.horizon`). The horizon is the same for every semantics: each
+  operator reads only its window, under the smooth semantics too
+  (:meth:`stlc.semantics.Semantics.until`). It is the latency of the online monitor, the ``E403``
+  "trace too short" check and the MPC's prediction horizon;
+* the tables of what the spec reads: ``signals``, ``params`` and ``externs`` in declaration order;
+* ``span`` and ``sources``, for located diagnostics.
+
+A backend lowers a compiled spec; the document validates the signals first (one set of messages for
+every backend).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+from . import ir, passes
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledSpec:
+    name: str
+    dt: float
+    formula: ir.Formula                  # discretised core; equal sub-formulas are one node
+    nodes: tuple                         # distinct nodes, post-order
+    horizon_of: Mapping[ir.Node, float]  # samples ahead, per node (inf if unbounded)
+    history_of: Mapping[ir.Node, float]  # samples back, per node
+    signals: tuple[str, ...]
+    params: tuple[str, ...]
+    externs: tuple[str, ...]
+    span: ir.Span
+    sources: Mapping[str, str]
+
+    @property
+    def horizon(self) -> float:
+        """Samples after ``k`` that the spec's value at ``k`` reads (``inf`` if unbounded)."""
+        return self.horizon_of[self.formula]
+
+    @property
+    def history(self) -> float:
+        return self.history_of[self.formula]
+
+    def samples_needed(self) -> float:
+        """The shortest trace whose value at ``t = 0`` depends on no clipped window."""
+        return self.horizon + 1 if math.isfinite(self.horizon) else math.inf
+
+
+def compile_spec(doc, name: str, dt: float) -> CompiledSpec:
+    """Build the :class:`CompiledSpec` of spec ``name`` of ``doc`` at period ``dt`` (E304/E305 as
+    :meth:`stlc.Document.discretised`). Prefer :meth:`stlc.Document.compiled`, which caches it."""
+    formula = doc.discretised(name, dt)
+    info = doc.info(name)
+    horizon_of = passes.fold_all(formula, passes.reach_rule(look_future=True))
+    history_of = passes.fold_all(formula, passes.reach_rule(look_future=False))
+    return CompiledSpec(name, dt, formula, tuple(horizon_of), horizon_of, history_of, info.signals, info.params,
+                        info.externs, doc.scope.specs[name].span, doc.sources)
