@@ -97,6 +97,7 @@ from . import ir
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError
 from .lowering import integer_power
 from .semantics import LogSumExp, Semantics, Standard, logaddexp
+from .stream import StreamOp, delayed, no_outputs
 from .trace import TIME_TOLERANCE  # sample j may sit this fraction of dt off t0 + j dt, as offline
 
 INF = math.inf
@@ -107,48 +108,10 @@ __all__ = ["OnlineMonitor", "stream_signal", "ViolationWatch", "early_stop", "TI
 
 # =========================================================================== temporal operators
 #
-# Each factory returns an _Op: ``push(x)`` (or ``push(f, g)``) takes the next input value and returns the
-# output value that became final with it (``None`` while warming up); ``finish()`` returns the remaining
-# outputs with windows clipped at the end of the input; ``sizes()`` the current buffer lengths and
-# ``bound`` the documented maximum of each buffer.
+# Each factory returns a StreamOp (stlc.stream: the protocol it shares with stlc.online_realtime).
 
 
-class _Op:
-    __slots__ = ("push", "finish", "sizes", "bound", "delay")
-
-    def __init__(self, push, finish, sizes, bound, delay):
-        self.push = push        # callable
-        self.finish = finish    # callable -> list
-        self.sizes = sizes      # callable -> list[int]
-        self.bound = bound      # int: max length of any one buffer
-        self.delay = delay      # samples between an input and the output it completes
-
-
-def _no_outputs() -> list:
-    return []
-
-
-def _delayed(op, a: int, empty):
-    """``op`` fed through a delay line of ``a`` samples, for a past window ``[k-b, k-a]``: its first ``a``
-    outputs are ``empty`` (the window is still empty), then output ``k`` is ``op`` at input ``k - a``.
-    Returns ``op`` itself for ``a = 0``, and an op of the same class otherwise. (The exact min/max
-    windows, the hottest path, inline their delay line instead of paying this extra call.)"""
-    if not a:
-        return op
-    inner = op.push
-    line: deque = deque()
-
-    def push(x):
-        line.append(x)
-        if len(line) <= a:
-            return empty
-        return inner(line.popleft())
-
-    sizes = op.sizes
-    return type(op)(push, op.finish, lambda: [*sizes(), len(line)], max(op.bound, a), op.delay)
-
-
-def _future_extremum(a: int, b: int, is_min: bool) -> _Op:
+def _future_extremum(a: int, b: int, is_min: bool) -> StreamOp:
     """``min`` (``max``) of x over ``[k+a, k+b]``: Lemire's wedge; output k is final with input k+b."""
     vals: deque = deque()
     idx: deque = deque()
@@ -202,10 +165,10 @@ def _future_extremum(a: int, b: int, is_min: bool) -> _Op:
             out.append(vals[0] if vals else ident)
         return out
 
-    return _Op(push, finish, lambda: [len(vals)], b - a + 1, b)
+    return StreamOp(push, finish, lambda: [len(vals)], b - a + 1, b)
 
 
-def _past_extremum(a: int, b: Optional[int], is_min: bool) -> _Op:
+def _past_extremum(a: int, b: Optional[int], is_min: bool) -> StreamOp:
     """``min`` (``max``) of x over ``[k-b, k-a]`` (``b = None``: ``[0, k-a]``), final at once."""
     ident = INF if is_min else -INF
     delay: deque = deque()
@@ -235,7 +198,7 @@ def _past_extremum(a: int, b: Optional[int], is_min: bool) -> _Op:
                     acc = x
                 return acc
 
-        return _Op(push, _no_outputs, lambda: [len(delay)], max(a, 1), 0)
+        return StreamOp(push, no_outputs, lambda: [len(delay)], max(a, 1), 0)
 
     vals: deque = deque()
     idx: deque = deque()
@@ -281,7 +244,7 @@ def _past_extremum(a: int, b: Optional[int], is_min: bool) -> _Op:
                 vals.popleft()
             return vals[0]
 
-    return _Op(push, _no_outputs, lambda: [len(vals), len(delay)], max(width + 1, a), 0)
+    return StreamOp(push, no_outputs, lambda: [len(vals), len(delay)], max(width + 1, a), 0)
 
 
 class _InlineWedge:
@@ -369,7 +332,7 @@ class _InlineWedge:
         return out
 
 
-def _until_window(w: int) -> _Op:
+def _until_window(w: int) -> StreamOp:
     """``f until[0, w] g`` (standard semantics) by the block scheme of the module docstring."""
     L = w + 1
     cur_f: list = []
@@ -440,10 +403,10 @@ def _until_window(w: int) -> _Op:
     def sizes():
         return [len(cur_f), len(cur_g), len(prev_s or ()), len(prev_f or ())]
 
-    return _Op(push, finish, sizes, L, w)
+    return StreamOp(push, finish, sizes, L, w)
 
 
-def _until(a: int, b: int, realtime: bool = False) -> _Op:
+def _until(a: int, b: int, realtime: bool = False) -> StreamOp:
     """``f until[a, b] g`` = ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))`` (standard semantics)."""
     w = b - a
     if realtime:
@@ -490,10 +453,10 @@ def _until(a: int, b: int, realtime: bool = False) -> _Op:
     def sizes():
         return [len(buf), *held.sizes(), *core.sizes()]
 
-    return _Op(push, finish, sizes, max(w + 2, a), b)
+    return StreamOp(push, finish, sizes, max(w + 2, a), b)
 
 
-def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
+def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> StreamOp:
     """``f since[a, b] g`` (final at once): ``conj(historically[0,a-1] f, core(k-a))`` with, for the
     standard semantics, ``core = min(once[0, b-a] g, unbounded since)`` and the forward recurrence
     ``U(k) = max(g_k, min(f_k, U(k-1)))``, ``U(-1) = -inf``; for a smooth one the window's maps
@@ -560,12 +523,12 @@ def _since(a: int, b: Optional[int], sem: "_SemanticsCode") -> _Op:
         return out
 
     bound = max((b - a + 1) if b is not None else 1, a, 1)
-    return _Op(push, _no_outputs, sizes, bound, 0)
+    return StreamOp(push, no_outputs, sizes, bound, 0)
 
 
 # ---- log-sum-exp windows (two-stack sliding aggregation: O(1) amortised, no subtraction)
 
-def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> _Op:
+def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> StreamOp:
     """Flat log-sum-exp over ``[k+a, k+b]`` (future) or ``[k-b, k-a]`` (past), as :class:`LogSumExp`:
     ``max_k = lse(k x) / k``, ``min_k = lse(-k x) / -k``; a two-stack queue keeps the window's sum."""
     scale = -k if is_min else k
@@ -606,7 +569,7 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
             acc = logaddexp(acc, x * scale)
             return acc * inv
 
-        return _delayed(_Op(push, _no_outputs, lambda: [0], 1, 0), a, empty)
+        return delayed(StreamOp(push, no_outputs, lambda: [0], 1, 0), a, empty)
 
     L = b - a + 1
     if future:
@@ -632,7 +595,7 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
                 out.append(query())
             return out
 
-        return _Op(push, finish, lambda: [size()], L, b)
+        return StreamOp(push, finish, lambda: [size()], L, b)
 
     def push(x):
         qpush(x * scale)
@@ -640,7 +603,7 @@ def _lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) 
             qpop()
         return query()
 
-    return _delayed(_Op(push, _no_outputs, lambda: [size()], L, 0), a, empty)
+    return delayed(StreamOp(push, no_outputs, lambda: [size()], L, 0), a, empty)
 
 
 # =========================================================================== semantics as code

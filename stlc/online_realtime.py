@@ -32,18 +32,9 @@ import math
 from collections import deque
 from typing import Any, Callable, Optional
 
-from .online import _delayed, _no_outputs
+from .stream import StreamOp, delayed, no_outputs
 
 INF = math.inf
-
-
-class RealtimeOp:
-    """The online monitor's temporal-operator protocol (see ``stlc.online._Op``)."""
-
-    __slots__ = ("push", "finish", "sizes", "bound", "delay")
-
-    def __init__(self, push, finish, sizes, bound, delay):
-        self.push, self.finish, self.sizes, self.bound, self.delay = push, finish, sizes, bound, delay
 
 
 def sliding(W: int, op: Callable[[Any, Any], Any], ident: Any):
@@ -155,7 +146,7 @@ def future_window(a: int, b: int, op, ident, pre: Optional[Callable] = None, pos
         aggs = tail([k + a for k in range(max(0, j - b), j)])
         return [post(v) for v in aggs] if post is not None else aggs
 
-    return RealtimeOp(push, finish, sizes, L, b)
+    return StreamOp(push, finish, sizes, L, b)
 
 
 def past_window(a: int, b: int, op, ident, pre: Optional[Callable] = None, post: Optional[Callable] = None):
@@ -170,7 +161,7 @@ def past_window(a: int, b: int, op, ident, pre: Optional[Callable] = None, post:
         def push(x):
             return post(spush(pre(x)))
 
-    return _delayed(RealtimeOp(push, _no_outputs, sizes, L, 0), a, post(ident) if post is not None else ident)
+    return delayed(StreamOp(push, no_outputs, sizes, L, 0), a, post(ident) if post is not None else ident)
 
 
 def _same(x):
@@ -204,4 +195,4 @@ def until_window(w: int):
     def finish():
         return [h[0] for h in tail(list(range(max(0, j - w), j)))]
 
-    return RealtimeOp(push, finish, sizes, L, w)
+    return StreamOp(push, finish, sizes, L, w)

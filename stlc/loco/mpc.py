@@ -44,6 +44,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..semantics import LogSumExp, Semantics
 from .alip import AlipFootPlacement, FootCommand
 from .codegen import compile_nlp
 from .lipm import Gait, apex_of_gait
@@ -93,7 +94,7 @@ class MpcConfig:
     # The NLP needs a smooth robustness: with the exact min/max (Standard) IPOPT stalls at the kinks
     # (max_iter on most ticks in a probe); LogSumExp(k) converges in a few iterations. Its value is
     # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
-    semantics: str = "lse:50"      # or "standard"
+    semantics: Semantics = LogSumExp(50.0)   # or Standard()
     codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
     solver: str = "fatrop"         # or "ipopt" (both ship with casadi)
     backup_solver: Optional[str] = "ipopt"   # retried when the first fails (IPOPT warm-starts multipliers)

@@ -66,17 +66,12 @@ def load_loco_spec(gait=None, path: str | os.PathLike | None = None, params: dic
     return stlc.load(resolve_spec_path(path or default_spec_path()), params=merged)
 
 
-def spec_robustness(doc, spec_name: str, semantics: str, signal: bool = False) -> Callable:
+def spec_robustness(doc, spec_name: str, semantics, signal: bool = False) -> Callable:
     """A builder signals -> casadi rho at the first sample (or, with ``signal``, at every sample),
-    from the compiled ``.stl`` files."""
-    import stlc
+    from the compiled ``.stl`` files. ``semantics``: a :class:`stlc.Semantics` (or its CLI spelling)."""
+    from stlc.semantics import as_semantics
 
-    if semantics == "standard":
-        sem = stlc.Standard()
-    elif semantics.startswith("lse:"):
-        sem = stlc.LogSumExp(float(semantics.split(":", 1)[1]))
-    else:
-        raise ValueError(f"unknown semantics {semantics!r}: use 'standard' or 'lse:<k>'")
+    sem = as_semantics(semantics)
 
     def build(signals: dict):
         rho = doc.robustness(spec_name, signals, 1.0, semantics=sem, backend="casadi")

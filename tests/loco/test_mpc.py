@@ -21,7 +21,7 @@ K = 50.0
 @pytest.fixture(scope="module")
 def mpc(gait, doc):
     # the SX virtual machine: no C compile in the fast tests (same NLP, slower evaluations)
-    return StlMpc(gait, MpcConfig(codegen=False, semantics=f"lse:{K:g}"), doc=doc)
+    return StlMpc(gait, MpcConfig(codegen=False, semantics=stlc.LogSumExp(K)), doc=doc)
 
 
 def _nominal_state(gait, t_step=0.0):
