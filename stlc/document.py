@@ -27,9 +27,8 @@ import numbers
 import os
 from collections import abc
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional
 
 from . import ir, passes
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
@@ -307,6 +306,15 @@ class SpecInfo:
     history: float              # seconds
 
 
+class SignalProblem(Exception):
+    """Raised by a backend's signal reader (see :meth:`Document.signal_table`): the signal
+    ``is ...`` (``why`` completes "signal 'x' ..."), with its diagnostic code."""
+
+    def __init__(self, code: str, why: str):
+        super().__init__(why)
+        self.code, self.why = code, why
+
+
 @dataclass(frozen=True, eq=False)
 class CheckedSignals(abc.Mapping):
     """What :meth:`Document.check_signals` returns: the validated signals the spec reads, as float
@@ -539,45 +547,63 @@ class Document:
         also for a spec that reads none)."""
         import numpy as np
 
-        info = self.info(name)
-        signals = _as_mapping(signals)
         dt = _check_dt(dt, self.file)
+
+        def read(value):
+            a, why = _samples(value)
+            if a is None:
+                raise SignalProblem("E411", why)
+            bad = np.flatnonzero(~np.isfinite(a))
+            if bad.size:
+                raise SignalProblem("E412", f"is not finite (NaN or inf) at sample {int(bad[0])} "
+                                            f"(t = {bad[0] * dt:g} s)")
+            return a, a.shape[0]
+
+        arrays, n = self.signal_table(name, signals, read, dt, check_horizon, length_of=_length)
+        return CheckedSignals(arrays, n)
+
+    def signal_table(self, name: str, signals: Mapping[str, Any], read: Callable[[Any], tuple[Any, int]],
+                     dt: float, check_horizon: bool = True, length_of: Optional[Callable[[Any], Optional[int]]] = None,
+                     n: Optional[int] = None) -> tuple[dict[str, Any], int]:
+        """The checks every backend shares, with one set of messages: each signal spec ``name`` reads
+        is given (E410) and readable (``read(value) -> (array, samples)``, which raises
+        :class:`SignalProblem` for its own E411/E412), all have one length (E413), the trace is not
+        empty (E414) and, with ``check_horizon``, long enough (E403). ``length_of`` measures the
+        signals the spec does not read (they still set the length of a spec that reads none); ``n``
+        is the length when no signal gives one. Returns ``({signal: array}, n)``."""
+        signals = _as_mapping(signals)
         diags = Collector()
-        arrays: dict[str, np.ndarray] = {}
+        arrays: dict[str, Any] = {}
         lengths = set()
-        for s in info.signals:
+        for s in self.info(name).signals:
             if s not in signals:
                 diags.error("E410", f"the trace has no signal '{s}' (spec '{name}' needs it)",
                             self.scope.signals[s].span,
                             did_you_mean(s, signals) or f"signals in the trace: {', '.join(map(str, signals)) or 'none'}")
                 continue
-            a, why = _samples(signals[s])
-            if a is None:
-                diags.error("E411", f"signal '{s}' {why}")
+            try:
+                arrays[s], length = read(signals[s])
+            except SignalProblem as problem:
+                diags.error(problem.code, f"signal '{s}' {problem.why}")
                 continue
-            bad = np.flatnonzero(~np.isfinite(a))
-            if bad.size:
-                diags.error("E412", f"signal '{s}' is not finite (NaN or inf) at sample {int(bad[0])} "
-                                    f"(t = {bad[0] * dt:g} s)")
-            arrays[s] = a
-            lengths.add(a.shape[0])
+            lengths.add(length)
         if len(lengths) > 1:
             diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
-        # The trace's length comes from every signal given, not only those the spec reads.
-        for key, v in signals.items():
-            if key not in arrays:
-                n_other = _length(v)
-                if n_other is not None:
-                    lengths.add(n_other)
-        if len(lengths) > 1 and not diags:
-            diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
+        if length_of is not None:
+            for key, v in signals.items():
+                if key not in arrays:
+                    other = length_of(v)
+                    if other is not None:
+                        lengths.add(other)
+            if len(lengths) > 1 and not diags:
+                diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
         diags.raise_if_any(TraceError, self.sources)
-        n = lengths.pop() if lengths else 1
+        n = lengths.pop() if lengths else (1 if n is None else int(n))
         if n == 0:
             raise TraceError([Diagnostic("E414", "the trace is empty")])
         if check_horizon:
             self.check_length(name, n, dt)
-        return CheckedSignals(arrays, n)
+        return arrays, n
 
     def check_length(self, name: str, n: int, dt: float) -> None:
         """E403 if ``n`` samples are fewer than spec ``name``'s finite horizon needs (every backend

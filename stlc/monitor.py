@@ -9,9 +9,8 @@ Moebius-map scan of :mod:`stlc.smooth_until` (also ``O(n log n)``, vectorised).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 

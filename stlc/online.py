@@ -96,7 +96,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 from . import ir
 from .diagnostics import Collector, Diagnostic, SpecError, TraceError
 from .lowering import integer_power
-from .semantics import LogSumExp, Semantics, Standard, logaddexp
+from .semantics import Semantics, Standard, logaddexp
 from .stream import StreamOp, delayed, no_outputs
 from .trace import TIME_TOLERANCE  # sample j may sit this fraction of dt off t0 + j dt, as offline
 

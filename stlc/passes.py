@@ -21,10 +21,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Mapping, Optional, Union
+from typing import Any, Callable, Iterable, Mapping, Optional
 
 from . import ir
-from .diagnostics import Collector, SpecError, did_you_mean
+from .diagnostics import Collector, did_you_mean
 
 REAL, BOOL = "real", "bool"
 BUILTINS = {"abs": (1, 1), "sqrt": (1, 1), "min": (2, None), "max": (2, None)}

@@ -206,7 +206,7 @@ def _flatten_signals(module: ir.Module) -> ir.Module:
 
 def parse(text: str, file: str = "<string>") -> ir.Module:
     """Parse a whole ``.stl`` file into the surface IR. Raises :class:`SpecError` (E1xx)."""
-    from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+    from lark.exceptions import UnexpectedInput
 
     try:
         tree = _parser().parse(text)
@@ -222,7 +222,7 @@ def parse_formula(text: str, file: str = "<formula>") -> ir.Node:
 
 
 def _syntax_diagnostic(exc, text: str, file: str) -> Diagnostic:
-    from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedToken
+    from lark.exceptions import UnexpectedCharacters, UnexpectedEOF
 
     line = getattr(exc, "line", None) or 1
     column = getattr(exc, "column", None) or 1

@@ -201,7 +201,6 @@ class StlMpc:
         return z
 
     def _initial_guess(self, state, lbx, ubx) -> np.ndarray:
-        g = self.gait
         N, S = self._N, self._S
         if self._z is None:
             z = self.cold_guess(state)

@@ -2,7 +2,6 @@
 --signal, --param, --spec, fmt --check, compile --dump, start-up time and light imports."""
 
 import json
-import math
 import os
 import subprocess
 import sys

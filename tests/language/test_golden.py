@@ -8,7 +8,6 @@ also checked for lark terminal names and tracebacks.
 
 import io
 import re
-import sys
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 

@@ -4,7 +4,6 @@ under Standard and LogSumExp, plus the log-sum-exp bounds (softmin <= min <= sof
 import math
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

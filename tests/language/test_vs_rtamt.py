@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 rtamt = pytest.importorskip("rtamt")
 
 import stlc
-from naive_monitor import SIGNALS, assert_close, evaluate, strategies, to_rtamt, to_stlc
+from naive_monitor import SIGNALS, assert_close, strategies, to_rtamt, to_stlc
 
 _terms, _formulas, _traces = strategies()
 

@@ -14,7 +14,7 @@ W = 3.3445
 
 def _ode(accel, u):
     def f(t, z):
-        p, v, s = z[0:2], z[2:4], z[4:6]
+        p, v = z[0:2], z[2:4]
         return np.concatenate([v, W**2 * p + np.asarray(accel), u])
     return f
 

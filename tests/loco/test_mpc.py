@@ -10,10 +10,10 @@ ca = pytest.importorskip("casadi")
 
 import stlc  # noqa: E402
 from stlc.loco.alip import AlipFootPlacement  # noqa: E402
-from stlc.loco.lipm import Gait, flow, periodic_touchdown_state  # noqa: E402
+from stlc.loco.lipm import flow, periodic_touchdown_state  # noqa: E402
 from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
 from stlc.loco.nlp import PARAMS, ParamLayout  # noqa: E402
-from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, load_loco_spec, simulate  # noqa: E402
+from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, simulate  # noqa: E402
 
 K = 50.0
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from stlc.loco.alip import AlipFootPlacement
-from stlc.loco.lipm import Gait
-from stlc.loco.reduced_sim import SIGNALS, Push, evaluate_recovery, load_loco_spec, simulate
+from stlc.loco.reduced_sim import SIGNALS, Push, evaluate_recovery, simulate
 
 
 def test_trace_has_every_signal_on_a_uniform_grid(gait):

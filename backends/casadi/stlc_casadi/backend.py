@@ -17,7 +17,8 @@ import casadi as ca
 import numpy as np
 
 from stlc import passes
-from stlc.diagnostics import BackendError, Diagnostic, SpecError, TraceError, did_you_mean
+from stlc.diagnostics import BackendError, Diagnostic, TraceError
+from stlc.document import SignalProblem
 from stlc.outputs import output_error
 from stlc.semantics import Semantics, Standard
 
@@ -42,32 +43,49 @@ def extern_functions(doc, name: str) -> dict:
     return doc.extern_functions(name, "casadi")
 
 
-def as_column(value, signal: str = "signal"):
-    """A casadi ``N x 1`` column from a casadi matrix, a list of scalars, or numbers."""
+def as_column(value):
+    """A casadi ``N x 1`` column from a casadi matrix, a list of scalars, or numbers (raises
+    :class:`stlc.document.SignalProblem`, which :func:`columns_of` reports as E411/E414)."""
     if isinstance(value, (ca.SX, ca.MX, ca.DM)):
         x = value
     elif isinstance(value, (list, tuple)):
         if not value:
-            raise TraceError([Diagnostic("E414", f"signal '{signal}' is empty")])
+            raise SignalProblem("E414", "is empty")
         x = ca.vertcat(*value)
     else:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise TraceError([Diagnostic("E411", f"signal '{signal}' is neither numeric nor a casadi "
-                                                 f"expression ({type(value).__name__})")]) from None
+            raise SignalProblem("E411", f"is neither numeric nor a casadi expression ({type(value).__name__})") \
+                from None
         if arr.ndim != 1:
-            raise TraceError([Diagnostic("E411", f"signal '{signal}' must be one-dimensional, got shape {arr.shape}")])
+            raise SignalProblem("E411", f"must be one-dimensional, got shape {arr.shape}")
         x = ca.DM(arr)
     if x.shape[1] != 1:
         if x.shape[0] != 1:
-            raise TraceError([Diagnostic("E411", f"signal '{signal}' must be a column (N x 1) or a row, "
-                                                 f"got {x.shape[0]} x {x.shape[1]}")])
+            raise SignalProblem("E411", f"must be a column (N x 1) or a row, got {x.shape[0]} x {x.shape[1]}")
         x = x.T
     return x
 
 
-def _symbol_type(values) -> Optional[type]:
+def columns_of(doc, name: str, signals: Mapping[str, Any], dt: float, samples: Optional[int] = None):
+    """``({signal: N x 1 column}, N)`` for spec ``name``, through the shared signal checks
+    (:meth:`stlc.Document.signal_table`); ``samples`` gives ``N`` for a spec that reads no signal."""
+    def read(value):
+        column = as_column(value)
+        return column, column.shape[0]
+
+    def length_of(value):
+        try:
+            return as_column(value).shape[0]
+        except SignalProblem:
+            return None
+
+    return doc.signal_table(name, signals, read, dt, check_horizon=False,
+                            length_of=None if samples is not None else length_of, n=samples)
+
+
+def symbol_type(values) -> Optional[type]:
     kinds = {type(v) for v in values if isinstance(v, SYMBOLIC)}
     if len(kinds) > 1:
         raise BackendError([Diagnostic("E506", "the signals and params mix casadi SX and MX",
@@ -94,27 +112,9 @@ def robustness(doc, name: str, signals: Mapping[str, Any], dt: float, *, semanti
     if options:
         raise TypeError(f"unexpected options for the casadi backend: {', '.join(options)}")
     semantics = _semantics(semantics)
-    info = doc.info(name)
     env = doc.param_env(params)
-    missing = [s for s in info.signals if s not in signals]
-    if missing:
-        raise TraceError([Diagnostic("E410", f"no signal '{s}' was given (spec '{name}' needs it)",
-                                     doc.scope.signals[s].span,
-                                     did_you_mean(s, signals) or f"given: {', '.join(signals) or 'none'}")
-                          for s in missing], doc.sources)
-    columns = {s: as_column(signals[s], s) for s in info.signals}
-    lengths = {c.shape[0] for c in columns.values()}
-    if len(lengths) > 1:
-        raise TraceError([Diagnostic("E413", f"signals have different lengths: {sorted(lengths)}")])
-    if lengths:
-        n = lengths.pop()
-    elif samples is not None:
-        n = int(samples)
-    else:
-        n = next((as_column(v).shape[0] for v in signals.values()), 1)
-    if n == 0:
-        raise TraceError([Diagnostic("E414", "the trace is empty")])
-    sym = _symbol_type([*columns.values(), *env.values()])
+    columns, n = columns_of(doc, name, signals, dt, samples)
+    sym = symbol_type([*columns.values(), *env.values()])
     if sym is not None:
         # in the symbols' type even where the value is constant (e.g. ``... or true``)
         return sym(lower(doc, name, columns, n, dt, semantics, env))

@@ -49,7 +49,7 @@ from stlc import ir
 from stlc.backend import unsupported_error
 from stlc.semantics import LogSumExp, Semantics
 
-from .backend import as_column, extern_functions, _symbol_type
+from .backend import columns_of, extern_functions, symbol_type
 from .ops import CasadiLowering, CasadiOps, _take
 
 
@@ -153,14 +153,9 @@ def epigraph(doc, name: str, signals, dt: float, r=0.0, *, k: float = 10.0, para
     ``signals`` are casadi columns (or lists of scalars) of ``N`` samples; ``r`` a number or a casadi
     scalar; ``k`` the sharpness of the smooth lower bound used by disjunctive nodes.
     """
-    info = doc.info(name)
-    columns = {s: as_column(signals[s], s) for s in info.signals}
-    lengths = {c.shape[0] for c in columns.values()}
-    if len(lengths) > 1:
-        raise ValueError(f"signals have different lengths: {sorted(lengths)}")
-    n = lengths.pop() if lengths else 1
+    columns, n = columns_of(doc, name, signals, dt)
     env = doc.param_env(params)
-    _symbol_type([*columns.values(), *env.values()])
+    symbol_type([*columns.values(), *env.values()])
     formula = negation_normal_form(doc.discretised(name, dt))
     ops = CasadiOps(n)
     lowering = CasadiLowering(ops, SmoothLowerBound(k), columns, env, extern_functions(doc, name))

@@ -82,29 +82,20 @@ def _length(signals) -> int:
 
 
 def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
+    """cvxpy expressions (or numbers) of shape ``(N,)``, through the shared
+    :meth:`stlc.Document.signal_table`."""
     import numpy as np
 
-    from stlc.diagnostics import Collector, TraceError, did_you_mean
+    from stlc.document import SignalProblem
 
-    diags = Collector()
-    lengths = set()
-    for s in info.signals:
-        if s not in signals:
-            diags.error("E410", f"no signal '{s}' was given (spec '{name}' needs it)", doc.scope.signals[s].span,
-                        did_you_mean(s, signals) or f"signals given: {', '.join(signals) or 'none'}")
-            continue
-        shape = getattr(signals[s], "shape", None)
-        shape = np.shape(signals[s]) if shape is None else shape
+    def read(value):
+        shape = getattr(value, "shape", None)
+        shape = np.shape(value) if shape is None else shape
         if len(shape) != 1:
-            diags.error("E411", f"signal '{s}' must have shape (N,), got {tuple(shape)}")
-            continue
-        lengths.add(shape[0])
-    if len(lengths) > 1:
-        diags.error("E413", f"signals have different lengths: {sorted(lengths)}")
-    diags.raise_if_any(TraceError, doc.sources)
-    n = lengths.pop() if lengths else 1
-    if check_horizon:
-        doc.check_length(name, n, dt)
+            raise SignalProblem("E411", f"must have shape (N,), got {tuple(shape)}")
+        return value, shape[0]
+
+    doc.signal_table(name, signals, read, dt, check_horizon)
 
 
 def solve_fixed(formula, arrays: Mapping[str, Any], *, n: int | None = None, encoding: str = "milp", params=(),

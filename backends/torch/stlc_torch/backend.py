@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 from typing import Any, Mapping, Optional, Sequence
 
-from stlc.diagnostics import Collector, Diagnostic, SpecError, TraceError, did_you_mean
+from stlc.diagnostics import Diagnostic, TraceError
 
 
 class TorchBackend:
@@ -105,53 +105,40 @@ def _split_stacked(stacked, order: list[str]) -> dict:
 
 
 def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
-    """Validate tensor signals as :meth:`stlc.Document.check_signals` validates numpy ones (without
+    """Validate tensor signals through the shared :meth:`stlc.Document.signal_table` (without
     looking at their values, which would cost a device sync)."""
     import torch
 
-    diags = Collector()
-    given = {}
-    for s in info.signals:
-        if s not in signals:
-            diags.error("E410", f"the trace has no signal '{s}' (spec '{name}' needs it)",
-                        doc.scope.signals[s].span,
-                        did_you_mean(s, signals) or f"signals in the trace: {', '.join(signals) or 'none'}")
-            continue
-        t = signals[s]
+    from stlc.document import SignalProblem
+
+    def read(t):
         if not isinstance(t, torch.Tensor):
             t = torch.as_tensor(t)
         if t.ndim == 0:
-            diags.error("E411", f"signal '{s}' must have a time axis (the last one), got a scalar")
-            continue
+            raise SignalProblem("E411", "must have a time axis (the last one), got a scalar")
         if t.is_complex():
-            diags.error("E411", f"signal '{s}' is complex")
-            continue
-        given[s] = t
-    lengths = {t.shape[-1] for t in given.values()}
-    if len(lengths) > 1:
-        diags.error("E413", f"signals have different lengths on the time axis (the last one): {sorted(lengths)}")
+            raise SignalProblem("E411", "is complex")
+        return t, t.shape[-1]
+
+    def length_of(v):
+        return int(v.shape[-1]) if isinstance(v, torch.Tensor) and v.ndim > 0 else None
+
+    given, n = doc.signal_table(name, signals, read, dt, check_horizon, length_of=length_of)
     devices = {t.device for t in given.values()}
     if len(devices) > 1 and device is None:
-        diags.error("E411", f"signals are on different devices: {', '.join(sorted(map(str, devices)))}",
-                    help="move them to one device, or pass device=...")
-    diags.raise_if_any(TraceError, doc.sources)
-
+        raise TraceError([Diagnostic("E411", f"signals are on different devices: "
+                                             f"{', '.join(sorted(map(str, devices)))}",
+                                     help="move them to one device, or pass device=...")])
+    others = [v for v in signals.values() if isinstance(v, torch.Tensor) and v.ndim > 0]
     if given:
-        n = lengths.pop()
         device = device or devices.pop()
         if dtype is None:
             dtype = functools.reduce(torch.promote_types, (t.dtype for t in given.values()))
             if not dtype.is_floating_point:
                 dtype = torch.get_default_dtype()
     else:
-        others = [v for v in signals.values() if isinstance(v, torch.Tensor) and v.ndim > 0]
-        n = int(others[0].shape[-1]) if others else 1
         device = device or (others[0].device if others else None)
         dtype = dtype or (others[0].dtype if others and others[0].dtype.is_floating_point
                           else torch.get_default_dtype())
-    if n == 0:
-        raise TraceError([Diagnostic("E414", "the trace is empty")])
-    if check_horizon:
-        doc.check_length(name, n, dt)
     tensors = {s: t.to(device=device, dtype=dtype) for s, t in given.items()}
     return tensors, n, dtype, device
