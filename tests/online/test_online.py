@@ -548,7 +548,7 @@ def test_realtime_bounds_the_work_of_every_update():
     # A window of 1000 samples over a monotone run then a drop (the wedge's worst case: ~1000 pops in
     # one update) and an until (a 1000-step block pass): the realtime monitor calls its operation a
     # bounded number of times per update whatever the data.
-    from stlc import online_realtime as rt
+    from stlc.online import realtime as rt
 
     calls = [0]
 

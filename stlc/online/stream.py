@@ -1,5 +1,5 @@
 """The protocol of the online monitor's temporal operators, shared by :mod:`stlc.online` (amortised
-O(1) updates) and :mod:`stlc.online_realtime` (bounded updates)."""
+O(1) updates) and :mod:`stlc.online.realtime` (bounded updates)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,250 @@
+"""The :class:`OnlineMonitor` and :func:`stream_signal`."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Callable, Mapping, Optional
+
+from .. import ir
+from ..diagnostics import Collector, Diagnostic, SpecError, TraceError
+from ..semantics import Semantics, Standard
+from ..trace import (
+    TIME_TOLERANCE,  # sample j may sit this fraction of dt off t0 + j dt, as offline
+)
+from .compiler import Compiler
+from .windows import InlineWedge
+
+INF = math.inf
+NAN = math.nan
+
+
+_UPDATE_DOC = """update(t, values) -> list[(time, robustness)]
+
+Feed the next sample (time ``t`` in seconds, ``values`` a mapping signal -> number). Returns the values
+that became final with it: ``[]`` during the first ``latency`` samples, then exactly one, for the sample
+``latency`` samples back, stamped with its time ``t_0 + k dt``. Time stamps must advance by ``dt`` (E602);
+``t = None`` skips the check. A failed update (E410/E411/E412/E402/E602) consumes nothing."""
+
+_STEP_DOC = """step(values) -> float | None
+
+:meth:`update` without time stamps: the robustness that became final with this sample (of the sample
+``latency`` back), or ``None`` during the warm-up."""
+
+
+class OnlineMonitor:
+    """An incremental monitor of one spec: feed samples with :meth:`update`, end with :meth:`finish`.
+
+    ``latency`` (samples) is the spec's future horizon: the value at sample ``k`` is returned by the
+    update of sample ``k + latency``. ``params`` overrides param values in terms (interval bounds keep the
+    document's values, as offline); ``functions`` implements externs on floats (default: the document's
+    ``online`` implementations, else its ``numpy`` ones, called on floats). ``realtime=True`` bounds the
+    cost of *every* update, not just the average (:mod:`stlc.online.realtime`: de-amortised windows and
+    until, 2-3x the average cost per temporal operator; the same values).
+
+    The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
+    hot loop costs one plain call per sample:
+
+    * ``update(t, values) -> list[(time, robustness)]``: feed sample ``j`` (time ``t``, one value per
+      signal, a mapping); returns the values that became final with it: ``[]`` during the first
+      ``latency`` samples, then exactly one, for sample ``j - latency``, stamped ``t_0 + (j - latency) dt``.
+      Time stamps must advance by ``dt`` (E602); ``t = None`` skips the check (``t_0 = 0``).
+    * ``step(values) -> float | None``: the same without time stamps, returning the bare value.
+    """
+
+    def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(),
+                 params: Optional[Mapping[str, float]] = None,
+                 functions: Optional[Mapping[str, Callable]] = None, realtime: bool = False):
+        self.doc = doc
+        self.realtime = realtime
+        self.name = name
+        self.dt = float(dt)
+        self.semantics = semantics
+        formula = doc.discretised(name, dt)
+        self.formula = formula
+        fns = {**doc.functions("numpy"), **doc.functions("online"), **(functions or {})}
+        diags = Collector()
+        comp = Compiler(formula, semantics, doc.param_env(params), fns, diags, realtime)
+        diags.raise_if_any(SpecError, doc.sources)
+        self._comp = comp
+        self.signals: tuple[str, ...] = tuple(comp.signals)
+        self.latency: int = comp.top.latency
+        ns = dict(comp.ns)
+        ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
+                  _bad_input=self._bad_input, _nan_found=self._nan_found, DT=self.dt,
+                  OFF_GRID=self.dt * TIME_TOLERANCE)
+        for n in comp.order:
+            if n.op is not None:
+                ns[f"_push{n.index}"] = n.op.push
+                if isinstance(n.op, InlineWedge):
+                    ns.update({f"_w{n.index}V": n.op.V, f"_w{n.index}I": n.op.I, f"_w{n.index}D": n.op.D})
+        self._delays = {name: deque() for name in comp.delay_names.values()}
+        ns.update(self._delays)
+        self._source = comp.program()
+        exec(compile(self._source, f"<stlc.online {name}>", "exec"), ns)
+        self.update, self.step, self._run, self._state, self._close = ns["_factory"]()
+        self.update.__doc__ = _UPDATE_DOC
+        self.step.__doc__ = _STEP_DOC
+        self._finished = False
+
+    # ---- facts
+    @property
+    def latency_s(self) -> float:
+        """Seconds between a sample and the update at which its value is final."""
+        return self.latency * self.dt
+
+    @property
+    def samples(self) -> int:
+        """How many samples have been fed."""
+        return self._state()[0]
+
+    def time_of(self, k: int) -> float:
+        """The time stamp of sample ``k``: ``t_0 + k dt``."""
+        return self._state()[1] + k * self.dt
+
+    def finish(self) -> list[tuple[float, float]]:
+        """End the trace: the remaining ``min(latency, samples)`` values, windows clipped at the end,
+        as ``(time, robustness)`` pairs. Further updates are an error (E605)."""
+        if self._finished:
+            return []
+        self._finished = True
+        self._close()
+        n = self.samples
+        rest: dict[int, list] = {}
+        sem = self._comp.sem
+        for node in self._comp.order:
+            if node.kind in ("pred", "const"):
+                rest[node.index] = []
+                continue
+            lin = node.in_latency
+            inputs = []
+            for c in node.children:
+                d = lin - c.latency
+                vals = rest[c.index]
+                if d:
+                    vals = list(self._delays[self._comp.delay_names[(c.index, d)]]) + vals
+                inputs.append(vals)
+            if node.kind == "temporal":
+                if isinstance(node.op, InlineWedge):
+                    node.op.count = max(0, n - lin)
+                push = node.op.push
+                out = []
+                for xs in zip(*inputs):
+                    v = push(*xs)
+                    if v is not None:
+                        out.append(v)
+                out.extend(node.op.finish())
+            elif node.kind == "not":
+                out = [-x for x in inputs[0]]
+            elif node.kind == "iff":
+                out = [sem.iff(x, y) for x, y in zip(*inputs)]
+            else:
+                fold = sem.combine("min" if node.kind == "and" else "max")
+                out = [fold(xs) for xs in zip(*inputs)]
+            rest[node.index] = out
+        top = self._comp.top
+        values = [] if top.kind in ("pred", "const") else rest[top.index]
+        first = max(0, n - self.latency)
+        return [(self.time_of(first + i), v) for i, v in enumerate(values)]
+
+    # ---- memory
+    def buffer_sizes(self) -> list[tuple[str, list[int], int]]:
+        """``(sub-formula, current buffer lengths, documented bound)`` for every temporal node and delay
+        line: the memory is ``O(window)`` per node whatever the length of the stream."""
+        from ..printer import print_formula
+
+        out = []
+        for n in self._comp.order:
+            if n.op is not None:
+                out.append((print_formula(n.formula), n.op.sizes(), n.op.bound))
+        for (ci, d), name in self._comp.delay_names.items():
+            out.append((f"delay line of {print_formula(self._comp.order[ci].formula)} by {d}",
+                        [len(self._delays[name])], d))
+        return out
+
+    # ---- errors (off the fast path)
+    def _closed(self):
+        raise TraceError([Diagnostic("E605", f"the online monitor of '{self.name}' is finished: "
+                                             "no more samples can be fed", help="create a new monitor")])
+
+    def _time_error(self, t, prev, j):
+        step = t - prev
+        if step <= 0:
+            what = "does not advance" if step == 0 else "goes backwards"
+            msg = (f"time {what} at sample {j}: t = {t:g} s after t = {prev:g} s; time stamps must increase by "
+                   f"dt = {self.dt:g} s")
+        else:
+            gap = step / self.dt
+            msg = (f"time stamps must advance by dt = {self.dt:g} s, but sample {j} at t = {t:g} s comes "
+                   f"{step:g} s after the previous one ({gap:.6g} periods)")
+        raise TraceError([Diagnostic("E602", msg, help="feed every sample once, in order (resample the stream "
+                                                       "to a uniform period), or build the monitor with the "
+                                                       "stream's period dt")])
+
+    def _missing_signal(self, exc, values, j):
+        from ..diagnostics import did_you_mean
+
+        name = exc.args[0] if exc.args else "?"
+        if name not in self.signals:  # a KeyError from inside an extern: not ours
+            raise exc
+        decl = self.doc.scope.signals.get(name)
+        raise TraceError([Diagnostic("E410", f"sample {j} has no value for signal '{name}' "
+                                             f"(spec '{self.name}' needs it)",
+                                     decl.span if decl is not None else ir.NOSPAN,
+                                     did_you_mean(name, values) or f"signals needed: {', '.join(self.signals)}")],
+                         self.doc.sources) from None
+
+    def _bad_input(self, values, j):
+        for s in self.signals:
+            v = values[s]
+            try:
+                ok = math.isfinite(v)
+            except TypeError:
+                raise TraceError([Diagnostic("E411", f"signal '{s}' is not numeric at sample {j}: {v!r}")])\
+                    from None
+            if not ok:
+                raise TraceError([Diagnostic("E412", f"signal '{s}' is not finite (NaN or inf) at sample "
+                                                     f"{j} (t = {self.time_of(j):g} s)")])
+        # only an overflow of the finiteness check's sum: nothing is wrong
+
+    def _nan_found(self, k, values):
+        """A predicate is NaN at sample ``k``: find the innermost undefined term, as the offline monitor."""
+        comp = self._comp
+        env = {comp.signal_vars[s]: float(v) for s, v in zip(comp.signals, values)}
+        ns = dict(comp.ns)
+        for node, var in comp.term_nodes:
+            expr = next(line for line in comp.term_lines if line.startswith(var + " = "))
+            env[var] = eval(expr.split(" = ", 1)[1], ns, env)
+        for node, var in comp.term_nodes:
+            value = env[var]
+            if value != value:
+                operands = [self._value(env, comp.terms[c]) for c in node.children() if c in comp.terms]
+                if not any(v != v for v in operands):
+                    from ..monitor import undefined_term
+
+                    raise TraceError([undefined_term(node, operands, k, self.time_of(k))], self.doc.sources)
+        # only inf + -inf in the check's sum: nothing is undefined
+
+    def _value(self, env, code):
+        return env[code] if code in env else float(eval(code, dict(self._comp.ns)))
+
+    def __repr__(self) -> str:
+        return (f"OnlineMonitor({self.name!r}, dt={self.dt:g}, latency={self.latency} samples, "
+                f"signals={list(self.signals)}, semantics={self.semantics})")
+
+
+def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
+                  check_horizon: bool = True, params: Optional[Mapping[str, float]] = None, **options):
+    """Stream a whole recorded trace through :class:`OnlineMonitor` and return the robustness at every
+    sample (a numpy array), equal to the offline :meth:`stlc.Document.robustness` everywhere (the tail
+    comes from :meth:`OnlineMonitor.finish`). The trace is validated as offline (``check_horizon``: E403
+    on a trace shorter than the spec's horizon)."""
+    import numpy as np
+
+    checked = doc.check_signals(name, signals, dt, check_horizon)
+    mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params, **options)
+    columns = [checked[s].tolist() for s in mon.signals] or [range(checked.n)]
+    out: list = []
+    mon._run(columns, out)
+    out.extend(v for _, v in mon.finish())
+    return np.asarray(out, dtype=float)
