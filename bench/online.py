@@ -8,7 +8,7 @@ would: stlc with ``OnlineMonitor.update(t, {signal: value})``, rtamt with
 ``StlDiscreteTimeSpecification.update(k, [(signal, value), ...])`` after ``pastify()`` (rtamt's online
 mode for bounded-future formulas; its period is 1 s so the bounds are written in samples, the same
 work). ``step(values)`` is stlc's variant without time stamps, returning the bare value (no list);
-``realtime=True`` is the de-amortised monitor (worst-case O(1) per update, stlc.online_realtime).
+``realtime=True`` is the de-amortised monitor (worst-case O(1) per update, stlc.online.realtime).
 Reported: mean cost per sample over the whole stream (one timer around the loop), median and
 p95 of the individual updates after the warm-up (a timer around each call, so they include ~0.1 us of
 timer overhead), and rtamt's mean over the stlc mean. Means are CPU time (``time.process_time``) so a
