@@ -251,10 +251,12 @@ def _load_import(item: ir.Import, file: str, scope, diags, sources, stack) -> No
     _load_module(text, target, scope, diags, sources, stack)
 
 
-def _samples(value: Any):
-    """``(float array, None)`` for a valid 1-D signal, else ``(None, why)`` (completing "signal 'x' ...")."""
+def _samples(value: Any, batch: bool = False):
+    """``(float array, None)`` for a valid 1-D signal (with ``batch``, also a ``(B, N)`` batch of
+    traces), else ``(None, why)`` (completing "signal 'x' ...")."""
     import numpy as np
 
+    dims = (1, 2) if batch else (1,)
     if isinstance(value, np.ndarray) and value.dtype.kind == "f" and value.ndim == 1:
         return value.astype(float, copy=False), None      # the common case, kept cheap
     if isinstance(value, (str, bytes)):
@@ -268,8 +270,12 @@ def _samples(value: Any):
     except Exception as exc:   # e.g. a torch tensor that requires grad
         return None, (f"cannot be read as a numpy array ({type(value).__name__}: {exc}); for tensors or symbols "
                       f"pass backend='torch' or 'casadi'")
-    if raw.ndim != 1:
-        return None, f"must be one-dimensional, got shape {raw.shape}"
+    if raw.ndim not in dims:
+        wanted = "(N,) or a batch (B, N)" if batch else "one-dimensional"
+        return None, f"must be {wanted}, got shape {raw.shape}"
+    if raw.ndim == 2 and raw.shape[1] == 1 < raw.shape[0]:
+        # a column vector, not a batch of one-sample traces: never guess which was meant
+        return None, f"must be one-dimensional (N,) or a batch (B, N) of traces, got a column {raw.shape}"
     kind = raw.dtype.kind
     if kind in "fiub":
         return raw.astype(float, copy=False), None
@@ -278,19 +284,19 @@ def _samples(value: Any):
     if kind == "c":
         return None, "is not numeric: it is complex (pass its .real or abs() explicitly)"
     if kind == "O":
-        for i, v in enumerate(raw):
+        for i, v in enumerate(raw.reshape(-1)):
             if not isinstance(v, numbers.Real):
                 return None, f"is not numeric at sample {i}: {_describe(v)}"
         return raw.astype(float), None
     return None, f"is not numeric (dtype {raw.dtype})"
 
 
-def _length(value: Any) -> Optional[int]:
-    """The length of a 1-D signal the spec does not read (only its length counts), else ``None``."""
+def _length(value: Any, dims=(1,)) -> Optional[int]:
+    """The length (last axis) of a signal the spec does not read (only its length counts), else ``None``."""
     import numpy as np
 
     try:
-        return int(np.shape(value)[0]) if np.ndim(value) == 1 and not isinstance(value, (str, bytes)) else None
+        return int(np.shape(value)[-1]) if np.ndim(value) in dims and not isinstance(value, (str, bytes)) else None
     except Exception:
         return None
 
@@ -323,6 +329,7 @@ class CheckedSignals(abc.Mapping):
 
     arrays: Mapping[str, Any]
     n: int
+    batch: tuple = ()          # (B,) when the signals are a batch of B traces
 
     def __getitem__(self, name: str):
         return self.arrays[name]
@@ -487,9 +494,9 @@ class Document:
 
         env = self.param_env(params, numeric=True)
         formula = self.discretised(name, dt)
-        checked = self.check_signals(name, signals, dt, check_horizon)
+        checked = self.check_signals(name, signals, dt, check_horizon, batch=True)
         rho, _ = robustness_signal(formula, checked.arrays, dt, semantics, env,
-                                   self.extern_functions(name), self.sources, n=checked.n)
+                                   self.extern_functions(name), self.sources, n=checked.n, batch=checked.batch)
         return rho
 
     def evaluate(self, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
@@ -537,30 +544,41 @@ class Document:
         return {f: have[f] for f in self.info(name).externs}
 
     def check_signals(self, name: str, signals: Mapping[str, Any], dt: float,
-                      check_horizon: bool = True) -> CheckedSignals:
+                      check_horizon: bool = True, batch: bool = False) -> CheckedSignals:
         """Validate numpy signals for spec ``name``: present, 1-D, numeric, same length, finite; long enough.
 
         Each signal is a 1-D sequence of real numbers (a list, a numpy array; integers and booleans
         read as floats, ``True`` = 1). Text, complex, date or ``None`` values, nested or ragged
-        sequences are E411; NaN or inf values E412. Returns a :class:`CheckedSignals`: a mapping of
-        the spec's signals as float arrays, and the trace's length ``n`` (from every signal given, so
-        also for a spec that reads none)."""
+        sequences are E411; NaN or inf values E412. With ``batch``, a signal may also be a ``(B, N)``
+        array of ``B`` traces (every batched signal with the same ``B``; an ``(N,)`` one is shared by
+        all). Returns a :class:`CheckedSignals`: a mapping of the spec's signals as float arrays, and
+        the trace's length ``n`` (from every signal given, so also for a spec that reads none)."""
         import numpy as np
 
         dt = _check_dt(dt, self.file)
 
         def read(value):
-            a, why = _samples(value)
+            a, why = _samples(value, batch)
             if a is None:
                 raise SignalProblem("E411", why)
-            bad = np.flatnonzero(~np.isfinite(a))
+            bad = np.argwhere(~np.isfinite(a))
             if bad.size:
-                raise SignalProblem("E412", f"is not finite (NaN or inf) at sample {int(bad[0])} "
-                                            f"(t = {bad[0] * dt:g} s)")
-            return a, a.shape[0]
+                k = int(bad[0][-1])
+                trace = f", trace {int(bad[0][0])}" if a.ndim == 2 else ""
+                raise SignalProblem("E412", f"is not finite (NaN or inf) at sample {k}{trace} (t = {k * dt:g} s)")
+            return a, a.shape[-1]
 
-        arrays, n = self.signal_table(name, signals, read, dt, check_horizon, length_of=_length)
-        return CheckedSignals(arrays, n)
+        dims = (1, 2) if batch else (1,)
+        arrays, n = self.signal_table(name, signals, read, dt, check_horizon,
+                                      length_of=lambda v: _length(v, dims))
+        batches = {a.shape[0] for a in arrays.values() if a.ndim == 2}
+        if batch:  # a spec that reads no signal still has the batch of the ones given
+            batches |= {int(np.shape(v)[0]) for v in _as_mapping(signals).values() if _length(v, (2,)) is not None}
+        if len(batches) > 1:
+            raise TraceError([Diagnostic("E413", f"batched signals hold different numbers of traces: "
+                                                 f"{sorted(batches)}", help="give every batched signal the "
+                                                 "shape (B, N) with one B")])
+        return CheckedSignals(arrays, n, tuple(batches))
 
     def signal_table(self, name: str, signals: Mapping[str, Any], read: Callable[[Any], tuple[Any, int]],
                      dt: float, check_horizon: bool = True, length_of: Optional[Callable[[Any], Optional[int]]] = None,

@@ -24,6 +24,7 @@ from .smooth_until import smooth_until_scan, smooth_until_window
 class NumpyOps(ArrayOps):
     name = "numpy"
 
+    # Time is the last axis: a signal is (N,), or (B, N) for a batch of B traces evaluated at once.
     def full(self, value):
         return np.full(self.n, float(value))
 
@@ -36,12 +37,12 @@ class NumpyOps(ArrayOps):
         x = self.broadcast(x)
         if k == 0:
             return x
-        out = np.full(self.n, fill, dtype=np.result_type(x, np.float64))
+        out = np.full(x.shape, fill, dtype=np.result_type(x, np.float64))
         if abs(k) < self.n:
             if k > 0:
-                out[:-k] = x[k:]
+                out[..., :-k] = x[..., k:]
             else:
-                out[-k:] = x[:k]
+                out[..., -k:] = x[..., :k]
         return out
 
     def minimum(self, a, b):
@@ -81,8 +82,8 @@ class NumpyOps(ArrayOps):
             return super().scan(x, op, identity, reverse)
         x = self.broadcast(x)
         if reverse:
-            return ufunc.accumulate(x[::-1])[::-1]
-        return ufunc.accumulate(x)
+            return ufunc.accumulate(x[..., ::-1], axis=-1)[..., ::-1]
+        return ufunc.accumulate(x, axis=-1)
 
     def sliding(self, x, length, op, identity, future):
         ufunc = {self.minimum: np.minimum, self.maximum: np.maximum}.get(op)
@@ -90,32 +91,33 @@ class NumpyOps(ArrayOps):
             return super().sliding(x, length, op, identity, future)
         x = self.broadcast(x)
         if not future:
-            return sliding_extremum(x[::-1], length, ufunc, identity)[::-1]
+            return sliding_extremum(x[..., ::-1], length, ufunc, identity)[..., ::-1]
         return sliding_extremum(x, length, ufunc, identity)
 
     def moebius_scan(self, f, g, semantics, future):
         """Smooth unbounded until: the Moebius-map doubling scan of :mod:`stlc.smooth_until`
         (vectorised, float64), the same code the torch backend runs. :meth:`recurrence` is the
         sequential loop it is tested against."""
-        f, g = self._float64(f), self._float64(g)
-        return smooth_until_scan(f, g, semantics.k, future)
+        return smooth_until_scan(*self._float64(f, g), semantics.k, future)
 
     def moebius_window(self, f, g, semantics, length, future):
-        return smooth_until_window(self._float64(f), self._float64(g), semantics.k, length, future)
+        return smooth_until_window(*self._float64(f, g), semantics.k, length, future)
 
-    def _float64(self, x):
-        return np.asarray(self.broadcast(x), dtype=np.float64)
+    def _float64(self, f, g):
+        """``f`` and ``g`` as float64 arrays of one shape (a trace, or a batch of them)."""
+        return np.broadcast_arrays(np.asarray(self.broadcast(f), dtype=np.float64),
+                                   np.asarray(self.broadcast(g), dtype=np.float64))
 
     def recurrence(self, f, g, semantics, future):
         """``U(k) = disj(g_k, conj(f_k, U(k+-1)))``, one sample at a time: the reference for
         :meth:`moebius_scan` (``n`` sequential Python steps)."""
-        f, g = self.broadcast(f), self.broadcast(g)
-        out = np.empty(self.n)
+        f, g = np.broadcast_arrays(self.broadcast(f), self.broadcast(g))
+        out = np.empty(f.shape)
         order = range(self.n - 1, -1, -1) if future else range(self.n)
         previous = -INF
         for i in order:
-            previous = semantics.disj2(self, g[i], semantics.conj2(self, f[i], previous))
-            out[i] = previous
+            previous = semantics.disj2(self, g[..., i], semantics.conj2(self, f[..., i], previous))
+            out[..., i] = previous
         return out
 
 
@@ -126,14 +128,14 @@ def sliding_extremum(x: np.ndarray, w: int, ufunc, identity: float) -> np.ndarra
     then the window starting at ``i`` spans the tail of one block and the head of the next, so
     ``y[i] = ufunc(S[i], P[i + w - 1])``.
     """
-    n = x.shape[0]
+    n, batch = x.shape[-1], x.shape[:-1]    # time on the last axis
     blocks = -(-n // w) + 1
-    padded = np.full(blocks * w, identity)
-    padded[:n] = x
-    grid = padded.reshape(blocks, w)
-    prefix = ufunc.accumulate(grid, axis=1).ravel()
-    suffix = ufunc.accumulate(grid[:, ::-1], axis=1)[:, ::-1].ravel()
-    return ufunc(suffix[:n], prefix[w - 1:w - 1 + n])
+    padded = np.full((*batch, blocks * w), identity)
+    padded[..., :n] = x
+    grid = padded.reshape(*batch, blocks, w)
+    prefix = ufunc.accumulate(grid, axis=-1).reshape(*batch, blocks * w)
+    suffix = ufunc.accumulate(grid[..., ::-1], axis=-1)[..., ::-1].reshape(*batch, blocks * w)
+    return ufunc(suffix[..., :n], prefix[..., w - 1:w - 1 + n])
 
 
 class NumpyLowering(Lowering):
@@ -152,9 +154,10 @@ class NumpyLowering(Lowering):
             if np.any(bad):
                 children_nan = any(np.any(np.isnan(self.memo[c])) for c in node.children() if c in self.memo)
                 if not children_nan:
-                    k = int(np.argmax(bad)) if np.ndim(bad) else 0
+                    where = np.unravel_index(int(np.argmax(bad)), np.shape(bad)) if np.ndim(bad) else ()
+                    k = int(where[-1]) if where else 0
                     operands = [self.memo[c] for c in node.children() if c in self.memo]
-                    at_k = [float(v[k]) if np.ndim(v) else float(v) for v in operands]
+                    at_k = [float(np.broadcast_to(v, np.shape(bad))[where]) for v in operands]
                     self.nan_diagnostics.append(undefined_term(node, at_k, k, self.t0 + k * self.dt))
         return value
 
@@ -177,17 +180,20 @@ def undefined_term(node: ir.Term, operands: Sequence[float], k: int, t: float) -
 def robustness_signal(formula: ir.Formula, signals: Mapping[str, np.ndarray], dt: float,
                       semantics: Semantics = Standard(), params: Mapping[str, float] = (),
                       functions: Mapping[str, Callable] = (), sources=None, *,
-                      n: Optional[int] = None, t0: float = 0.0) -> tuple[np.ndarray, NumpyLowering]:
+                      n: Optional[int] = None, t0: float = 0.0, batch: tuple = ()) -> tuple[np.ndarray, NumpyLowering]:
     """Robustness of a *discretised* core formula at every sample, and the lowering (its memo holds
     every sub-formula's signal, which :func:`culprit` reads). ``n``, the number of samples, defaults
-    to the signals' length (1 without signals): pass it for a formula that reads no signal."""
-    if n is None:
-        n = len(next(iter(signals.values()))) if signals else 1
+    to the signals' length (1 without signals): pass it for a formula that reads no signal. Signals
+    of shape ``(B, N)`` are ``B`` traces evaluated at once (time on the last axis); the result is then
+    ``(B, N)`` (``batch`` gives ``(B,)`` for a formula that reads no signal)."""
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+    if n is None:
+        n = next(iter(arrays.values())).shape[-1] if arrays else 1
+    batch = np.broadcast_shapes(batch, *(a.shape[:-1] for a in arrays.values()))
     lowering = NumpyLowering(NumpyOps(n), semantics, arrays, params, functions, dt, t0)
     with np.errstate(invalid="ignore", over="ignore"):
         rho = np.asarray(lowering.lower(formula), dtype=float)
-    rho = np.broadcast_to(rho, (n,)) + 0.0  # a copy, and no -0.0 from 'not' of a zero
+    rho = np.broadcast_to(rho, (*batch, n)) + 0.0  # a copy, and no -0.0 from 'not' of a zero
     if lowering.nan_diagnostics:
         raise TraceError(lowering.nan_diagnostics, sources)
     bad = np.flatnonzero(np.isnan(rho))

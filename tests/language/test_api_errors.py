@@ -201,7 +201,7 @@ def test_backend_param_symbols_still_pass_param_env(doc):
     (np.array([1j, 2, 3, 4, 5]), "is not numeric: it is complex"),
     (np.array([1.0, None, 3.0, 4.0, 5.0], dtype=object), r"is not numeric at sample 1: NoneType None"),
     ([1.0, "2", 3.0, 4.0, 5.0], "is not numeric"),
-    ([[1.0], [2.0], [3.0], [4.0], [5.0]], r"must be one-dimensional, got shape \(5, 1\)"),
+    ([[1.0], [2.0], [3.0], [4.0], [5.0]], r"must be one-dimensional.*\(5, 1\)"),  # a column, never a batch
     ([[1.0], [2.0, 3.0], [3.0], [4.0], [5.0]], "not a flat sequence of numbers"),
     (3.0, "is a single value"),
     (None, "is a single value"),

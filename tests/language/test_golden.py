@@ -250,7 +250,7 @@ def test_npz_corrupt_is_E420(tmp_path):
 
 @pytest.mark.parametrize("name,signals,code", [
     ("E410-api-missing", {"y": [1.0, 2.0]}, "E410"),
-    ("E411-api-2d", {"x": [[1.0, 2.0]], "y": [1.0]}, "E411"),
+    ("E411-api-3d", {"x": [[[1.0, 2.0]]], "y": [1.0, 2.0]}, "E411"),  # (B, N) is a batch; 3-D is nothing
     ("E411-api-non-numeric", {"x": ["a", "b"], "y": [1.0, 2.0]}, "E411"),
     ("E412-api-nan", {"x": [1.0, float("nan")], "y": [1.0, 2.0]}, "E412"),
     ("E413-api-lengths", {"x": [1.0, 2.0, 3.0], "y": [1.0, 2.0]}, "E413"),
