@@ -26,6 +26,7 @@ _EXTENSIONS = [
     ("walk", "reduced-order walk with a push (STL-MPC or ALIP)", "stlc.loco.cli", "add_walk_parser"),
     ("sweep", "push-recovery campaign: STL-MPC vs ALIP, spider plot", "stlc.loco.cli", "add_sweep_parser"),
     ("sim", "Cassie in MuJoCo with the 2 kHz whole-body controller", "stlc.sim.cli", "add_parser"),
+    ("collision", "learned leg self-collision model: generate data, train", "stlc.collision.cli", "add_parser"),
 ]
 
 
