@@ -267,3 +267,10 @@ def test_the_compiled_spec_is_built_once_with_per_node_horizons():
     assert compiled.horizon == 22 and compiled.history == 0
     assert sorted({h for n, h in compiled.horizon_of.items() if isinstance(n, stlc_api.ir.Formula)}) == list(range(23))
     assert len(compiled.nodes) < 200 and compiled.signals == ("x",)
+
+
+def test_the_projects_own_specs_are_canonically_formatted():
+    root = Path(__file__).resolve().parents[2]
+    files = sorted(str(p) for p in (root / "specs").rglob("*.stl"))
+    r = stlc("fmt", "--check", *files, cwd=root)
+    assert r.returncode == 0 and len(files) >= 9, r.stdout
