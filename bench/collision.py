@@ -22,21 +22,9 @@ import sys
 import time
 
 import numpy as np
+from machine import cpu_model
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or "unknown"
 
 
 def _times(fn, items, per=1):

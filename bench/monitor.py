@@ -44,6 +44,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 import stlc
 from stlc.monitor import NumpyOps, robustness_signal
 
+from machine import machine_line
+
 DT = 0.01
 
 FORMULAS = {
@@ -213,8 +215,8 @@ def main(argv=None) -> int:
     parser.add_argument("--smooth-only", action="store_true", help="only the smooth-until table")
     args = parser.parse_args(argv)
     if args.smooth_only:
-        print(f"python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}, "
-              f"{platform.machine()}, dt = {DT} s")
+        print(f"{machine_line()}; python {platform.python_version()}, numpy {np.__version__}, "
+              f"stlc {stlc.__version__}, dt = {DT} s")
         smooth_table(args.sizes, args.repeat, args.loop_repeat)
         return 0
 
@@ -225,8 +227,8 @@ def main(argv=None) -> int:
     except ImportError:
         have_rtamt = False
 
-    print(f"python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}, "
-          f"{platform.machine()}, dt = {DT} s; median / p95 over {args.repeat} runs "
+    print(f"{machine_line()}; python {platform.python_version()}, numpy {np.__version__}, "
+          f"stlc {stlc.__version__}, dt = {DT} s; median / p95 over {args.repeat} runs "
           f"(rtamt {args.rtamt_repeat})\n")
     header = ("| formula | N | stlc median | stlc p95 | stlc core median | hand numpy median | swv median "
               "| rtamt median | rtamt p95 | rtamt / stlc | stlc / hand | stlc core / hand |")

@@ -24,6 +24,7 @@ import sys
 import time
 
 import numpy as np
+from machine import machine_line
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
@@ -77,7 +78,7 @@ def main(argv=None):
                 ("ipopt only, C", dict(codegen=True, solver="ipopt", backup_solver=None))]
     if not a.no_vm:
         variants.append(("fatrop+ipopt, SX VM", dict(codegen=False)))
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, python {platform.python_version()}; "
+    print(f"# {machine_line()}, python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f}")
     hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'pushed':>7} {'conv':>7} "
            f"{'med ms':>7} {'p95 ms':>7} {'max ms':>7} {'cpu med':>7} {'cpu p95':>7} {'recovered':>9}")

@@ -35,6 +35,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 import stlc  # noqa: E402
+from machine import machine_line  # noqa: E402
 from stlc import ir  # noqa: E402
 
 LOCO = os.path.join(ROOT, "specs", "loco")
@@ -230,6 +231,7 @@ def main(argv=None) -> int:
         rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt_mean, rt))
 
     clock = "wall-clock" if CLOCK is time.perf_counter else "CPU"
+    print(machine_line())
     print(f"stlc.online vs rtamt {_rtamt_version()} online (pastified, discrete time), dt = {DT} s, "
           f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}; means in "
           f"{clock} time (best of 3 for stlc), median/p95 of per-update wall-clock times (steady state)\n")

@@ -49,6 +49,8 @@ import subprocess
 import sys
 import time
 
+from machine import machine_line
+
 WINDOW_T, WINDOW_W, UNTIL_W = 50, 20, 20
 SPECS = {
     "window": f"always[0, {WINDOW_T}] ((x > 0) implies eventually[0, {WINDOW_W}] (y < 1))",
@@ -338,6 +340,7 @@ def main() -> None:
         import jax
 
         versions += f", jax {jax.__version__}, stljax {_version('stljax')}"
+    print(f"# {machine_line()}")
     print(f"# value + gradient of sum_b rho_b(0), batch {args.batch}, float32, CPU, one thread; {versions}")
     if not jax_ok:
         print("# stljax: not importable (pip install stljax jax), its rows are skipped")
