@@ -50,7 +50,7 @@ from stlc.backend import unsupported_error
 from stlc.semantics import LogSumExp, Semantics
 
 from .backend import columns_of, extern_functions, symbol_type
-from .ops import CasadiLowering, CasadiOps, _take
+from .ops import CasadiLowering, CasadiOps, take
 
 
 class Epigraph(NamedTuple):
@@ -204,4 +204,4 @@ def _encode(node: ir.Formula, samples: np.ndarray, r, lowering: CasadiLowering, 
         samples = samples[~np.isinf(at)]
         if not samples.size:
             return
-    rows.append(_take(expr, samples) - r)
+    rows.append(take(expr, samples) - r)

@@ -328,7 +328,7 @@ def _identity_sentinel(kind: str) -> float:
     return BIG if kind == "min" else -BIG
 
 
-def _take(expr, index) -> Any:
+def take(expr, index) -> Any:
     """``expr[index]`` as a column, also for an empty ``index`` (casadi gives a 1 x 0 there for 1 x 1)."""
     index = [int(i) for i in index]
     if not index:
@@ -338,7 +338,7 @@ def _take(expr, index) -> Any:
 
 
 def _reverse(expr, n: int):
-    return _take(expr, range(n - 1, -1, -1))
+    return take(expr, range(n - 1, -1, -1))
 
 
 def _put(expr, where: np.ndarray, values: np.ndarray):
@@ -348,11 +348,11 @@ def _put(expr, where: np.ndarray, values: np.ndarray):
         return expr
     n = expr.shape[0]
     keep = np.setdiff1d(np.arange(n), where)
-    stacked = ca.vertcat(_take(expr, keep), ca.DM(np.asarray(values, dtype=float)))
+    stacked = ca.vertcat(take(expr, keep), ca.DM(np.asarray(values, dtype=float)))
     position = np.empty(n, dtype=int)
     position[keep] = np.arange(keep.size)
     position[where] = keep.size + np.arange(len(where))
-    return _take(stacked, position)
+    return take(stacked, position)
 
 
 def _scan(ops: CasadiOps, expr, kind: str, reverse: bool):
@@ -387,12 +387,12 @@ def _van_herk(ops: CasadiOps, expr, length: int, kind: str):
     inner = starts[starts % L != 0]
     first = starts[starts % L == 0]
     op = {"min": ca.fmin, "max": ca.fmax, "lse": logaddexp}[kind]
-    joined = op(_take(flat_suffix, inner), _take(flat_prefix, inner + L - 1))
-    stacked = ca.vertcat(joined, _take(flat_suffix, first))
+    joined = op(take(flat_suffix, inner), take(flat_prefix, inner + L - 1))
+    stacked = ca.vertcat(joined, take(flat_suffix, first))
     position = np.empty(n, dtype=int)
     position[inner] = np.arange(inner.size)
     position[first] = inner.size + np.arange(first.size)
-    return _take(stacked, position)
+    return take(stacked, position)
 
 
 class CasadiLowering(Lowering):
