@@ -10,8 +10,16 @@ previous plan or the ALIP step) and are still answered: no NaN command ever leav
 Wall and CPU (thread) times are both reported: on a shared machine the CPU time is the stable one.
 "pushed" is ticks that saw a push / ticks whose plan kept the touchdown (a second solve: the tick's
 time includes both; see "Pushes" in stlc/loco/mpc.py).
-Variants side by side: the NLP compiled to C (default) and in casadi's SX virtual machine, and the
-ALIP baseline's per-tick cost for scale. Target (issue 4): median <= 5 ms, p95 <= 10 ms.
+Variants side by side: the leg self-collision constraint as the learned clearance (``collision="mlp"``,
+the default, issue 13) and as the ellipse stand-in, both compiled to C, in the same run and on the same
+pushed walk; optionally IPOPT only and casadi's SX virtual machine (``--all``); the ALIP baseline's
+per-tick cost for scale. Targets: issue 4 median <= 5 ms, p95 <= 10 ms; issue 13 (MLP) median <= 4 ms,
+p95 <= 10 ms on a 2.0 GHz Xeon core.
+
+Where the time goes (printed under each variant): the solver's own timers summed over the walk
+(casadi ``t_proc_*``: objective, constraints, their Jacobian, the Hessian of the Lagrangian; the rest of
+``t_proc_total`` is the solver itself: linear algebra, line search), the iterations per solve, and the
+time of the second ("kept touchdown") solves under a push.
 """
 
 from __future__ import annotations
@@ -52,6 +60,72 @@ class TimedAlip(AlipFootPlacement):
         self.stats = {"ticks": 0}
 
 
+class SolverTimer:
+    """Stands in for one casadi solver of an :class:`StlMpc`: calls it and sums its timers."""
+
+    def __init__(self, solver, sums, calls):
+        self.solver, self.sums, self.calls = solver, sums, calls
+
+    def __call__(self, **kw):
+        try:
+            return self.solver(**kw)
+        finally:
+            for k, v in self.solver.stats().items():
+                if k.startswith("t_proc_") and isinstance(v, float):
+                    self.sums[k[7:]] = self.sums.get(k[7:], 0.0) + v
+                elif k.startswith("n_call_") and isinstance(v, int):
+                    self.calls[k[7:]] = self.calls.get(k[7:], 0) + v
+
+    def stats(self):
+        return self.solver.stats()
+
+
+class Timed:
+    """Sums the solvers' timers over a walk and the time of each tick's second (kept-touchdown) solve."""
+
+    def __init__(self, ctrl):
+        self.ctrl, self.kept_time, self.solves = ctrl, 0.0, 0
+        self.timers = {}
+        for name, solver in list(ctrl.solvers.items()):
+            self.timers[name] = ({}, {})
+            ctrl.solvers[name] = SolverTimer(solver, *self.timers[name])
+        inner_solve, inner_nlp = ctrl.solve, ctrl._solve_nlp
+        tick = {"n": 0}
+
+        def solve_nlp(*a):
+            tick["n"] += 1
+            t0 = time.perf_counter()
+            try:
+                return inner_nlp(*a)
+            finally:
+                self.solves += 1
+                if tick["n"] > 1:
+                    self.kept_time += time.perf_counter() - t0
+
+        def solve(state):
+            tick["n"] = 0
+            return inner_solve(state)
+
+        ctrl._solve_nlp, ctrl.solve = solve_nlp, solve
+
+    def report(self, stats):
+        total = float(np.sum(stats["solve_times"])) * 1e3
+        it = np.asarray(stats["iterations"])
+        lines = [f"    time: {total:.0f} ms over {stats['ticks']} ticks, {self.solves} solves; second (kept "
+                 f"touchdown) solves {self.kept_time * 1e3:.0f} ms ({100 * self.kept_time * 1e3 / max(total, 1e-9):.1f} %); "
+                 f"iterations per tick median {np.median(it):.0f}, p95 {np.percentile(it, 95):.0f}, max {it.max()}"]
+        for name, (sums, calls) in self.timers.items():
+            if not sums:
+                continue
+            tot = sums.get("total", 0.0)
+            fun = {k: v for k, v in sums.items() if k.startswith("nlp_")}
+            desc = ", ".join(f"{k[4:]} {v * 1e3:.0f} ms ({calls.get(k, 0)} x {1e6 * v / max(calls.get(k, 1), 1):.0f} us)"
+                             for k, v in sorted(fun.items(), key=lambda kv: -kv[1]) if v > 0)
+            lines.append(f"    {name}: total {tot * 1e3:.0f} ms = function evaluations {sum(fun.values()) * 1e3:.0f} ms "
+                         f"[{desc}] + solver itself (linear algebra, line search) {(tot - sum(fun.values())) * 1e3:.0f} ms")
+        return "\n".join(lines)
+
+
 def row(name, stats, recovered):
     wall = np.asarray(stats["solve_times"]) * 1e3
     cpu = np.asarray(stats["solve_cpu_times"]) * 1e3
@@ -68,16 +142,22 @@ def row(name, stats, recovered):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ticks", type=int, default=520)
-    ap.add_argument("--no-vm", action="store_true", help="skip the (slow) SX virtual machine variant")
+    ap.add_argument("--all", action="store_true", help="also IPOPT only and the (slow) SX virtual machine")
+    ap.add_argument("--no-vm", action="store_true", help="(with --all) skip the SX virtual machine variant")
+    ap.add_argument("--only", choices=("mlp", "ellipse"), default=None, help="one collision model only")
     a = ap.parse_args(argv)
     from stlc.loco.mpc import MpcConfig, StlMpc
 
     gait = Gait()
     doc = load_loco_spec(gait)
-    variants = [("fatrop+ipopt, C", dict(codegen=True)),
-                ("ipopt only, C", dict(codegen=True, solver="ipopt", backup_solver=None))]
-    if not a.no_vm:
-        variants.append(("fatrop+ipopt, SX VM", dict(codegen=False)))
+    variants = [("mlp, fatrop+ipopt, C", dict(codegen=True, collision="mlp")),
+                ("ellipse, fatrop+ipopt, C", dict(codegen=True, collision="ellipse"))]
+    if a.only:
+        variants = [v for v in variants if v[1]["collision"] == a.only]
+    if a.all:
+        variants.append(("mlp, ipopt only, C", dict(codegen=True, solver="ipopt", backup_solver=None)))
+        if not a.no_vm:
+            variants.append(("mlp, fatrop+ipopt, SX VM", dict(codegen=False)))
     print(f"# {machine_line()}, python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f}")
     hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'pushed':>7} {'conv':>7} "
@@ -88,6 +168,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         ctrl = StlMpc(gait, MpcConfig(**kw), doc=doc)
         build = time.perf_counter() - t0
+        timer = Timed(ctrl)
         res = walk(ctrl, gait, a.ticks)
         rec = evaluate_recovery(res, doc).success
         st = ctrl.stats
@@ -96,6 +177,7 @@ def main(argv=None):
         # the first tick is a cold start (no previous solution): show the rest separately
         warm = dict(st, solve_times=st["solve_times"][1:], solve_cpu_times=st["solve_cpu_times"][1:])
         print(row("  without cold tick", dict(warm, ticks=st["ticks"] - 1, solved=st["solved"] - 1), rec))
+        print(timer.report(st))
     ctrl = TimedAlip(gait)
     res = walk(ctrl, gait, a.ticks)
     print(row("alip (baseline)", ctrl.stats, evaluate_recovery(res, doc).success))

@@ -18,7 +18,9 @@ import math
 import os
 import sys
 
-from .options import guarded, integer, number, option_error, report, writable_dir, write_failed
+from .options import choice, guarded, integer, number, option_error, report, writable_dir, write_failed
+
+COLLISION_MODELS = ("mlp", "ellipse")   # = stlc.loco.nlp.COLLISION_MODELS (kept import-cheap here)
 
 __all__ = ["add_walk_parser", "add_sweep_parser", "run_walk", "run_sweep_cmd"]
 
@@ -35,6 +37,9 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
 
 WALK_DURATION_MAX = 60.0   # [s] of simulated walking
+COLLISION_HELP = ("STL-MPC leg self-collision constraint of a crossing plan: mlp (the learned leg clearance of "
+                  "stlc.collision >= 0.02 m along the swing) or ellipse (the analytic stand-in: the swing foot "
+                  "outside a 0.14 x 0.12 m ellipse around the stance foot at the knots)")
 
 
 def add_walk_parser(subparsers) -> argparse.ArgumentParser:
@@ -48,6 +53,7 @@ def add_walk_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--push", metavar=PUSH_METAVAR, default=None,
                    help=PUSH_HELP + "; on the CoM, in the third stance (the same form as stlc sim --push)")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC: forbid crossed-leg steps")
+    p.add_argument("--collision", default="ellipse", metavar="MODEL", help=COLLISION_HELP)
     p.add_argument("--steps-after", type=int, default=5, metavar="N",
                    help="stop N touchdowns after the push ends (without a push: N touchdowns after the "
                         "third stance); the same option as stlc sim --steps-after")
@@ -80,6 +86,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                    help="push duration [s], in (0, 5] (--duration is the old name of this option)")
     p.add_argument("--controllers", default="stl-mpc,alip", help="comma-separated controllers")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC without crossed-leg steps")
+    p.add_argument("--collision", default="ellipse", metavar="MODEL", help=COLLISION_HELP)
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="worker processes (cases run in parallel; 1: in this process)")
     p.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (sweep.csv, spider.png)")
@@ -113,6 +120,7 @@ def run_walk(args) -> int:
     steps_after = integer("--steps-after", args.steps_after, 2, 1000,
                           help="recovery is judged on two steps (and two more to walk on)")
     duration = number("--duration", args.duration, 0.0, WALK_DURATION_MAX, lo_open=True)
+    collision = choice("--collision", args.collision, COLLISION_MODELS)
     writable_dir(args.out, "--out")
     try:
         import numpy as np
@@ -131,7 +139,7 @@ def run_walk(args) -> int:
                     f"{duration:g} s", f"use --duration {math.ceil(start + push.duration + 2.0):g} or more")
         doc = load_loco_spec(gait, args.spec, params)   # SpecError: rendered by the main CLI, exit 2
         _mpc_note(args.controller)
-        ctrl = make_controller(args.controller, gait, allow_cross=not args.no_cross)
+        ctrl = make_controller(args.controller, gait, allow_cross=not args.no_cross, collision=collision)
     except ImportError as exc:
         return report(option_error("E706", f"{exc}", "install the locomotion extras: pip install -e '.[loco]' "
                                    "(and backends/casadi)"))
@@ -240,7 +248,9 @@ def run_sweep_cmd(args) -> int:
     bad = [c for c in ctrls if c not in CONTROLLERS]
     if bad or not ctrls:
         raise option_error("E701", f"unknown controller(s) {', '.join(bad) or '(none)'}: use {', '.join(CONTROLLERS)}")
-    kw.update(duration=args.duration, controllers=ctrls, workers=workers, allow_cross=not args.no_cross)
+    collision = choice("--collision", args.collision, COLLISION_MODELS)
+    kw.update(duration=args.duration, controllers=ctrls, workers=workers, allow_cross=not args.no_cross,
+              collision=collision)
     cfg = SweepConfig.quick(**kw) if args.quick else SweepConfig(**kw)
     writable_dir(args.out, "--out")
     csv_path = os.path.join(args.out, "sweep.csv")

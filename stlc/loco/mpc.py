@@ -74,6 +74,17 @@ class MpcConfig:
     softplus_k: float = 20.0       # sharpness of that penalty [s/m]
     step_spec_name: str = "phi_step"
     allow_cross: bool = True
+    # leg self-collision of a crossing plan: "mlp", the learned leg clearance of stlc.collision >=
+    # clearance_min along the swing (collision_points interior points per knot interval and the knots,
+    # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
+    # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
+    # The default stays "ellipse" until the MLP's Hessian is cheap: with the MLP a compiled tick takes
+    # ~1.4 s (median, 2.0 GHz Xeon) against ~9 ms, because casadi pushes every variable direction
+    # through each of the 75 networks; it also loses the 300 N inward push (see issue 13's note).
+    collision: str = "ellipse"
+    clearance_min: float = 0.02    # [m], specs/loco/collision.stl
+    collision_points: int = 4      # interior points per knot interval (plus its end knot)
+    swing_height: float = 0.09     # swing apex of the profile [m] (the full-model swing's)
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
     keepout_b: float = 0.12        # lateral semi-axis [m]
     reach_mpc: float = 0.5         # CoM reach kept by the plan (the plant falls at gait.reach_max)

@@ -33,11 +33,38 @@ Constraints: rho(phi_loco) >= rho_min (rho_min = 0: correct by construction), fo
 kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -side s_y in
 [-cross_max, width_max]), CoM within ``reach_mpc`` of the stance foot (checked at both ends of each
 step, which is exact because |p|^2 is convex in time along a LIPM orbit), and leg
-self-collision. Crossed-leg steps are allowed (``allow_cross``) with a conservative analytic
-stand-in for the learned collision network: the swing foot stays outside an ellipse around the
-stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot; this keeps it at least min(a, b) from the
-stance foot, which is more than the simulator's contact distance, and forces crossings to pass in
-front of or behind the stance foot. With ``allow_cross=False`` q >= width_min at every knot.
+self-collision (below). With ``allow_cross=False`` q >= width_min at every knot instead.
+
+Leg self-collision (``MpcConfig.collision``; crossed-leg steps allowed, ``allow_cross``):
+
+* ``"mlp"`` (issue 13; not the default yet: its exact Hessian makes a tick ~150x slower): the
+  learned signed leg-leg clearance of :mod:`stlc.collision` (a tanh MLP, smooth) is kept >= ``clearance_min`` (0.02 m, ``specs/loco/collision.stl``) along
+  the whole swing. Query, left-stance frame (a right stance mirrors y: side = -1):
+  x = (s_x, side s_y, dz, p_x, side p_y, H + pelvis_offset) with s = X[4:6] the swing foot and
+  p = X[0:2] the CoM (standing in for the pelvis horizontally), both relative to the stance foot
+  (side s_y = -q). The MPC plans the swing foot in the plane; its height is the full model's
+  swing profile dz = 16 h s^2 (1 - s)^2, h = ``swing_height`` (0.09 m), at the point's phase s in
+  its step (the current step: (t_step + elapsed) / (t_step + T_1), a function of the variable T_1;
+  later steps: (k + r) / N). Checked points: on every knot interval ``collision_points`` (4)
+  equally spaced interior points and the interval's end knot, 5 per interval, 15 intervals: 75
+  constraints. The swing foot moves with a constant velocity on an interval, so the points lie
+  exactly on its path; the CoM between knots is interpolated linearly (its arc over one knot is a
+  few cm, and the clearance depends weakly on it). Coverage between points: the model's slope near
+  the boundary is <= L ~ 1.04 (``stlc collision train``'s report), so a point of the path at most
+  d / 2 from a checked point (d: their spacing) loses at most L d / 2 of clearance: the 0.02 m margin
+  keeps the true clearance > 0 on the whole path for d <= 2 * 0.02 / L = 3.8 cm, i.e. a knot interval
+  up to 19 cm of horizontal travel (the plans' swing moves ~12 cm per interval at the nominal gait;
+  the tests check the executed swing densely). The network is one casadi Function called from the
+  SX graph (``never_inline``): the generated C holds one copy of it and of its derivatives (exact
+  gradient and Hessian), not 75. Outside the data's domain (dx in +-0.6, dy in [-0.6, 0.25], dz in
+  [0, 0.15], pelvis height [0.85, 1.10], pelvis within (0.25, 0.15) of the feet's midpoint) the
+  network extrapolates; the footholds' kinematic box keeps dx, dy of the footholds inside it, and
+  the swing points between lie on segments between them; a CoM farther than (0.25, 0.15) from the
+  feet's midpoint (a large push) is outside the data, where the tanh network saturates smoothly.
+* ``"ellipse"``: the conservative analytic stand-in used before the learned model: the swing foot
+  stays outside an ellipse around the stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot;
+  this keeps it at least min(a, b) from the stance foot, which is more than the simulator's contact
+  distance, and forces crossings to pass in front of or behind the stance foot.
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
       + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
@@ -78,7 +105,8 @@ from .codegen import compile_nlp
 from .lipm import Gait, casadi_ops, flow, orbital_energy, reset
 from .spec import signal_names
 
-__all__ = ["ParamLayout", "PARAMS", "MpcPlan", "MpcNlp", "build_nlp", "solver_options", "CountEvalWarnings"]
+__all__ = ["ParamLayout", "PARAMS", "MpcPlan", "MpcNlp", "build_nlp", "solver_options", "CountEvalWarnings",
+           "COLLISION_MODELS", "interval_fractions", "swing_height", "clearance_inputs", "leg_clearance_function"]
 
 
 class ParamLayout:
@@ -184,6 +212,9 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
                          "(the model integrates the push over the current step and the next one's first knot)")
     T = [z[j] for j in range(S)]
     U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
+    if c.collision not in COLLISION_MODELS:
+        raise ValueError(f"unknown collision model {c.collision!r}: use one of {', '.join(COLLISION_MODELS)}")
+    clearance = leg_clearance_function() if (c.allow_cross and c.collision == "mlp") else None
 
     # the signals of specs/loco/signals.stl, in their declared order (sample() fills each)
     sig = {n: [] for n in signal_names()}
@@ -231,6 +262,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
             coms.append(ca.vertcat(foot[0] + X[0], foot[1] + X[1]))
             if k == N:
                 break
+            X_start = X
             u = U[:, j * N + k]
             effort += ca.sumsqr(u) * dtj
             if j == 0 or (j == 1 and k == 0):
@@ -243,10 +275,20 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
                 X = flow(X, u, w, dtj, ops=ops)
             elapsed = elapsed + dtj
             q = -side * X[5]      # lateral swing offset on the swing leg's own side
-            if c.allow_cross:
+            if not c.allow_cross:
+                con(q, g.width_min, ca.inf, (j, "nocross", k))
+            elif c.collision == "ellipse":
                 con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf, (j, "keepout", k))
             else:
-                con(q, g.width_min, ca.inf, (j, "nocross", k))
+                # the learned leg clearance along this knot interval: collision_points interior
+                # points and the knot at its end (see "Leg self-collision" in the module docstring)
+                for i, r in enumerate(interval_fractions(c.collision_points)):
+                    if j == 0:   # phase in the current step: t_step0 already spent, T_1 to go
+                        phase = (t_step0 + (k + r) * dtj) / (t_step0 + T[0])
+                    else:
+                        phase = (k + r) / N
+                    x_in = clearance_inputs(X_start, X, r, side, phase, g, c)
+                    con(clearance(x_in), c.clearance_min, ca.inf, (j, "clear", k * (c.collision_points + 1) + i))
         con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reachN", 0))
         # foothold: kinematic box
         q = -side * X[5]
@@ -312,6 +354,50 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         rho_fn=ca.Function("rho", [z, P], [rho]),
         signals_fn=ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])]),
         signal_names=tuple(sig))
+
+
+#: the leg self-collision constraints of a crossing plan (``MpcConfig.collision``)
+COLLISION_MODELS = ("mlp", "ellipse")
+
+
+def interval_fractions(points: int) -> tuple:
+    """Where the clearance is checked on one knot interval, as fractions of it: ``points`` equally
+    spaced interior points and the interval's end (the next knot): (1/(M+1), ..., M/(M+1), 1)."""
+    return tuple((i + 1) / (points + 1) for i in range(points)) + (1.0,)
+
+
+def swing_height(phase, height: float):
+    """The swing foot's height above the floor at ``phase`` in [0, 1] of its step: 16 h s^2 (1 - s)^2
+    (0 at lift-off and touchdown, ``height`` at mid-swing, the profile of the full-model swing)."""
+    return 16.0 * height * phase ** 2 * (1 - phase) ** 2
+
+
+def clearance_inputs(x_start, x_end, r, side, phase, gait, cfg):
+    """The learned model's left-stance query (dx, dy, dz, px, py, pz) at fraction ``r`` of the knot
+    interval from state ``x_start`` to ``x_end`` (stance-foot frame: CoM p = x[0:2], swing foot s = x[4:6]).
+    The swing foot moves with a constant velocity on the interval, so its point is the exact linear
+    interpolation; the CoM (a pendulum arc) is interpolated linearly too; a right stance (side = -1)
+    mirrors y. numpy or casadi."""
+    import casadi as ca
+
+    sx = x_start[4] + r * (x_end[4] - x_start[4])
+    sy = x_start[5] + r * (x_end[5] - x_start[5])
+    px = x_start[0] + r * (x_end[0] - x_start[0])
+    py = x_start[1] + r * (x_end[1] - x_start[1])
+    return ca.vertcat(sx, side * sy, swing_height(phase, cfg.swing_height), px, side * py,
+                      gait.H + gait.pelvis_offset)
+
+
+def leg_clearance_function(weights=None):
+    """The learned clearance (:func:`stlc.collision.leg_clearance_casadi`) as one casadi Function of the
+    6-vector query, so the NLP's graph calls it (and its derivatives) instead of inlining one copy of
+    the network per checked point."""
+    import casadi as ca
+
+    from ..collision import leg_clearance_casadi
+
+    x = ca.SX.sym("x", 6)
+    return ca.Function("leg_clearance", [x], [leg_clearance_casadi(x, weights)], {"never_inline": True})
 
 
 def solver_options(name: str, cfg, nz: int, ng: int) -> dict:

@@ -33,7 +33,7 @@ from typing import Callable, Optional
 from ..diagnostics import Diagnostic, StlcError
 from ..outputs import writable_dir, writable_file, write_failed  # noqa: F401 (re-exported)
 
-__all__ = ["OptionError", "option_error", "number", "integer", "parse_push", "writable_dir", "writable_file",
+__all__ = ["OptionError", "option_error", "number", "integer", "choice", "parse_push", "writable_dir", "writable_file",
            "report", "guarded", "warn", "PUSH_METAVAR", "PUSH_HELP", "PUSH_DEFAULT_PHASE",
            "PUSH_DEFAULT_DURATION", "PUSH_FORCE_MAX", "PUSH_DURATION_MAX"]
 
@@ -92,6 +92,14 @@ def integer(option: str, value, lo: Optional[int] = None, hi: Optional[int] = No
         rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
         raise option_error("E701", f"{option} must be in {rng}, got {n}", help)
     return n
+
+
+def choice(option: str, value, choices, *, help: Optional[str] = None) -> str:
+    """``value`` as one of ``choices`` (strings, compared exactly), or an E701 error."""
+    v = str(value).strip()
+    if v not in choices:
+        raise option_error("E701", f"{option} must be one of {', '.join(choices)}, got {value!r}", help)
+    return v
 
 
 def parse_push(text: str) -> tuple:

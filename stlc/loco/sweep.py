@@ -36,6 +36,7 @@ class SweepConfig:
     controllers: tuple = CONTROLLERS
     workers: int = 2
     allow_cross: bool = True                      # STL-MPC may cross its legs
+    collision: str = "ellipse"                    # STL-MPC leg self-collision constraint (MpcConfig.collision)
 
     @classmethod
     def quick(cls, **kw) -> "SweepConfig":
@@ -63,20 +64,20 @@ class SweepRow:
 _CACHE: dict = {}
 
 
-def make_controller(name: str, gait=None, allow_cross: bool = True):
+def make_controller(name: str, gait=None, allow_cross: bool = True, collision: str = "ellipse"):
     """Build (once per process) the named controller with the shared gait."""
     from .alip import AlipFootPlacement
     from .lipm import Gait
 
     gait = gait or Gait()
-    key = (name, gait, allow_cross)
+    key = (name, gait, allow_cross) if name == "alip" else (name, gait, allow_cross, collision)
     if key not in _CACHE:
         if name == "alip":
             _CACHE[key] = AlipFootPlacement(gait)
         elif name == "stl-mpc":
             from .mpc import MpcConfig, StlMpc
 
-            _CACHE[key] = StlMpc(gait, MpcConfig(allow_cross=allow_cross))
+            _CACHE[key] = StlMpc(gait, MpcConfig(allow_cross=allow_cross, collision=collision))
         else:
             raise ValueError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
     return _CACHE[key]
@@ -92,13 +93,13 @@ def _spec(gait):
 
 
 def trial(controller_name: str, force: float, direction: float, phase: float, duration: float = 0.1,
-          gait=None, allow_cross: bool = True):
+          gait=None, allow_cross: bool = True, collision: str = "ellipse"):
     """One pushed walk; returns the :class:`Recovery` verdict."""
     from .lipm import Gait
     from .reduced_sim import Push, evaluate_recovery, simulate
 
     gait = gait or Gait()
-    ctrl = make_controller(controller_name, gait, allow_cross)
+    ctrl = make_controller(controller_name, gait, allow_cross, collision)
     res = simulate(ctrl, gait, Push(force, direction, phase, duration))
     return evaluate_recovery(res, _spec(gait))
 
@@ -108,7 +109,8 @@ def max_recoverable_force(controller_name: str, direction: float, phase: float, 
     """:func:`stlc.loco.limits.push_limit` on the reduced model (see the module docstring)."""
     from .limits import push_limit
 
-    lim = push_limit(lambda f: trial(controller_name, f, direction, phase, cfg.duration, gait, cfg.allow_cross),
+    lim = push_limit(lambda f: trial(controller_name, f, direction, phase, cfg.duration, gait, cfg.allow_cross,
+                                     cfg.collision),
                      cfg.f_max, cfg.iterations)
     return SweepRow(controller_name, direction, phase, lim.max_force, lim.max_force * cfg.duration, lim.capped,
                     lim.simulations, lim.reason_above)
@@ -138,7 +140,7 @@ def run_sweep(cfg: SweepConfig, progress: bool = True) -> list:
     else:
         # build the MPC once in the parent first so that its compiled NLP is in the disk cache
         if "stl-mpc" in cfg.controllers:
-            make_controller("stl-mpc", allow_cross=cfg.allow_cross)
+            make_controller("stl-mpc", allow_cross=cfg.allow_cross, collision=cfg.collision)
         with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
             futs = [pool.submit(_task, t) for t in tasks]
             for fut in as_completed(futs):

@@ -42,6 +42,8 @@ def test_walk_reports_a_failed_recovery_with_exit_1(tmp_path, capsys):
     (["sweep", "--directions", "0"], "directions"),
     (["sweep", "--phases", "1.5"], "phases"),
     (["sweep", "--controllers", "pid"], "unknown controller"),
+    (["walk", "--collision", "capsules"], "--collision must be one of mlp, ellipse"),
+    (["sweep", "--collision", "sphere"], "--collision must be one of mlp, ellipse"),
 ])
 def test_bad_arguments_exit_2_with_a_message(argv, msg, tmp_path, capsys):
     rc = _run(argv + ["--out", str(tmp_path)])
@@ -58,3 +60,13 @@ def test_alip_only_sweep_writes_csv_and_spider(tmp_path, capsys):
     assert [float(r["direction_deg"]) for r in rows] == [0.0, 180.0]
     assert all(0 < float(r["max_force"]) <= 600 for r in rows)
     assert (tmp_path / "spider.png").stat().st_size > 0
+
+
+def test_collision_option_has_help_and_defaults_to_the_ellipse():
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    for p in (cli.add_walk_parser(sub), cli.add_sweep_parser(sub)):
+        text = " ".join(p.format_help().split())
+        assert "--collision MODEL" in text and "(default: ellipse)" in text and "mlp" in text
+    args = parser.parse_args(["walk", "--collision", "mlp"])
+    assert args.collision == "mlp"

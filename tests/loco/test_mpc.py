@@ -20,8 +20,10 @@ K = 50.0
 
 @pytest.fixture(scope="module")
 def mpc(gait, doc):
-    # the SX virtual machine: no C compile in the fast tests (same NLP, slower evaluations)
-    return StlMpc(gait, MpcConfig(codegen=False, semantics=stlc.LogSumExp(K)), doc=doc)
+    # the SX virtual machine: no C compile in the fast tests (same NLP, slower evaluations). The
+    # ellipse keep-out: the learned clearance's 75 network Hessians cost ~2 s per solve in the VM
+    # (compiled, a fraction of a millisecond); the MLP is tested in test_collision_mpc.py
+    return StlMpc(gait, MpcConfig(codegen=False, collision="ellipse", semantics=stlc.LogSumExp(K)), doc=doc)
 
 
 def _nominal_state(gait, t_step=0.0):
@@ -73,7 +75,7 @@ def test_plan_respects_bounds_and_matches_the_plant(mpc, gait):
 
 
 def test_failed_solves_are_counted_and_answered(gait, doc):
-    bad = StlMpc(gait, MpcConfig(codegen=False, max_iter=1), doc=doc)
+    bad = StlMpc(gait, MpcConfig(codegen=False, collision="ellipse", max_iter=1), doc=doc)
     st = _nominal_state(gait, 0.1)
     cmds = [bad(st) for _ in range(3)]
     for c in cmds:
@@ -246,7 +248,7 @@ def test_fatrop_keeps_its_options_after_a_pinned_touchdown(gait, doc):
     made FATROP drop its options for every later solve (max_iter back to 1000, mu_init to 0.1, tol to
     its own): seen as 1000-iteration, 250 ms ticks in bench/mpc.py. With max_iter = 3 every FATROP
     solve must stop by its 4th iteration count, before and after such a solve."""
-    capped = StlMpc(gait, MpcConfig(codegen=False, max_iter=3), doc=doc)
+    capped = StlMpc(gait, MpcConfig(codegen=False, collision="ellipse", max_iter=3), doc=doc)
     fatrop = capped.solvers["fatrop"]
     pinned = gait.T_max - 0.5 * capped.cfg.dt_min
     lbx, ubx = capped._bounds(pinned)

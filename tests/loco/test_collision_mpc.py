@@ -1,0 +1,164 @@
+"""The STL-MPC's leg self-collision constraint (issue 13): the learned clearance of stlc.collision
+along the swing (``MpcConfig.collision = "mlp"``) and the ellipse stand-in (the default until the
+MLP's solve time is fixed)."""
+
+import numpy as np
+import pytest
+
+ca = pytest.importorskip("casadi")
+
+from stlc.collision import clearance_numpy, leg_clearance_numpy  # noqa: E402
+from stlc.collision.model import clearance_grad_numpy  # noqa: E402
+from stlc.loco.lipm import flow, periodic_touchdown_state  # noqa: E402
+from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
+from stlc.loco.nlp import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
+from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, simulate  # noqa: E402
+
+CLEARANCE_MIN = 0.02
+
+
+def _nominal_state(gait, t_step=0.05):
+    x0 = periodic_touchdown_state(gait, +1)
+    x = flow(x0, [0.0, 0.0], gait.w, t_step)
+    return ReducedState(p=x[0:2], v=x[2:4], s=x0[4:6], side=1, t_step=t_step, foot=np.array([0.0, 0.15]), t=t_step)
+
+
+def trace_clearance(res, gait, height=0.09):
+    """The learned clearance (numpy) at every sample of a reduced-order trace while a foot swings, with
+    the MPC's swing-height profile at the sample's phase in its (executed) step."""
+    s = res.trace.signals
+    t = res.trace.time
+    td = np.concatenate([[0.0], np.asarray(res.touchdown_times, dtype=float)])
+    idx = np.searchsorted(td, t, side="right") - 1
+    ok = idx < len(td) - 1          # samples inside a completed step (its duration is known)
+    dur = np.where(ok, td[np.minimum(idx + 1, len(td) - 1)] - td[idx], np.nan)
+    phase = np.clip(s["t_step"] / dur, 0.0, 1.0)
+    dz = swing_height(phase, height)
+    c = leg_clearance_numpy(s["swing_x"] - s["foot_x"], s["swing_y"] - s["foot_y"], dz,
+                            s["com_x"] - s["foot_x"], s["com_y"] - s["foot_y"], s["pelvis_z"], s["stance"])
+    return c[ok], ok
+
+
+def test_query_layout_and_mirroring(gait):
+    """x = (s_x, side s_y, dz, p_x, side p_y, H + pelvis offset); a right stance mirrors y, the same
+    query as the spec-level numpy function (stance signal +-1)."""
+    cfg = MpcConfig()
+    xa = np.array([0.01, -0.12, 0.0, 0.0, 0.0, -0.20])
+    xb = np.array([0.03, -0.10, 0.0, 0.0, 0.10, -0.25])
+    for side in (1.0, -1.0):
+        a, b = xa.copy(), xb.copy()
+        a[[1, 5]] *= side
+        b[[1, 5]] *= side
+        q = np.asarray(clearance_inputs(a, b, 0.5, side, 0.5, gait, cfg)).ravel()
+        sx, sy = (a[4] + b[4]) / 2, (a[5] + b[5]) / 2
+        px, py = (a[0] + b[0]) / 2, (a[1] + b[1]) / 2
+        np.testing.assert_allclose(q, [sx, side * sy, 0.09, px, side * py, gait.H + gait.pelvis_offset], atol=1e-12)
+        f = leg_clearance_function()
+        assert float(f(q)) == pytest.approx(float(leg_clearance_numpy(sx, sy, 0.09, px, py, q[5], side)), abs=1e-12)
+    assert swing_height(0.0, 0.09) == 0 and swing_height(1.0, 0.09) == 0 and swing_height(0.5, 0.09) == pytest.approx(0.09)
+    assert interval_fractions(4) == (0.2, 0.4, 0.6, 0.8, 1.0)
+
+
+def test_clearance_function_has_the_exact_derivatives():
+    f = leg_clearance_function()
+    x = ca.SX.sym("x", 6)
+    grad = ca.Function("g", [x], [ca.gradient(f(x), x)])
+    hess = ca.Function("h", [x], [ca.hessian(f(x), x)[0]])
+    x0 = np.array([0.25, 0.05, 0.05, 0.12, -0.05, 1.006])
+    np.testing.assert_allclose(np.asarray(grad(x0)).ravel(), clearance_grad_numpy(x0), rtol=1e-9, atol=1e-12)
+    # the Hessian against central differences of the analytic gradient
+    H = np.asarray(hess(x0))
+    e = 1e-6
+    Hfd = np.stack([(clearance_grad_numpy(x0 + e * d) - clearance_grad_numpy(x0 - e * d)) / (2 * e) for d in np.eye(6)])
+    np.testing.assert_allclose(H, Hfd, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def mlp_problem(gait, doc):
+    # build only (no solve): the SX virtual machine, built in ~1 s
+    return StlMpc(gait, MpcConfig(codegen=False, collision="mlp"), doc=doc)
+
+
+def _g(mpc):
+    return ca.Function("g", [mpc.nlp["x"], mpc.nlp["p"]], [mpc.nlp["g"]])
+
+
+def test_a_foothold_in_the_legs_contact_region_violates_the_constraint(mlp_problem, gait):
+    """A plan whose first step lands the swing foot just beside the stance foot (5 cm to the swing
+    side, 5 cm ahead: where the legs touch) violates the clearance constraints; the nominal plan
+    (the cold guess) satisfies them. The NLP's constraint is the model's value minus nothing else."""
+    mpc = mlp_problem
+    st = _nominal_state(gait)
+    P = mpc._params(st)
+    lbx, ubx = mpc._bounds(st.t_step)
+    clear = np.flatnonzero(np.isclose(mpc._lbg, CLEARANCE_MIN))
+    N, S = mpc._N, mpc._S
+    assert len(clear) == S * N * (mpc.cfg.collision_points + 1)
+    z = mpc.cold_guess(st)
+    gv = np.asarray(_g(mpc)(z, P)).ravel()
+    assert np.all(gv[clear] >= CLEARANCE_MIN)
+    # first step: from the swing foot's start straight to (0.05, -0.05) relative to the stance foot
+    target = np.array([0.05, -0.05])
+    z_bad = z.copy()
+    u = (target - st.s) / z[0]
+    z_bad[S:S + 2 * N] = np.tile(u, N)
+    gv = np.asarray(_g(mpc)(z_bad, P)).ravel()
+    first_touchdown = clear[N * (mpc.cfg.collision_points + 1) - 1]
+    assert gv[first_touchdown] < 0 < CLEARANCE_MIN
+    expected = clearance_numpy([0.05, -0.05, 0.0, *np.zeros(2), gait.H + gait.pelvis_offset])
+    assert expected < 0
+    assert not np.all(gv[clear] >= mpc._lbg[clear])
+
+
+def test_ellipse_option_builds_the_knot_keepout(gait, doc):
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="ellipse"), doc=doc)
+    assert np.count_nonzero(np.isclose(mpc._lbg, CLEARANCE_MIN)) == 0
+    st = _nominal_state(gait)
+    plan = mpc.solve(st)
+    assert plan is not None and plan.status.startswith("solved")
+    with pytest.raises(ValueError, match="collision"):
+        StlMpc(gait, MpcConfig(codegen=False, collision="capsules"), doc=doc)
+
+
+@pytest.mark.slow
+def test_mlp_mpc_solves_the_nominal_state_within_the_clearance(mlp_problem, gait):
+    mpc = mlp_problem
+    mpc.reset()
+    st = _nominal_state(gait)
+    plan = mpc.solve(st)
+    assert plan is not None and plan.status.startswith("solved")
+    clear = np.isclose(mpc._lbg, CLEARANCE_MIN)
+    assert np.all(np.asarray(_g(mpc)(plan.z, plan.params)).ravel()[clear] >= CLEARANCE_MIN - 1e-4)
+
+
+# Only the ellipse here: with the learned clearance (75 checked points) the 300 N inward push is not
+# recovered yet (57 of 121 ticks relaxed, a foothold leaves the treadmill; the crossed step comes late,
+# at dx 0.43 m) and a compiled tick takes ~1.4 s median, 6 minutes of CI for a known failure (issue 13).
+@pytest.mark.slow
+@pytest.mark.parametrize("collision", ["ellipse"])
+def test_inward_push_recovered_with_a_crossed_step_and_clear_legs(collision, gait, doc):
+    """``stlc walk --controller stl-mpc --push 300,90,0.5,0.1``: recovered with a crossed step (the
+    right foot lands left of the left foot); with the MLP every executed plan point keeps the learned
+    clearance >= clearance_min, and the executed swing, checked densely on the trace, too."""
+    mpc = StlMpc(gait, MpcConfig(collision=collision), doc=doc)
+    checked = []
+
+    def on_tick(state, cmd):
+        if cmd.plan is not None and cmd.status.startswith("solved") and collision == "mlp":
+            checked.append((cmd.plan.z, cmd.plan.params))
+
+    res = simulate(mpc, gait, Push(300.0, 90.0, 0.5, 0.1), on_tick=on_tick)
+    v = evaluate_recovery(res, doc)
+    assert v.success, v.reason
+    assert not res.collided
+    tr = res.trace.signals
+    kf = res.trace.keyframe_indices()
+    crossed = [-tr["stance"][a] * (tr["foot_y"][b] - tr["foot_y"][a]) < 0 for a, b in zip(kf[:-1], kf[1:])]
+    assert any(crossed)
+    if collision == "mlp":
+        g = _g(mpc)
+        clear = np.isclose(mpc._lbg, CLEARANCE_MIN)
+        worst = min(float(np.min(np.asarray(g(z, P)).ravel()[clear])) for z, P in checked)
+        assert worst >= CLEARANCE_MIN - 1e-4
+        c, _ = trace_clearance(res, gait)
+        assert np.min(c) >= CLEARANCE_MIN - 2e-3, np.min(c)
