@@ -1,6 +1,7 @@
 """stlc sim: run Cassie in MuJoCo under the whole-body controller and a planner.
 
     stlc sim --planner alip|stl-mpc --speed V --push FORCE,DIR_DEG[,PHASE[,DURATION]] --duration T
+             [--wbc qp|passivity] [--planner-latency measured|SECONDS|0]
              [--steps-after N] [--video out.mp4] [--json] [--out DIR]
 
 Prints the outcome (fall or not, steps, real-time factor, tracking errors) and the spec verdict
@@ -59,6 +60,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="output directory (trace.csv, com.png, footholds.png, result.json)")
     p.add_argument("--qp-rate", type=float, default=500.0, metavar="HZ",
                    help="QP rate [Hz] under the 2 kHz damping layer (must divide 2000: 2000, 1000, 500, ...)")
+    p.add_argument("--wbc", choices=("qp", "passivity"), default=DEFAULT_WBC,
+                   help=WBC_HELP)
+    p.add_argument("--planner-latency", default="0.033", metavar="measured|SECONDS|0",
+                   help="when a plan takes effect: 0 at once (a free planner), SECONDS after the state it was "
+                        "planned from (the default, 0.033, is the 30 Hz planner's whole budget), or 'measured': after the planner's measured "
+                        "solve time; solves over the 1/30 s budget are counted (planner_overruns)")
     p.add_argument("--monitor", choices=("offline", "online"), default="offline",
                    help="online: also watch the spec sample by sample while running and stop at the first "
                         "sure violation (stlc.online); the offline check of the whole trace always runs")
@@ -67,6 +74,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.set_defaults(run=run)
     return p
 
+
+#: The default whole-body controller and why (README_sim.md, "The passivity-based controller").
+DEFAULT_WBC = "passivity"
+WBC_HELP = ("whole-body controller: passivity (closed-form passivity-based law every 0.5 ms; --qp-rate is then "
+            "its reference rate) or qp (inverse-dynamics QP at --qp-rate under a 2 kHz damping layer). passivity "
+            "is the default: in the same runs it is faster (2.2x real time at 2 kHz vs 1.8x for the QP at 500 Hz and 0.6x at 2 kHz), tracks "
+            "CoM height and footholds better with both planners, and walks 1.0 m/s (ramped) where the QP "
+            "falls; numbers in stlc/sim/README_sim.md")
+LATENCY_MAX = 1.0  # [s] largest fixed planner latency
 
 SPEED_MAX = 1.5      # [m/s] hard limit of --speed (the tested range is -0.2 to 0.7)
 DURATION_MAX = 600.0  # [s]
@@ -112,6 +128,7 @@ def validate(args):
     qp_every = int(round(2000.0 / args.qp_rate))
     if qp_every < 1 or abs(2000.0 / qp_every - args.qp_rate) > 1e-6:
         raise option_error("E701", f"--qp-rate must divide 2000 Hz (2000, 1000, 500, 400, ...), got {args.qp_rate:g}")
+    latency = parse_latency(args.planner_latency)
     if args.video:
         if os.path.splitext(args.video)[1].lower() not in (".mp4", ".m4v", ".mov", ".gif"):
             raise option_error("E704", f"--video must end in .mp4 or .gif, got {args.video}")
@@ -123,7 +140,23 @@ def validate(args):
                 raise option_error("E706", "writing .mp4 needs the imageio-ffmpeg package",
                                    "pip install imageio-ffmpeg, or ask for a .gif") from None
     writable_dir(args.out, "--out")
+    args.planner_latency_value = latency
     return push, qp_every
+
+
+def parse_latency(value):
+    """``--planner-latency``: 'measured', or seconds in [0, LATENCY_MAX] (E701 otherwise)."""
+    from stlc.loco.options import number, option_error
+
+    if isinstance(value, str) and value.strip().lower() == "measured":
+        return "measured"
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        raise option_error("E701", f"--planner-latency expects 'measured' or a number of seconds, got {value!r}",
+                           "e.g. --planner-latency 0.033 (the 30 Hz budget) or --planner-latency measured") from None
+    return number("--planner-latency", value, 0.0, LATENCY_MAX,
+                  help="0: plans take effect at once; 0.033: the 30 Hz planner's budget; measured: its solve time")
 
 
 def run(args) -> int:
@@ -145,7 +178,8 @@ def run(args) -> int:
     recorder = FrameRecorder() if args.video else None
     cfg = SimConfig(planner=args.planner, speed=args.speed, duration=args.duration, push=push, qp_every=qp_every,
                     record_frames=recorder, progress=not args.quiet,
-                    monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after)
+                    monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after,
+                    wbc=args.wbc, planner_latency=args.planner_latency_value)
     if args.planner == "stl-mpc" and not args.quiet:
         print("stlc: building the STL-MPC planner (casadi; a first run also compiles it to C)", file=sys.stderr,
               flush=True)
@@ -187,6 +221,7 @@ def run(args) -> int:
             render_s = recorder.render_time + (_time.perf_counter() - t0)
         summary = result.summary()
         summary["planner"] = args.planner
+        summary["wbc"] = args.wbc
         summary["speed"] = args.speed
         summary["push"] = None if push is None else {"force_N": push.force, "direction_deg": push.direction_deg,
                                                       "phase": push.phase, "duration_s": push.duration,
@@ -251,7 +286,9 @@ def _print_human(s: dict) -> None:
         pm = s["planner_ms"]
         extra = ", ".join(f"{k} {v}" for k, v in (s.get("planner_stats") or {}).items())
         print(f"planner: {pm['n']} calls, {pm['median']:.2f} ms median, {pm['p95']:.2f} ms p95, {pm['max']:.1f} ms max"
-              + (f" ({extra})" if extra else ""))
+              + (f" ({extra})" if extra else "")
+              + f"; {s.get('planner_overruns', 0)} over the {1e3 * s.get('planner_budget_s', 1 / 30):.1f} ms budget"
+              + f"; latency {s.get('planner_latency')}")
     if s["verdict"] is None:
         print(f"spec: not checked ({s['check_note']})")
     else:

@@ -26,7 +26,7 @@ class SimConfig:
     period: float = 0.35
     width: float = 0.32
     swing_height: float = 0.09
-    qp_every: int = 4  # QP at 500 Hz under the 2 kHz damping layer; 2 = 1 kHz, 1 = 2 kHz
+    qp_every: int = 4  # QP at 500 Hz under the 2 kHz damping layer (2 = 1 kHz, 1 = 2 kHz); passivity: references at 500 Hz, law every tick
     planner_rate: float = 30.0
     trace_dt: float = 0.01
     touchdown_force: float = 40.0  # [N] swing-foot normal force that declares touchdown
@@ -51,6 +51,9 @@ class SimConfig:
     # when a plan takes effect: 0 at once (the planner is free), a number of seconds after the state it
     # was planned from, or "measured": after the planner's measured wall time for that call
     planner_latency: Union[str, float] = 0.0
+    # > 0: the speed command rises from 0 to `speed` at this rate [m/s^2] from the start of walking (for
+    # planners with a (vx, vy) `speed` attribute, i.e. ALIP); 0: the full command at once
+    speed_ramp: float = 0.0
 
 
 @dataclass
@@ -72,6 +75,8 @@ class RunResult:
     monitor: dict = field(default_factory=dict)  # the online watch's verdict (monitor="online")
     timing: dict = field(default_factory=dict)  # planner_s, qp_s: per-call wall times [s]
     planner_stats: dict = field(default_factory=dict)
+    planner_overruns: int = 0  # planner calls whose measured solve time exceeded planner_budget_s
+    planner_budget_s: float = 1.0 / 30.0  # the planner's period (1 / SimConfig.planner_rate)
 
     @property
     def recovered(self) -> bool:
@@ -88,6 +93,9 @@ class RunResult:
             "check_note": self.check.get("note"),
             "planner_ms": stats_ms(self.timing.get("planner_s")),
             "planner_stats": self.planner_stats,
+            "planner_overruns": self.planner_overruns, "planner_budget_s": round(self.planner_budget_s, 6),
+            "planner_latency": None if self.config is None else self.config.planner_latency,
+            "wbc": None if self.config is None else self.config.wbc,
         }
 
 

@@ -52,7 +52,7 @@ class ClosedLoop:
         self.cfg = cfg
         plant = self.plant = CassiePlant(model, cfg.pivot)
         self.m, self.d = plant.m, plant.d
-        options = {"qp_every": cfg.qp_every} if cfg.wbc == "qp" else {}
+        options = {"qp_every": cfg.qp_every}  # passivity: the command (reference) refresh period
         self.wbc = make_wbc(cfg.wbc, self.m, gains=cfg.gains, **options)
         self.idx = plant.idx
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.speed, cfg)
@@ -70,6 +70,8 @@ class ClosedLoop:
         self.n_total = self.n_settle + self.n_shift + self.n_launch_max + self.n_walk  # walking time is exact
         self.trace_every = max(1, int(round(cfg.trace_dt / dt)))
         self.plan_every = max(1, int(round(1.0 / (self.planner.rate_hz * dt))))
+        self.plan_budget = 1.0 / self.planner.rate_hz  # the planner's period: a solve longer than it overran
+        self.plan_overruns = 0
         self.frame_every = max(1, int(round(cfg.frame_dt / dt)))
         planner_delay(cfg.planner_latency, 0.0)  # a bad value fails before the run
 
@@ -170,10 +172,19 @@ class ClosedLoop:
     def replan(self, t):
         """Call the planner; its plan takes effect now or after ``cfg.planner_latency``."""
         state = self.plant.reduced_state(t, self.stance, self.stance_foot, self.t_td)
+        ramp = self.cfg.speed_ramp
+        if ramp > 0 and isinstance(getattr(self.planner, "speed", None), tuple) and self.walk_start is not None:
+            # accelerate the speed command from rest at `ramp` m/s^2 (ALIP: 1.0 m/s from a standstill
+            # at once vaults over the stance leg within 3 s; with 0.5 m/s^2 it walks)
+            v = self.cfg.speed
+            vc = math.copysign(min(abs(v), ramp * max(t - self.walk_start, 0.0)), v)
+            self.planner.speed = (vc, self.planner.speed[1])
         tp = _time.perf_counter()
         plan = self.planner.plan(state, t)
         took = _time.perf_counter() - tp
         self.plan_times.append(took)
+        if took > self.plan_budget:
+            self.plan_overruns += 1
         self.replan_due = False
         delay = planner_delay(self.cfg.planner_latency, took)
         if delay <= 0 or self.plan is None:
@@ -383,7 +394,8 @@ class ClosedLoop:
         res = RunResult(fell=self.fell, fall_time=self.fall_time, fall_reason=self.fall_reason, sim_time=sim_time,
                         wall_time=wall, rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace,
                         push_time=self.push_time, leg_contacts=self.leg_contacts,
-                        qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg)
+                        qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg,
+                        planner_overruns=self.plan_overruns, planner_budget_s=self.plan_budget)
         pst = getattr(self.planner, "stats", None)
         if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
             res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}

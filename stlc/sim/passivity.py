@@ -87,16 +87,22 @@ friction-cone clamp, when active, leaves the wrench short (it is passive -- it r
 input -- but no longer tracks); and the integral terms (bounded, slow) are a bias estimator for
 the model error of the rigid-spring projection, not part of the storage.
 
-Rates.  The whole law runs at every ``control`` call (2 kHz, one per physics step).  ``run.py``
-builds a new :class:`WbcCommand` only on the ticks where ``will_solve()`` is True; this controller
-asks for one every ``cmd_every`` ticks (default: the ``qp_every`` it is constructed with, so that
-the loop pays for the command building as often as with the QP) and extrapolates the references in
-between (c_d + cdot_d dt + 1/2 cddot_d dt^2, and the same for the swing points); the feedback itself
-always uses the current state.  ``cmd_every=1`` refreshes every tick.  Two slowly varying pieces are
-refreshed every ``proj_every`` ticks (default 4, 2 ms) and held in between: the loop projection G
-(the rods move little in 2 ms; it is the costliest piece, a 10 x 10 Cholesky solve on 12 x 32
-Jacobian rows) with the hip axes, and the swing feed-forward map M_ss J^+; every Jacobian of the
-feedback (contact points, swing points), the bias forces and the state are of the current tick.
+Rates.  The whole law runs at every ``control`` call (2 kHz, one per physics step), on the state of
+that tick: CoM position and velocity, pelvis orientation and angular velocity, swing-foot positions
+and velocities, bias forces, motor velocities.  ``run.py`` builds a new :class:`WbcCommand` only on
+the ticks where ``will_solve()`` is True; this controller asks for one every ``cmd_every`` ticks
+(default: the ``qp_every`` it is constructed with, i.e. ``SimConfig.qp_every`` = 4: references at
+500 Hz) and extrapolates the references in between (c_d + cdot_d dt + 1/2 cddot_d dt^2, the same for
+the swing points).  The configuration-dependent maps are refreshed every ``proj_every`` ticks
+(default 8, 4 ms) and at every change of the contact set, and held in between: the loop projection G,
+the point Jacobians of the stance and swing feet through G, the force-distribution map
+B = W^-1 A^T (A W^-1 A^T + Lambda)^-1 (so f* = B w is one product per tick; the clamp is per tick),
+the hip axes, and the swing feed-forward map M_ss J^+ (M_ss itself every ``mass_every`` = 4 refreshes).
+They are stacked into one motor map, so that a tick is ``tau = M_big @ (h, qdot, f, M_p, F_s, xddot_s,d)``
+with the damping terms (motor damping, swing-point damping) folded into its velocity block; the 3-vector
+algebra of a tick is done in Python floats (on small vectors numpy's per-call cost dominates).
+``proj_every`` 4 and 8 walk identically (0.3 and 1.0 m/s, 8 s: CoM height rms 1.6 / 1.6 mm, touchdown
+error 8.8 / 8.6 mm at 0.3 m/s); 8 is ~15 % faster.
 
 Call :meth:`PassivityController.control` between ``mj_step1`` and ``mj_step2`` (the loop in
 run.py does): it needs the current kinematics, bias forces, mass matrix and the dense equality
@@ -104,19 +110,29 @@ rows of ``efc_J``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from time import perf_counter as _perf_counter
 
 import numpy as np
 
-from .wbc import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand, _orientation_error, foot_points
+from .cassie import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand
 
 __all__ = ["PbcGains", "PassivityController", "distribute_wrench"]
 
 
 @dataclass
 class PbcGains:
-    """Gains of the passivity-based controller (see the module docstring for where each enters)."""
+    """Gains of the passivity-based controller (see the module docstring for where each enters).
+
+    ``reg_moment`` = 1e-2 (10x ``reg_force``): the regularised least squares penalises the wrench residual
+    by Lambda^-1, so the force rows now take priority over the moment rows. In single support a line foot
+    cannot make a moment about its own axis; with moments first (1e-4, the first version) the solution
+    bought the roll moment of the orientation PD with lateral ground force, i.e. a lateral CoM
+    acceleration that the planner's LIP does not expect: with the STL-MPC the robot drifted sideways and
+    fell (0 m/s at 5.9 s, 0.6 m/s at 6.6 s); with 1e-2 both walk (10 s), and ALIP walking is unchanged
+    within 0.2 mm (the pelvis attitude is held by the stance-hip spring, not by the ground force).
+    """
 
     com_kp: tuple = (15.0, 20.0, 120.0)  # [1/s^2], times m
     com_kd: tuple = (8.0, 9.0, 22.0)  # [1/s], times m
@@ -131,8 +147,9 @@ class PbcGains:
     f_min: float = 10.0  # minimum normal force per stance contact point [N]
     w_tangent: float = 4.0  # cost of a tangential force component relative to a normal one
     reg_force: float = 1e-3  # Lambda: regulariser of the force rows [N^2 / N^2]
-    reg_moment: float = 1e-4  # Lambda: regulariser of the moment rows
+    reg_moment: float = 1e-2  # Lambda: regulariser of the moment rows (see PbcGains docstring)
     damping: tuple = (4.0, 4.0, 4.0, 4.0, 1.0)  # motor-side damping [N m s/rad], per leg joint
+    swing_damping: tuple | None = None  # the swing leg's motor damping (None: ``damping``)
     hip_ori_kp: tuple = (150.0, 150.0, 50.0)  # pelvis-on-stance-hip spring [N m/rad] (world roll, pitch, yaw)
     hip_ori_kd: tuple = (15.0, 15.0, 5.0)  # pelvis-on-stance-hip damper [N m s/rad]
     hip_yaw_kp: float = 0.0  # optional weak posture spring on the swing hip yaw [N m/rad]
@@ -143,6 +160,37 @@ def _skew_into(S: np.ndarray, r) -> None:
     S[0, 1], S[0, 2] = -r[2], r[1]
     S[1, 0], S[1, 2] = r[2], -r[0]
     S[2, 0], S[2, 1] = -r[1], r[0]
+
+
+def _rotvec_error(quat, cw: float, sz: float):
+    """(e0, e1, e2) = :func:`stlc.sim.cassie.orientation_error` (quat, yaw) as Python floats, with
+    cw = cos(yaw / 2), sz = sin(yaw / 2) precomputed (one call per tick)."""
+    w, x, y, z = quat[0], -quat[1], -quat[2], -quat[3]
+    ew = cw * w - sz * z
+    ex = cw * x - sz * y
+    ey = cw * y + sz * x
+    ez = cw * z + sz * w
+    if ew < 0.0:
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    nn = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if nn < 1e-9:
+        return 2.0 * ex, 2.0 * ey, 2.0 * ez
+    k = 2.0 * math.atan2(nn, ew) / nn
+    return k * ex, k * ey, k * ez
+
+
+def _inv_transpose3(H):
+    """(H^T)^-1 of a 3x3 nested list (rows a_0, a_1, a_2): rows (a_1 x a_2, a_2 x a_0, a_0 x a_1) / det;
+    None when singular."""
+    (a, b, c), (d, e, f), (g, h, i) = H
+    c0 = (e * i - f * h, f * g - d * i, d * h - e * g)  # a_1 x a_2
+    c1 = (h * c - i * b, i * a - g * c, g * b - h * a)  # a_2 x a_0
+    c2 = (b * f - c * e, c * d - a * f, a * e - b * d)  # a_0 x a_1
+    det = a * c0[0] + b * c0[1] + c * c0[2]
+    if abs(det) < 1e-9:
+        return None
+    k = 1.0 / det
+    return [[k * x for x in c0], [k * x for x in c1], [k * x for x in c2]]
 
 
 def distribute_wrench(points, com, wrench, mu: float = 0.6, f_min: float = 10.0, f_max=None,
@@ -202,7 +250,7 @@ class PassivityController:
     """
 
     def __init__(self, model, gains=None, qp_every: int = 1, cmd_every: int | None = None,
-                 proj_every: int = 4, **ignored):
+                 proj_every: int = 8, **ignored):
         import mujoco
         from scipy.linalg.lapack import dposv
 
@@ -274,6 +322,24 @@ class PassivityController:
             axis = Rg.reshape(3, 3)[:, 2] * model.geom_size[gid, 1]
             heel_is_plus = np.allclose(model.geom_pos[gid] + axis, idx.foot_ends_local[s_][0])
             self._half_len.append(float(model.geom_size[gid, 1]) * (1.0 if heel_is_plus else -1.0))
+        self._perm = np.concatenate([self._dep_used, idx.act_dof])
+        self._Ga[idx.act_dof, np.arange(10)] = 1.0
+        self._Dblk = np.zeros((10, nv))
+        self._Dblk[np.arange(10), idx.act_dof] = -self.damping
+        self.mass_every = 4  # mass matrix of the swing feed-forward: every 4th refresh (8 ms)
+        self._dt = float(model.opt.timestep)
+        self._h = np.zeros(nv)
+        self._qm = np.zeros(10)
+        self._ft, self._lim, self._fxy = np.zeros(4), np.zeros(4), np.zeros(4)
+        self._psw = np.zeros((2, 3))
+        self._Mss = None
+        self._n_refresh = 0
+        self._proj_key = None
+        self._kp_l, self._kd_l = self._com_kp.tolist(), self._com_kd.tolist()
+        self._okp_l, self._okd_l, self._Ic_l = self._ori_kp.tolist(), self._ori_kd.tolist(), self._Ic.tolist()
+        self._hkp_l, self._hkd_l = self._hip_kp.tolist(), self._hip_kd.tolist()
+        self._int_ori_l = (0.0, 0.0, 0.0)
+        self._take_cmd(WbcCommand())
         # state
         self._tick = 0
         self._t_cmd = 0.0
@@ -309,6 +375,17 @@ class PassivityController:
     def reset_integrators(self):
         self.int_z = 0.0
         self.int_ori[:] = 0.0
+        self._int_ori_l = (0.0, 0.0, 0.0)
+
+    def _take_cmd(self, cmd: WbcCommand):
+        """Latch the references of a fresh command (extrapolated until the next one)."""
+        self._cp, self._cv, self._ca = (np.asarray(cmd.com_pos, float).tolist(), np.asarray(cmd.com_vel, float).tolist(),
+                                        np.asarray(cmd.com_acc, float).tolist())
+        self._sp = np.array(cmd.swing_pos, dtype=float)
+        self._sv = np.array(cmd.swing_vel, dtype=float)
+        self._sa = np.array(cmd.swing_acc, dtype=float)
+        self._cyaw_c, self._cyaw_s = math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw)
+        self._sp_l, self._sv_l, self._sa_l = self._sp.ravel().tolist(), self._sv.ravel().tolist(), self._sa.ravel().tolist()
 
     def will_solve(self) -> bool:
         """True on the ticks where the next :meth:`control` call wants a fresh :class:`WbcCommand`.
@@ -319,16 +396,18 @@ class PassivityController:
         return self._tick % self.cmd_every == 0
 
     def _projection(self, data) -> np.ndarray:
-        """G (nv, 16), qdot = G v: the loop-closed, rigid-spring model (identical to wbc's)."""
-        Jeq = data.efc_J[: 12 * self.m.nv].reshape(12, self.m.nv)
-        Ad = Jeq[:, self._dep_used]
-        AtA = Ad.T @ Ad
-        rhs = Ad.T @ Jeq[:, self.idx.ind_dof]
-        _, X, info = self._dposv(AtA, rhs, overwrite_a=1, overwrite_b=1)
+        """Ga (nv, 10): the motor columns of G, qdot = G v (the loop-closed, rigid-spring model of
+        :mod:`stlc.sim.wbc`); the dependent rows solve the 12 loop rows in the least-squares sense
+        (one permuted copy of the rows, one product, one Cholesky solve)."""
+        nv, nd = self.m.nv, len(self._dep_used)
+        Jeq = data.efc_J[: 12 * nv].reshape(12, nv)
+        Jp = np.take(Jeq, self._perm, axis=1)  # (12, nd + 10): dependent dofs, then the motors
+        MM = Jp[:, :nd].T @ Jp
+        _, X, info = self._dposv(MM[:, :nd], MM[:, nd:], overwrite_a=1, overwrite_b=1)
         if info != 0:
-            X = np.linalg.pinv(Ad, rcond=1e-6) @ Jeq[:, self.idx.ind_dof]
-        self._G[self._dep_used] = -X
-        return self._G
+            X = np.linalg.pinv(Jp[:, :nd], rcond=1e-6) @ Jp[:, nd:]
+        self._Ga[self._dep_used] = -X
+        return self._Ga
 
     # ------------------------------------------------------------------ control
     def control(self, data, cmd: WbcCommand) -> np.ndarray:
@@ -336,10 +415,11 @@ class PassivityController:
         t0 = _perf_counter() if self.solve_times is not None else 0.0
         if self._tick % self.cmd_every == 0:
             self._t_cmd = data.time
+            self._take_cmd(cmd)
         self._tick += 1
         try:
             tau = self._law(data, cmd, data.time - self._t_cmd)
-            ok = bool(np.isfinite(tau).all())
+            ok = math.isfinite(tau.sum())  # a NaN or an infinity anywhere makes the sum non-finite
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             tau, ok = None, False
             self.last_status = f"{type(exc).__name__}: {exc}"
@@ -352,61 +432,38 @@ class PassivityController:
         else:
             self.last_status = "ok"
         np.minimum(np.maximum(tau, self._neg_tau_max, out=tau), self._tau_max, out=tau)
-        data.ctrl[:] = tau * self._inv_gear
+        np.multiply(tau, self._inv_gear, out=data.ctrl)
         self.last_tau = tau
         if self.solve_times is not None:
             self.solve_times.append(_perf_counter() - t0)
         return tau
 
     def _foot_ends(self, data, side: int, out: np.ndarray) -> np.ndarray:
-        """The two capsule end points of a foot (heel, toe), as :func:`stlc.sim.wbc.foot_points`,
+        """The two capsule end points of a foot (heel, toe), as :func:`stlc.sim.cassie.foot_points`,
         from the geom frame (fewer numpy calls)."""
-        g = self.idx.foot_geom[side]
-        x = data.geom_xpos[g]
-        xm = data.geom_xmat[g]
-        hl = self._half_len[side]
-        ax0, ax1, ax2 = hl * xm[2], hl * xm[5], hl * xm[8]
-        out[0, 0], out[0, 1], out[0, 2] = x[0] + ax0, x[1] + ax1, x[2] + ax2
-        out[1, 0], out[1, 1], out[1, 2] = x[0] - ax0, x[1] - ax1, x[2] - ax2
+        out.flat[:] = self._foot_ends_list(data, side)
         return out
 
-    def _refresh_model(self, data, swing: int):
-        """The slowly varying pieces, every ``proj_every`` ticks: G and the swing feed-forward map."""
-        mj, m = self._mj, self.m
-        G = self._projection(data)
-        np.copyto(self._Ga, G[:, 6:])
-        self._P_ff = None
-        if swing >= 0 and self.g.swing_ff:
-            mj.mj_fullM(m, data, self._M)
-            Gs = self._Ga[:, 5 * swing:5 * swing + 5]
-            Mss = Gs.T @ self._M @ Gs
-            Jss = self._Js @ Gs  # the swing points' Jacobian of this tick (filled before the call)
-            JtJ = Jss.T @ Jss
-            JtJ.flat[::6] += 1e-4
-            # P = M_ss (J^T J + eps)^-1 J^T: tau_ff = P xddot_d (least-squares inverse kinematics)
-            _, X, info = self._dposv(JtJ, np.ascontiguousarray(Jss.T))
-            if info == 0:
-                self._P_ff = Mss @ X
-        self._proj_side = swing
-        # hip axes (world), for the pelvis moment delivered by the stance hips: -H tau_hip = M_p
-        for s_ in (LEFT, RIGHT):
-            H = data.xaxis[self._hip_jnt[s_]]  # rows: roll, yaw, pitch axes
-            try:
-                self._Hinv[s_] = np.linalg.inv(H.T)
-            except np.linalg.LinAlgError:
-                self._Hinv[s_] = np.zeros((3, 3))
+    def _foot_ends_list(self, data, side: int) -> list:
+        """The same as a flat list of 6 Python floats (heel xyz, toe xyz)."""
+        g = self.idx.foot_geom[side]
+        x0, x1, x2 = data.geom_xpos[g].tolist()
+        xm = data.geom_xmat[g].tolist()
+        hl = self._half_len[side]
+        ax0, ax1, ax2 = hl * xm[2], hl * xm[5], hl * xm[8]
+        return [x0 + ax0, x1 + ax1, x2 + ax2, x0 - ax0, x1 - ax1, x2 - ax2]
 
-    def _law(self, data, cmd: WbcCommand, tc: float) -> np.ndarray:
+    def _refresh(self, data, stance, sw: int):
+        """The slowly varying pieces, every ``proj_every`` ticks (and at every change of the contact
+        set): the loop projection G, the point Jacobians of the stance and swing feet (through G), the
+        force-distribution map B (f = B w), the hip axes, the swing feed-forward map, all stacked into
+        one motor map ``_Mall`` (10 x (3n + 15)) so that a tick is one matrix-vector product:
+
+            tau += _Mall @ (f (3n), M_p (3), F_swing (6), xddot_swing,d (6)).
+        """
         mj, m, idx, g = self._mj, self.m, self.idx, self.g
-        dt = m.opt.timestep
-        qvel = data.qvel
-        sw = cmd.swing_side
-        stance = self._stance_lists[bool(cmd.contact[0])][bool(cmd.contact[1])]
         n = 2 * len(stance)
-        # ---- all point Jacobians of this tick: stance contact points, then the swing points
-        Jr = self._Jraw
-        jp = self._jp
-        pts = self._pts
+        Jr, jp, pts = self._Jraw, self._jp, self._pts
         r = 0
         for s in stance:
             self._foot_ends(data, s, pts[r:r + 2])
@@ -423,85 +480,165 @@ class PassivityController:
                 Jr[3 * i:3 * i + 3] = jp
             self._Js = Jr[3 * r:3 * r + 6]
         nrow = 3 * (r + (2 if sw >= 0 else 0))
-        if self._tick_law % self.proj_every == 0 or sw != self._proj_side:
-            self._refresh_model(data, sw)
-        self._tick_law += 1
-        Ga = self._Ga
+        Ga = self._projection(data)
         JG = Jr[:nrow] @ Ga  # (nrow, 10): point velocities per unit motor velocity
-        h = data.qfrc_bias - data.qfrc_passive
-        tau = h @ Ga  # gravity / Coriolis (/ rod) compensation on the motors
-        tau -= self.damping * qvel[idx.act_dof]
-
-        # ---- centroidal outputs
-        pel = idx.pelvis
-        com = data.subtree_com[pel]
-        mj.mj_subtreeVel(m, data)
-        vcom = data.subtree_linvel[pel].copy()
-        self.last_vcom = vcom
-        if tc > 0.0:
-            e = cmd.com_pos + cmd.com_vel * tc + (0.5 * tc * tc) * cmd.com_acc - com
-            v_d = cmd.com_vel + cmd.com_acc * tc
-        else:
-            e = cmd.com_pos - com
-            v_d = cmd.com_vel
-        self.int_z = min(max(self.int_z + e[2] * dt, -0.05), 0.05)
-        acc = cmd.com_acc + self._com_kp * e + self._com_kd * (v_d - vcom)
-        acc[2] += g.com_ki_z * self.int_z + self._grav_z
-        if not cmd.com_xy_feedback:
-            acc[0] = cmd.com_acc[0]
-            acc[1] = cmd.com_acc[1]
-        omega = data.xmat[pel].reshape(3, 3) @ qvel[3:6]
-        e_R = _orientation_error(data.xquat[pel], cmd.yaw)
-        ori = self.int_ori
-        ori += e_R * dt
-        np.minimum(np.maximum(ori, -0.1, out=ori), 0.1, out=ori)
-        wrench = self._wrench
-        wrench[:3] = acc
-        wrench[:3] *= self.mass
-        wrench[3:] = self._Ic * (self._ori_kp * e_R - self._ori_kd * omega + g.ori_ki * ori)
-
-        # ---- force distribution over the stance points (closed form) and J^T
+        ncol = 3 * n + 15
+        Mall = np.zeros((10, ncol))
+        self._f_nom = None
         if n:
+            com = data.subtree_com[idx.pelvis]
             A = self._A[:, :3 * n]
-            S = self._S
+            c0, c1, c2 = com.tolist()
+            P = pts[:n].tolist()
             for i in range(n):
-                _skew_into(S, pts[i] - com)
-                A[3:6, 3 * i:3 * i + 3] = S
+                r0, r1, r2 = P[i][0] - c0, P[i][1] - c1, P[i][2] - c2
+                A[3:6, 3 * i:3 * i + 3] = ((0.0, -r2, r1), (r2, 0.0, -r0), (-r1, r0, 0.0))
             AW = A * self._winv[:3 * n]
             K = AW @ A.T
             K.flat[::7] += self._reg
-            _, y, info = self._dposv(K, wrench)
+            _, X, info = self._dposv(K, AW)  # X = K^-1 A W^-1 (6, 3n); B = X^T
             if info != 0:
                 raise np.linalg.LinAlgError("force distribution: singular")
-            f = (AW.T @ y).reshape(n, 3)
-            mx = cmd.max_normal
-            fmax = None
-            if mx[0] != np.inf or mx[1] != np.inf:
-                fmax = np.repeat([0.5 * mx[s] for s in stance], 2)
-            _clamp_cone(f, g.mu, g.f_min, fmax)
-            self.last_forces = f
-            tau -= f.ravel() @ JG[:3 * n]
-            # the stance hip(s) hold the pelvis: a rotational spring-damper between pelvis and world,
-            # realised as the moment M_p the stance hips exert on the pelvis (-H tau_hip = M_p)
-            Mp = (self._hip_kp * e_R - self._hip_kd * omega) * (1.0 / len(stance))
-            for s in stance:
-                tau[5 * s:5 * s + 3] -= self._Hinv[s] @ Mp
-
-        # ---- swing foot impedance (+ feed-forward)
+            self._B = np.ascontiguousarray(X.T)
+            Mall[:, :3 * n] = -JG[:3 * n].T
+            for s in stance:  # -H_s tau_hip = M_p / n_stance
+                Hinv = _inv_transpose3(data.xaxis[self._hip_jnt[s]].tolist())  # rows: roll, yaw, pitch axes
+                if Hinv is not None:
+                    Mall[5 * s:5 * s + 3, 3 * n:3 * n + 3] = Hinv
+                    Mall[5 * s:5 * s + 3, 3 * n:3 * n + 3] *= -1.0 / len(stance)
         if sw >= 0:
-            p = pts[n:n + 2]
-            r0 = 3 * n
-            if tc > 0.0:
-                xd = cmd.swing_pos + cmd.swing_vel * tc + (0.5 * tc * tc) * cmd.swing_acc
-                vd = cmd.swing_vel + cmd.swing_acc * tc
-            else:
-                xd, vd = cmd.swing_pos, cmd.swing_vel
-            F = g.swing_kp * (xd - p).ravel() + g.swing_kd * (vd.ravel() - self._Js @ qvel)
             cols = slice(5 * sw, 5 * sw + 5)
-            tau[cols] += F @ JG[r0:r0 + 6, cols]
-            if self._P_ff is not None:
-                tau[cols] += self._P_ff @ cmd.swing_acc.ravel()
-            if g.hip_yaw_kp > 0.0:
-                j = 5 * sw + 1
-                tau[j] -= g.hip_yaw_kp * data.qpos[idx.act_qpos[j]]
+            r0 = 3 * n
+            Mall[cols, 3 * n + 3:3 * n + 9] = JG[r0:r0 + 6, cols].T
+            if g.swing_ff:
+                # the swing leg's motor-space inertia (loops closed) changes slowly: refreshed every
+                # ``mass_every`` refreshes and at every new swing leg
+                if self._Mss is None or self._proj_side != sw or self._n_refresh % self.mass_every == 0:
+                    mj.mj_fullM(m, data, self._M)
+                    Gs = Ga[:, cols]
+                    self._Mss = Gs.T @ self._M @ Gs
+                Jss = JG[r0:r0 + 6, cols]
+                JtJ = Jss.T @ Jss
+                JtJ.flat[::6] += 1e-4
+                # P = M_ss (J^T J + eps)^-1 J^T: tau_ff = P xddot_d (least-squares inverse kinematics)
+                _, X, info = self._dposv(JtJ, np.ascontiguousarray(Jss.T))
+                if info == 0:
+                    Mall[cols, 3 * n + 9:3 * n + 15] = self._Mss @ X
+        self._Mall = Mall
+        # one map for the whole tick: tau = Mbig @ (h (nv), qvel (nv), f, M_p, F_pos, xddot_d); the
+        # velocity block holds the motor damping and the swing damping -k_d J_s^T J_s qvel
+        nv = m.nv
+        Mbig = np.zeros((10, 2 * nv + ncol))
+        Mbig[:, :nv] = Ga.T
+        Mbig[:, nv:2 * nv] = self._Dblk
+        if sw >= 0 and g.swing_damping is not None:
+            for j in range(5):
+                Mbig[5 * sw + j, nv + idx.act_dof[5 * sw + j]] = -g.swing_damping[j]
+        if sw >= 0:
+            Mbig[:, nv:2 * nv] -= g.swing_kd * (Mall[:, 3 * n + 3:3 * n + 9] @ self._Js)
+        Mbig[:, 2 * nv:] = Mall
+        self._Mbig = Mbig
+        self._v = np.zeros(2 * nv + ncol)
+        self._z = np.zeros(ncol)
+        self._n = n
+        self._proj_side = sw
+        self._proj_key = (stance, sw)
+        self._n_refresh += 1
+
+    def _law(self, data, cmd: WbcCommand, tc: float) -> np.ndarray:
+        """One tick of the law (module docstring) on the current state, with the maps of the last
+        :meth:`_refresh`: the small vectors are Python floats (cheaper than numpy at this size), and
+        the torques are one matrix-vector product ``_Mbig @ v``."""
+        mj, m, idx, g = self._mj, self.m, self.idx, self.g
+        dt = self._dt
+        qvel = data.qvel
+        sw = cmd.swing_side
+        stance = self._stance_lists[bool(cmd.contact[0])][bool(cmd.contact[1])]
+        if self._tick_law % self.proj_every == 0 or self._proj_key != (stance, sw):
+            self._refresh(data, stance, sw)
+        self._tick_law += 1
+        n = self._n
+        nv = m.nv
+        v = self._v
+        np.subtract(data.qfrc_bias, data.qfrc_passive, out=v[:nv])
+        v[nv:2 * nv] = qvel
+
+        # ---- centroidal outputs (Python floats)
+        pel = idx.pelvis
+        cx, cy, cz = data.subtree_com[pel].tolist()
+        mj.mj_subtreeVel(m, data)
+        vcom = data.subtree_linvel[pel]
+        self.last_vcom = vcom.copy()
+        vx, vy, vz = vcom.tolist()
+        px, py, pz = self._cp
+        ux, uy, uz = self._cv
+        ax, ay, az = self._ca
+        if tc > 0.0:
+            hh = 0.5 * tc * tc
+            px, py, pz = px + ux * tc + hh * ax, py + uy * tc + hh * ay, pz + uz * tc + hh * az
+            ux, uy, uz = ux + ax * tc, uy + ay * tc, uz + az * tc
+        ez = pz - cz
+        self.int_z = iz = min(max(self.int_z + ez * dt, -0.05), 0.05)
+        kp, kd = self._kp_l, self._kd_l
+        mass = self.mass
+        fz_d = mass * (az + kp[2] * ez + kd[2] * (uz - vz) + g.com_ki_z * iz + self._grav_z)
+        if cmd.com_xy_feedback:
+            fx_d = mass * (ax + kp[0] * (px - cx) + kd[0] * (ux - vx))
+            fy_d = mass * (ay + kp[1] * (py - cy) + kd[1] * (uy - vy))
+        else:
+            fx_d, fy_d = mass * ax, mass * ay
+        R = data.xmat[pel].tolist()
+        w0, w1, w2 = qvel[3:6].tolist()
+        o0 = R[0] * w0 + R[1] * w1 + R[2] * w2
+        o1 = R[3] * w0 + R[4] * w1 + R[5] * w2
+        o2 = R[6] * w0 + R[7] * w1 + R[8] * w2
+        e0, e1, e2 = _rotvec_error(data.xquat[pel].tolist(), self._cyaw_c, self._cyaw_s)
+        i0, i1, i2 = self._int_ori_l
+        i0 = min(max(i0 + e0 * dt, -0.1), 0.1)
+        i1 = min(max(i1 + e1 * dt, -0.1), 0.1)
+        i2 = min(max(i2 + e2 * dt, -0.1), 0.1)
+        self._int_ori_l = (i0, i1, i2)
+        okp, okd, Ic, ki = self._okp_l, self._okd_l, self._Ic_l, g.ori_ki
+        z = []
+
+        # ---- force distribution over the stance points (closed form), clamped onto the cone
+        if n:
+            f = (self._B @ [fx_d, fy_d, fz_d, Ic[0] * (okp[0] * e0 - okd[0] * o0 + ki * i0),
+                            Ic[1] * (okp[1] * e1 - okd[1] * o1 + ki * i1),
+                            Ic[2] * (okp[2] * e2 - okd[2] * o2 + ki * i2)]).tolist()
+            mx = cmd.max_normal
+            fmin, mu = g.f_min, g.mu
+            for i in range(n):
+                fx, fy, fz = f[3 * i], f[3 * i + 1], f[3 * i + 2]
+                if fz < fmin:
+                    fz = fmin
+                top = 0.5 * mx[stance[i >> 1]]
+                if fz > top:
+                    fz = max(top, fmin)
+                lim = mu * fz
+                ft2 = fx * fx + fy * fy
+                if ft2 > lim * lim:
+                    s = lim / math.sqrt(ft2)
+                    fx, fy = fx * s, fy * s
+                z += (fx, fy, fz)
+            hk, hd = self._hkp_l, self._hkd_l
+            z += (hk[0] * e0 - hd[0] * o0, hk[1] * e1 - hd[1] * o1, hk[2] * e2 - hd[2] * o2)
+            self.last_forces = z[:3 * n]
+
+        # ---- swing foot impedance (position part; its damping is in _Mbig) + feed-forward
+        if sw >= 0:
+            p = self._foot_ends_list(data, sw)
+            sp, sv, sa = self._sp_l, self._sv_l, self._sa_l
+            kps, kds = g.swing_kp, g.swing_kd
+            if tc > 0.0:
+                hh = 0.5 * tc * tc
+                z += [kps * (sp[j] + sv[j] * tc + hh * sa[j] - p[j]) + kds * (sv[j] + sa[j] * tc) for j in range(6)]
+            else:
+                z += [kps * (sp[j] - p[j]) + kds * sv[j] for j in range(6)]
+            z += sa
+        v[2 * nv:2 * nv + len(z)] = z
+        tau = self._Mbig @ v
+        if sw >= 0 and g.hip_yaw_kp > 0.0:
+            j = 5 * sw + 1
+            tau[j] -= g.hip_yaw_kp * data.qpos[idx.act_qpos[j]]
         return tau

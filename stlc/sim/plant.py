@@ -51,6 +51,7 @@ class CassiePlant:
         self.rel_ends = [self.foot_points(s) - self.foot_pivot(s) for s in (LEFT, RIGHT)]
         self.r = self.idx.foot_radius
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._f6 = np.zeros(6)
 
     def foot_points(self, side) -> np.ndarray:
         return self._foot_points(self.m, self.d, self.idx, side)
@@ -76,13 +77,12 @@ class CassiePlant:
         if d.ncon == 0:
             return 0.0
         g = self.idx.foot_geom[side]
-        geoms = d.contact.geom[: d.ncon]
-        hits = np.nonzero((geoms[:, 0] == g) | (geoms[:, 1] == g))[0]
         tot = 0.0
-        f6 = np.zeros(6)
-        for i in hits:
-            self.mj.mj_contactForce(self.m, d, int(i), f6)
-            tot += abs(f6[0])
+        f6 = self._f6
+        for i, (g1, g2) in enumerate(d.contact.geom[: d.ncon].tolist()):
+            if g1 == g or g2 == g:
+                self.mj.mj_contactForce(self.m, d, i, f6)
+                tot += abs(float(f6[0]))
         return tot
 
     def com_vel(self) -> np.ndarray:
@@ -104,13 +104,13 @@ class CassiePlant:
                                        mass=idx.mass)
 
     def tilt(self) -> float:
-        R = self.d.xmat[self.idx.pelvis].reshape(3, 3)
-        return math.acos(max(-1.0, min(1.0, R[2, 2])))
+        r22 = float(self.d.xmat[self.idx.pelvis, 8])
+        return math.acos(max(-1.0, min(1.0, r22)))
 
     def fall_check(self, fall_height: float, fall_tilt: float, tilt: float) -> tuple:
         """(why it fell or "", leg-leg contacts now); raises :class:`SimulationUnstable`."""
         m, d = self.m, self.d
-        if d.warning[self.bad_qacc].number > 0 or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if d.warning[self.bad_qacc].number > 0 or not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
             raise SimulationUnstable(f"the simulation became numerically unstable at t = {d.time:.3f} s "
                                      "(MuJoCo: bad accelerations); was an input extreme?")
         if d.qpos[2] < fall_height:
@@ -119,7 +119,7 @@ class CassiePlant:
             return f"pelvis tilt {math.degrees(tilt):.0f} deg", 0
         floor, feet, leg = self.floor_id, self.foot_geoms, self.geom_leg
         contacts = 0
-        for g1, g2 in d.contact.geom[: d.ncon]:
+        for g1, g2 in d.contact.geom[: d.ncon].tolist():
             if (g1 == floor and g2 not in feet) or (g2 == floor and g1 not in feet):
                 other = g2 if g1 == floor else g1
                 return f"non-foot contact with the floor ({m.body(m.geom_bodyid[other]).name})", contacts

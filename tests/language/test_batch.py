@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import stlc
-from conformance import CONFORMANCE, LOGSUMEXP, load_row
+from conformance import CONFORMANCE, load_row
 
 
 def batch_of(row, rng, b=4):

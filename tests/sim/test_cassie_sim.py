@@ -1,5 +1,4 @@
 """Closed-loop tests on the MuJoCo Cassie model (skipped when the model cannot be loaded)."""
-import math
 
 import numpy as np
 import pytest

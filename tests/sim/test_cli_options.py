@@ -94,3 +94,34 @@ def test_sim_and_walk_push_have_the_same_form_and_defaults():
         assert (w.force, w.direction_deg, w.phase, w.duration) == (s.force, s.direction_deg, s.phase, s.duration)
     s = SimPush.parse("150,90")
     assert (s.phase, s.duration) == (0.0, 0.1)
+
+
+@pytest.mark.parametrize("value, needle", [("soon", "measured"), ("nan", "--planner-latency"),
+                                           ("-0.01", "--planner-latency"), ("5", "--planner-latency")])
+def test_bad_planner_latency_exits_2_before_simulating(value, needle, tmp_path, capsys):
+    rc, out, err, wall = _main(["sim", f"--planner-latency={value}", "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert rc == 2, err
+    assert err.startswith("stlc: error[E701]") and needle in err
+    assert wall < 10
+
+
+def test_planner_latency_and_wbc_values_are_parsed():
+    import argparse
+
+    from stlc.sim import cli as sim_cli
+
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers()
+    sim_cli.add_parser(sub)
+    a = p.parse_args(["sim"])
+    assert a.wbc == sim_cli.DEFAULT_WBC and sim_cli.parse_latency(a.planner_latency) == 0.033
+    assert sim_cli.parse_latency("measured") == "measured" and sim_cli.parse_latency("0.033") == 0.033
+    assert sim_cli.parse_latency("0") == 0.0
+    assert p.parse_args(["sim", "--wbc", "passivity"]).wbc == "passivity"
+
+
+def test_unknown_wbc_exits_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["sim", "--wbc", "lqr", "--out", str(tmp_path / "o"), "--quiet"])
+    assert exc.value.code == 2
+    assert "--wbc" in capsys.readouterr().err

@@ -170,3 +170,110 @@ def test_drop_in_interface(model):
     c.reset_integrators()
     c.solve_times = []
     assert c.last_vcom.shape == (3,)
+
+
+# ---------------------------------------------------------------- the closed loop with the passivity controller
+def _walk(model, **kw):
+    from stlc.sim.run import SimConfig, simulate
+
+    cfg = dict(planner="alip", speed=0.3, duration=10.0, wbc="passivity", check_spec=False)
+    cfg.update(kw)
+    return simulate(SimConfig(**cfg), model=model)
+
+
+@pytest.mark.menagerie
+@pytest.mark.slow
+def test_passivity_walks_10_s(model):
+    """10 s at 0.3 m/s (ALIP, the 33 ms planner budget as latency): no fall, no fallback command, no
+    leg contact; CoM height within 5 mm rms and footholds within 3 cm of the plan on average
+    (measured: 1.6 mm, 9 mm)."""
+    r = _walk(model, planner_latency=0.033, record_timing=True)
+    assert not r.fell, r.fall_reason
+    assert r.qp_failures == 0 and r.leg_contacts == 0
+    assert len(r.steps) >= 25
+    assert r.tracking["com_height_rms_m"] < 0.005
+    assert r.tracking["touchdown_error_mean_m"] < 0.03
+    assert abs(r.tracking["walk_speed_mps"] - 0.3) < 0.05
+    assert r.planner_overruns == 0  # the ALIP planner takes ~0.1 ms of its 33 ms
+    # every tick ran the law: one control call (one timing) per physics step
+    assert len(r.timing["qp_s"]) == int(round(r.sim_time / model.opt.timestep))
+
+
+@pytest.mark.menagerie
+@pytest.mark.slow
+def test_passivity_recovers_a_push(model):
+    """10 N s outward (-90 deg at phase 0.25 of a left stance) at 0.3 m/s: recovered (as with the QP)."""
+    from stlc.loco.push import Push
+
+    r = _walk(model, duration=6.0, push=Push(100.0, -90.0, 0.25, 0.1, after=2.0))
+    assert r.push_time is not None and not r.fell and r.leg_contacts == 0
+
+
+@pytest.mark.menagerie
+@pytest.mark.slow
+def test_passivity_huge_push_is_a_detected_fall(model):
+    """80 N s sideways cannot be recovered: the run ends with a fall, never with a NaN command."""
+    from stlc.loco.push import Push
+
+    r = _walk(model, duration=6.0, push=Push(400.0, -90.0, 0.25, 0.2, after=2.0))
+    assert r.push_time is not None and r.fell and r.fall_time is not None and r.fall_reason
+    assert r.qp_failures == 0
+    assert np.isfinite(r.trace["com_x"]).all()
+
+
+@pytest.mark.menagerie
+def test_planner_latency_is_honoured_on_the_plan_queue(model):
+    """A plan made at t with planner_latency = 33 ms is not in effect before t + 33 ms and is at
+    t + 33 ms (a stub planner; the loop's own replan / _apply_pending)."""
+    from stlc.loco.planning import Plan
+    from stlc.sim.config import SimConfig
+    from stlc.sim.loop import ClosedLoop
+
+    class Stub:
+        rate_hz = 30.0
+
+        def plan(self, state, t):
+            return Plan(footholds=np.array([[t, 0.0]]), step_durations=np.array([0.35]), com_height=0.8,
+                        com_vel=np.zeros(2), stance_side=1, t_plan=t)
+
+    loop = ClosedLoop(SimConfig(planner_latency=0.033), planner=Stub(), model=model)
+    loop.replan(1.0)  # the first plan of a walk: nothing to hold meanwhile, in effect at once
+    first = loop.plan
+    assert first.t_plan == 1.0 and not loop.pending
+    loop.replan(2.0)
+    assert len(loop.pending) == 1 and loop.pending[0][0] == pytest.approx(2.033)
+    for t in (2.0, 2.01, 2.0325):
+        loop._apply_pending(t)
+        assert loop.plan is first
+    loop._apply_pending(2.033)
+    assert loop.plan is not first and loop.plan.t_plan == 2.0 and not loop.pending
+    # a solve slower than the 1/30 s budget is counted
+    n0 = loop.plan_overruns
+    loop.plan_budget = -1.0
+    loop.replan(3.0)
+    assert loop.plan_overruns == n0 + 1
+
+
+def test_tick_orientation_error_equals_the_shared_one():
+    """The law's Python-float rotation-vector error is stlc.sim.cassie.orientation_error."""
+    import math as _m
+
+    from stlc.sim.cassie import orientation_error
+    from stlc.sim.passivity import _rotvec_error
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        yaw = rng.uniform(-3, 3)
+        ref = orientation_error(q, yaw)
+        got = _rotvec_error(q.tolist(), _m.cos(0.5 * yaw), _m.sin(0.5 * yaw))
+        assert np.allclose(got, ref, atol=1e-12)
+
+
+def test_inverse_transpose_3x3():
+    from stlc.sim.passivity import _inv_transpose3
+
+    H = np.random.default_rng(1).normal(size=(3, 3))
+    assert np.allclose(_inv_transpose3(H.tolist()), np.linalg.inv(H.T), atol=1e-12)
+    assert _inv_transpose3([[1, 0, 0], [1, 0, 0], [0, 0, 1]]) is None
