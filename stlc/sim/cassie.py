@@ -90,12 +90,15 @@ class WbcCommand:
 
 
 def orientation_error(quat, yaw: float) -> np.ndarray:
-    """World-frame rotation vector of q_des * q^-1, q_des = yaw about z (roll = pitch = 0).
+    """World-frame rotation vector of q_des * q^-1, q_des = yaw about z (roll = pitch = 0)."""
+    return np.array(rotvec_error(quat, math.cos(0.5 * yaw), math.sin(0.5 * yaw)))
 
-    Pure-Python quaternion algebra: for one 3-vector this is ~10x cheaper than numpy on 3x3 matrices.
-    """
+
+def rotvec_error(quat, cw: float, sz: float) -> tuple[float, float, float]:
+    """:func:`orientation_error` as three Python floats, with ``cw = cos(yaw / 2)`` and
+    ``sz = sin(yaw / 2)`` given (the 2 kHz controller precomputes them). Pure-Python quaternion
+    algebra: for one 3-vector this is ~10x cheaper than numpy on 3x3 matrices."""
     w, x, y, z = float(quat[0]), -float(quat[1]), -float(quat[2]), -float(quat[3])  # q^-1 (unit q)
-    cw, sz = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     # (cw, 0, 0, sz) * (w, x, y, z)
     ew = cw * w - sz * z
     ex = cw * x - sz * y
@@ -105,6 +108,6 @@ def orientation_error(quat, yaw: float) -> np.ndarray:
         ew, ex, ey, ez = -ew, -ex, -ey, -ez
     n = math.sqrt(ex * ex + ey * ey + ez * ez)
     if n < 1e-9:
-        return np.array([2.0 * ex, 2.0 * ey, 2.0 * ez])
+        return 2.0 * ex, 2.0 * ey, 2.0 * ez
     k = 2.0 * math.atan2(n, ew) / n
-    return np.array([k * ex, k * ey, k * ez])
+    return k * ex, k * ey, k * ez

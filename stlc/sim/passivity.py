@@ -116,7 +116,7 @@ from time import perf_counter as _perf_counter
 
 import numpy as np
 
-from .cassie import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand
+from .cassie import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand, rotvec_error
 
 __all__ = ["PbcGains", "PassivityController", "distribute_wrench"]
 
@@ -160,23 +160,6 @@ def _skew_into(S: np.ndarray, r) -> None:
     S[0, 1], S[0, 2] = -r[2], r[1]
     S[1, 0], S[1, 2] = r[2], -r[0]
     S[2, 0], S[2, 1] = -r[1], r[0]
-
-
-def _rotvec_error(quat, cw: float, sz: float):
-    """(e0, e1, e2) = :func:`stlc.sim.cassie.orientation_error` (quat, yaw) as Python floats, with
-    cw = cos(yaw / 2), sz = sin(yaw / 2) precomputed (one call per tick)."""
-    w, x, y, z = quat[0], -quat[1], -quat[2], -quat[3]
-    ew = cw * w - sz * z
-    ex = cw * x - sz * y
-    ey = cw * y + sz * x
-    ez = cw * z + sz * w
-    if ew < 0.0:
-        ew, ex, ey, ez = -ew, -ex, -ey, -ez
-    nn = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if nn < 1e-9:
-        return 2.0 * ex, 2.0 * ey, 2.0 * ez
-    k = 2.0 * math.atan2(nn, ew) / nn
-    return k * ex, k * ey, k * ez
 
 
 def _inv_transpose3(H):
@@ -592,7 +575,7 @@ class PassivityController:
         o0 = R[0] * w0 + R[1] * w1 + R[2] * w2
         o1 = R[3] * w0 + R[4] * w1 + R[5] * w2
         o2 = R[6] * w0 + R[7] * w1 + R[8] * w2
-        e0, e1, e2 = _rotvec_error(data.xquat[pel].tolist(), self._cyaw_c, self._cyaw_s)
+        e0, e1, e2 = rotvec_error(data.xquat[pel].tolist(), self._cyaw_c, self._cyaw_s)
         i0, i1, i2 = self._int_ori_l
         i0 = min(max(i0 + e0 * dt, -0.1), 0.1)
         i1 = min(max(i1 + e1 * dt, -0.1), 0.1)

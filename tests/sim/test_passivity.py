@@ -254,23 +254,6 @@ def test_planner_latency_is_honoured_on_the_plan_queue(model):
     assert loop.plan_overruns == n0 + 1
 
 
-def test_tick_orientation_error_equals_the_shared_one():
-    """The law's Python-float rotation-vector error is stlc.sim.cassie.orientation_error."""
-    import math as _m
-
-    from stlc.sim.cassie import orientation_error
-    from stlc.sim.passivity import _rotvec_error
-
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        yaw = rng.uniform(-3, 3)
-        ref = orientation_error(q, yaw)
-        got = _rotvec_error(q.tolist(), _m.cos(0.5 * yaw), _m.sin(0.5 * yaw))
-        assert np.allclose(got, ref, atol=1e-12)
-
-
 def test_inverse_transpose_3x3():
     from stlc.sim.passivity import _inv_transpose3
 
