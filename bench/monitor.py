@@ -8,8 +8,8 @@ For each formula and N, the full robustness signal (every sample) is computed by
 
 * ``stlc``: ``Document.robustness(name, signals, dt)``, the public API (parse and discretise are done
   once, outside the timing, as a user would load a spec once and monitor many traces);
-* ``stlc core``: the same without the API's per-call work (discretising the spec, validating the
-  signals): ``stlc.monitor.robustness_signal`` on the discretised formula, the monitor proper;
+* ``stlc core``: the compiled evaluator ``doc.compiled(name, dt).evaluator()`` called directly (what
+  ``Document.robustness`` runs after looking it up: the planned steps, the cheap signal checks);
 * ``rtamt``: ``StlDiscreteTimeSpecification.evaluate`` (offline, discrete time), with the bounds written
   in samples and integer time stamps (period 1), which is the same semantics (checked below);
 * ``numpy``: a hand-written vectorised evaluation of the same formula (an independent van Herk /
@@ -42,7 +42,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 import stlc
-from stlc.monitor import NumpyOps, robustness_signal
+from stlc.monitor import NumpyOps
 
 from machine import machine_line
 
@@ -253,8 +253,9 @@ def main(argv=None) -> int:
                 swv_t = median_p95(timed(lambda: hand(x, y, window_swv), max(3, args.repeat // 3)))[0]
             stlc_t = median_p95(timed(lambda: doc.robustness("phi", signals, DT, check_horizon=False), args.repeat))
             hand_t = median_p95(timed(lambda: hand(x, y), args.repeat))
-            formula = doc.discretised("phi", DT)
-            core_t = median_p95(timed(lambda: robustness_signal(formula, signals, DT), args.repeat))
+            ev = doc.compiled("phi", DT).evaluator()
+            assert np.array_equal(ev(signals, check_horizon=False), ref)
+            core_t = median_p95(timed(lambda: ev(signals, check_horizon=False), args.repeat))
             rt = None
             if have_rtamt:
                 projected = None if rtamt_per_sample is None else rtamt_per_sample * n

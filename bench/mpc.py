@@ -11,14 +11,15 @@ Wall and CPU (thread) times are both reported: on a shared machine the CPU time 
 "pushed" is ticks that saw a push / ticks whose plan kept the touchdown (a second solve: the tick's
 time includes both; see "Pushes" in stlc/loco/mpc.py).
 Variants side by side: the leg self-collision constraint as the learned clearance (``collision="mlp"``,
-the default, issue 13) and as the ellipse stand-in, both compiled to C, in the same run and on the same
-pushed walk; optionally IPOPT only and casadi's SX virtual machine (``--all``); the ALIP baseline's
-per-tick cost for scale. Targets: issue 4 median <= 5 ms, p95 <= 10 ms; issue 13 (MLP) median <= 4 ms,
+issue 13: IPOPT with the structured exact derivatives of stlc.collision.swing; FATROP takes no user
+derivatives) and as the ellipse stand-in (FATROP, IPOPT as backup), both compiled to C, in the same
+run and on the same pushed walk; optionally the ellipse with IPOPT only (the same solver as the MLP's)
+and the MLP in casadi's SX virtual machine (``--all``); the ALIP baseline's per-tick cost for scale. Targets: issue 4 median <= 5 ms, p95 <= 10 ms; issue 13 (MLP) median <= 4 ms,
 p95 <= 10 ms on a 2.0 GHz Xeon core.
 
 Where the time goes (printed under each variant): the solver's own timers summed over the walk
 (casadi ``t_proc_*``: objective, constraints, their Jacobian, the Hessian of the Lagrangian; the rest of
-``t_proc_total`` is the solver itself: linear algebra, line search), the iterations per solve, and the
+the solver calls' wall time is the solver itself: linear algebra, line search), the iterations per solve, and the
 time of the second ("kept touchdown") solves under a push.
 """
 
@@ -67,11 +68,14 @@ class SolverTimer:
         self.solver, self.sums, self.calls = solver, sums, calls
 
     def __call__(self, **kw):
+        t0 = time.perf_counter()
         try:
             return self.solver(**kw)
         finally:
+            # the whole call (casadi 3.8 reports no t_proc_total with print_time off)
+            self.sums["total"] = self.sums.get("total", 0.0) + time.perf_counter() - t0
             for k, v in self.solver.stats().items():
-                if k.startswith("t_proc_") and isinstance(v, float):
+                if k.startswith("t_wall_nlp") and isinstance(v, float):
                     self.sums[k[7:]] = self.sums.get(k[7:], 0.0) + v
                 elif k.startswith("n_call_") and isinstance(v, int):
                     self.calls[k[7:]] = self.calls.get(k[7:], 0) + v
@@ -86,9 +90,12 @@ class Timed:
     def __init__(self, ctrl):
         self.ctrl, self.kept_time, self.solves = ctrl, 0.0, 0
         self.timers = {}
+        wrapped = {}   # one timer per solver object (with the MLP, "fatrop" and "ipopt" are one IPOPT)
         for name, solver in list(ctrl.solvers.items()):
-            self.timers[name] = ({}, {})
-            ctrl.solvers[name] = SolverTimer(solver, *self.timers[name])
+            if id(solver) not in wrapped:
+                self.timers[solver.name().replace("stl_mpc_", "")] = ({}, {})
+                wrapped[id(solver)] = SolverTimer(solver, *self.timers[solver.name().replace("stl_mpc_", "")])
+            ctrl.solvers[name] = wrapped[id(solver)]
         inner_solve, inner_nlp = ctrl.solve, ctrl._solve_nlp
         tick = {"n": 0}
 
@@ -150,14 +157,15 @@ def main(argv=None):
 
     gait = Gait()
     doc = load_loco_spec(gait)
-    variants = [("mlp, fatrop+ipopt, C", dict(codegen=True, collision="mlp")),
+    variants = [("mlp, ipopt, C", dict(codegen=True, collision="mlp")),
                 ("ellipse, fatrop+ipopt, C", dict(codegen=True, collision="ellipse"))]
+    if a.all:
+        variants.append(("ellipse, ipopt only, C", dict(codegen=True, collision="ellipse", solver="ipopt",
+                                                        backup_solver=None)))
+        if not a.no_vm:
+            variants.append(("mlp, ipopt, SX VM", dict(codegen=False, collision="mlp")))
     if a.only:
         variants = [v for v in variants if v[1]["collision"] == a.only]
-    if a.all:
-        variants.append(("mlp, ipopt only, C", dict(codegen=True, solver="ipopt", backup_solver=None)))
-        if not a.no_vm:
-            variants.append(("mlp, fatrop+ipopt, SX VM", dict(codegen=False)))
     print(f"# {machine_line()}, python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f}")
     hdr = (f"{'controller':<22} {'ticks':>5} {'solved':>6} {'backup':>6} {'relaxed':>7} {'fallback':>8} {'pushed':>7} {'conv':>7} "

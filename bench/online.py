@@ -1,7 +1,16 @@
-"""Per-sample cost of the online monitor, against rtamt's Python online monitor, side by side.
+"""Per-sample cost of the online monitor, against rtamt's Python online monitor and sentil, side by side.
 
     python bench/online.py            # full run (a few minutes at most: rtamt is slow)
     python bench/online.py --quick    # fewer samples
+    /work/peers-venv-online/bin/python bench/online.py --peers-only   # the sentil table alone
+
+Second table (issue 16): mstlo's published formulas f1-f4 and b at dt = 1 on a 20,000-sample chirp,
+stlc's ``update``/``step``/``update_many`` (blocks of 100 and 1000 samples, per sample) against sentil
+0.3.1's ``OnlineMonitor.update(t, dict)`` (Rust, PyO3) when sentil is importable in the running venv
+(install it beside the project, never into the dev venv: ``pip install sentil==0.3.1``), skipped with a
+note otherwise. Values are compared first: sentil's resolved value of sample ``k`` with stlc's; for ``b``
+(an unbounded ``always``, rejected online by stlc with E601) stlc streams the body and sentil's upper
+bound is compared with the running minimum of stlc's final body values.
 
 For each formula both monitors are fed the same synthetic trace one sample at a time, as a control loop
 would: stlc with ``OnlineMonitor.update(t, {signal: value})``, rtamt with
@@ -188,17 +197,126 @@ def time_rtamt(text: str, signals: list[str], trace, n: int):
     return (CLOCK() - t0) / n
 
 
+# --------------------------------------------------------------------------- issue 16: sentil
+
+PEER_SPECS = """signal x, y
+spec f1 = (x < 0.5) and (x > -0.5)
+spec f2 = always[0, 1000] ((x > 0.5) implies eventually[0, 100] (x < 0))
+spec f3 = (x < 0.5) until[0, 1000] (x < 0)
+spec f4 = always[0, 100] (x < 0.5) or always[100, 150] (x > 0)
+spec b_body = (x > 0) implies eventually[0, 50] (y < 1)
+"""
+SENTIL = {"f1": "(x < 0.5) && (x > -0.5)", "f2": "G[0,1000](x > 0.5 -> F[0,100] x < 0)",
+          "f3": "(x < 0.5) U[0,1000] (x < 0)", "f4": "G[0,100](x < 0.5) || G[100,150](x > 0)",
+          "b_body": "G(x > 0 -> F[0,50] y < 1)"}
+
+
+def chirp(n: int) -> dict[str, np.ndarray]:
+    """A linear chirp in x (0.001 to 0.021 cycles per sample) and a slower one in y (mstlo's kind of trace)."""
+    t = np.arange(n, dtype=float)
+    return {"x": np.sin(2 * np.pi * (0.001 + 0.01 * t / n) * t),
+            "y": 1.0 + np.cos(2 * np.pi * (0.002 + 0.005 * t / n) * t)}
+
+
+def check_sentil(doc, name, trace, n) -> str:
+    """Compare sentil's resolved values (or, for b, its upper bound) with stlc's; a note."""
+    import sentil
+
+    mon, peer = doc.online(name, 1.0), sentil.OnlineMonitor(SENTIL[name])
+    ours, theirs, worst = {}, {}, 0.0
+    running = math.inf
+    for j in range(n):
+        row = {s: float(trace[s][j]) for s in mon.signals}
+        for t, v in mon.update(float(j), row):
+            ours[round(t)] = v
+            running = min(running, v)
+        r = peer.update(float(j), row)
+        if name == "b_body":
+            if j >= mon.latency:
+                worst = max(worst, abs(r.upper - running))
+        elif r.resolved:
+            theirs[j - mon.latency] = r.value
+    if name == "b_body":
+        return "equal" if worst <= 1e-12 else f"upper bound differs by {worst:.3g}"
+    common = sorted(set(ours) & set(theirs))
+    diff = max((abs(ours[k] - theirs[k]) for k in common), default=0.0)
+    return f"equal ({len(common)} values)" if common and diff <= 1e-12 else f"differ by {diff:.3g} ({len(common)})"
+
+
+def time_block(doc, name, trace, n, block, repeats=3) -> float:
+    best = math.inf
+    times = np.arange(n, dtype=float)
+    for _ in range(repeats):
+        mon = doc.online(name, 1.0)
+        t0 = CLOCK()
+        for i in range(0, n, block):
+            mon.update_many(times[i:i + block], {"x": trace["x"][i:i + block], "y": trace["y"][i:i + block]})
+        best = min(best, (CLOCK() - t0) / n)
+    return best
+
+
+def time_sentil(name, signals, trace, n, repeats=3) -> float:
+    """sentil fed exactly what stlc's update gets: a dict of the formula's signals per sample."""
+    import sentil
+
+    rows = [dict(zip(signals, vals)) for vals in zip(*(trace[s][:n].tolist() for s in signals))]
+    best = math.inf
+    for _ in range(repeats):
+        update = sentil.OnlineMonitor(SENTIL[name]).update
+        t0 = CLOCK()
+        for j, row in enumerate(rows):
+            update(float(j), row)
+        best = min(best, (CLOCK() - t0) / n)
+    return best
+
+
+def peers_table(n: int) -> None:
+    try:
+        from importlib.metadata import version
+
+        import sentil  # noqa: F401
+        sentil_version = version("sentil")
+    except ImportError:
+        sentil_version = None
+    doc = stlc.loads(PEER_SPECS)
+    trace = chirp(n)
+    global DT
+    saved, DT = DT, 1.0
+    print(f"\nissue 16 formulas, dt = 1, {n}-sample chirp; us per sample (CPU time, best of 3); sentil "
+          f"{sentil_version or 'not installed in this venv: its columns are n/a'}\n")
+    print("| spec | latency | stlc update | median | p95 | step() | update_many/100 | update_many/1000 | "
+          "sentil update | sentil / stlc update | sentil / update_many/1000 | values |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for name in SENTIL:
+        mean, med, p95, step, mon = time_stlc(doc, name, trace)
+        b100, b1000 = time_block(doc, name, trace, n, 100), time_block(doc, name, trace, n, 1000)
+        if sentil_version:
+            peer = time_sentil(name, mon.signals, trace, n)
+            cells = (f"{peer * 1e6:.2f}", f"{peer / mean:.2f}x", f"{peer / b1000:.1f}x",
+                     check_sentil(doc, name, trace, min(n, 5000)))
+        else:
+            cells = ("n/a", "n/a", "n/a", "not checked")
+        print(f"| {name} | {mon.latency} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | {step * 1e6:.2f} | "
+              f"{b100 * 1e6:.2f} | {b1000 * 1e6:.2f} | " + " | ".join(cells) + " |")
+    DT = saved
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer samples")
     ap.add_argument("--samples", type=int, default=None, help="stlc samples per formula (default 20000)")
     ap.add_argument("--rtamt-samples", type=int, default=None, help="rtamt samples per formula (default 2000)")
     ap.add_argument("--wall", action="store_true", help="time the means with wall-clock time instead of CPU time")
+    ap.add_argument("--peers-only", action="store_true", help="only the issue-16 table against sentil")
     args = ap.parse_args(argv)
     global CLOCK
     if args.wall:
         CLOCK = time.perf_counter
     n = args.samples or (4000 if args.quick else 20000)
+    if args.peers_only:
+        print(machine_line())
+        peers_table(n)
+        return 0
     n_rt = args.rtamt_samples or (500 if args.quick else 2000)
 
     loco_doc = stlc.loads(LOCO_ONLINE, os.path.join(LOCO, "_bench_online.stl"))
@@ -243,6 +361,7 @@ def main(argv=None) -> int:
         ratio = f"{rt / mean:.0f}x" if rt is not None else "n/a"
         print(f"| {name} | {n_pred} | {n_temp} | {lat} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | "
               f"{step * 1e6:.2f} | {rt_mean * 1e6:.2f} | {rts} | {ratio} |")
+    peers_table(n)
     print("\nphi_loco / phi_stable (unbounded always/eventually) online:")
     try:
         loco_doc.online("phi_loco", DT)

@@ -103,6 +103,7 @@ def stlc_torch_runner(spec: str, x, y):
     import torch
 
     import stlc
+    from stlc.backend import robustness
     from stlc_torch import TorchBackend
 
     doc = stlc.loads(f"signal x, y\nspec s = {SPECS[spec]}\n")
@@ -111,7 +112,7 @@ def stlc_torch_runner(spec: str, x, y):
 
     def run():
         xs, ys = tx.clone().requires_grad_(), ty.clone().requires_grad_()
-        rho = backend.robustness(doc, "s", {"x": xs, "y": ys}, 1.0, check_horizon=False)
+        rho = robustness(backend, doc, "s", {"x": xs, "y": ys}, 1.0, check_horizon=False)
         rho[:, 0].sum().backward()
         return rho[:, 0].detach().numpy(), xs.grad, ys.grad
 

@@ -25,6 +25,7 @@ CORE_CHARS = 1_000_000    # and `stlc compile`'s core formula in this many (shar
 _EXTENSIONS = [
     ("walk", "reduced-order walk with a push (STL-MPC or ALIP)", "stlc.loco.cli", "add_walk_parser"),
     ("sweep", "push-recovery campaign: STL-MPC vs ALIP, spider plot", "stlc.loco.cli", "add_sweep_parser"),
+    ("campaign", "push-recovery campaign on Dask (reduced or Cassie): confirmed limits", "stlc.loco.cli", "add_campaign_parser"),
     ("sim", "Cassie in MuJoCo with the 2 kHz whole-body controller", "stlc.sim.cli", "add_parser"),
     ("collision", "learned leg self-collision model: generate data, train", "stlc.collision.cli", "add_parser"),
 ]
@@ -188,8 +189,10 @@ def run_check(args) -> int:
             rho = stream_signal(doc, name, signals, trace.dt, semantics)
             lowering = None
         elif args.backend != "numpy":
-            doc.check_signals(name, signals, trace.dt)   # the reference checks first, whatever the backend
-            rho = np.asarray(doc.robustness(name, signals, trace.dt, semantics=semantics, backend=args.backend),
+            from .backend import robustness
+
+            # numeric signals: the backend gets them after the numpy monitor's own checks
+            rho = np.asarray(robustness(args.backend, doc, name, signals, trace.dt, semantics=semantics),
                              dtype=float).reshape(-1)
             lowering = None
         else:

@@ -16,13 +16,23 @@ once by linear passes over that graph:
 
 A backend lowers a compiled spec; the document validates the signals first (one set of messages for
 every backend).
+
+Offline evaluation without per-call set-up (:mod:`stlc.evaluator`)::
+
+    ev = doc.compiled("safe", 0.01).evaluator()          # or evaluator("logsumexp:10", {"v_max": 2})
+    rho = ev(signals)                                     # (N,) or, for (B, N) signals, (B, N)
+
+:meth:`CompiledSpec.evaluator` plans the node order, the rules, the param values and the signal
+checks once; a call does the array work and cheap checks, and returns exactly what
+``doc.robustness(name, signals, dt, semantics, params=params)`` returns (which runs the same cached
+evaluator), with the same diagnostics for bad input.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
 
 from . import ir, passes
 
@@ -40,6 +50,48 @@ class CompiledSpec:
     externs: tuple[str, ...]
     span: ir.Span
     sources: Mapping[str, str]
+    document: Any = field(default=None, repr=False)      # the Document it was compiled from
+    _evaluators: dict = field(default_factory=dict, repr=False)
+
+    def evaluator(self, semantics: Any = None, params: Optional[Mapping[str, Any]] = None):
+        """The offline numpy evaluator of this spec (:class:`stlc.evaluator.Evaluator`), built once
+        per semantics, param values and extern implementations and cached.
+
+        ``semantics`` and ``params`` are those of :meth:`stlc.Document.robustness` (a
+        :class:`~stlc.semantics.Semantics`, ``None`` or its spelling; ``None`` or a mapping of param
+        overrides, E203/E214 here); externs use the numpy implementations registered now (E232 if
+        one is missing). ``ev(signals, check_horizon=True)`` returns the robustness signal."""
+        plain = params is None and not self.externs
+        if plain:   # the common call, kept cheap: keyed by the argument as given
+            try:
+                found = self._evaluators.get(semantics)
+            except TypeError:
+                found = None
+            if found is not None:
+                return found
+        from .evaluator import Evaluator
+        from .semantics import as_semantics
+
+        given, semantics = semantics, as_semantics(semantics)
+        doc = self.document
+        env = doc.param_env(params, numeric=True)
+        functions = doc.extern_functions(self.name) if self.externs else {}
+        key = semantics if plain else (semantics, None if params is None else tuple(env.items()),
+                                       tuple(functions.items()))
+        try:
+            found = self._evaluators.get(key)
+        except TypeError:   # an unhashable semantics or param value: not cached
+            return Evaluator(self, semantics, env, functions)
+        if found is None:
+            if len(self._evaluators) >= 32:   # a bounded cache: drop the oldest
+                self._evaluators.pop(next(iter(self._evaluators)))
+            found = self._evaluators[key] = Evaluator(self, semantics, env, functions)
+        if plain:
+            try:
+                self._evaluators[given] = found
+            except TypeError:
+                pass
+        return found
 
     @property
     def horizon(self) -> float:
@@ -63,4 +115,4 @@ def compile_spec(doc, name: str, dt: float) -> CompiledSpec:
     horizon_of = passes.fold_all(formula, passes.reach_rule(look_future=True))
     history_of = passes.fold_all(formula, passes.reach_rule(look_future=False))
     return CompiledSpec(name, dt, formula, tuple(horizon_of), horizon_of, history_of, info.signals, info.params,
-                        info.externs, doc.scope.specs[name].span, doc.sources)
+                        info.externs, doc.scope.specs[name].span, doc.sources, doc)

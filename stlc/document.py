@@ -482,7 +482,8 @@ class Document:
         semantics = as_semantics(semantics)
         self._check_name(name)
         dt = _check_dt(dt, self.file)
-        signals = _as_mapping(signals)
+        if type(signals) is not dict:   # a dict is the common case, kept cheap
+            signals = _as_mapping(signals)
         if backend not in (None, "numpy"):
             from .backend import check_semantics, get_backend
 
@@ -490,14 +491,10 @@ class Document:
             check_semantics(chosen, semantics)
             return chosen.robustness(self, name, signals, dt, semantics=semantics,
                                                    params=params, check_horizon=check_horizon, **options)
-        from .monitor import robustness_signal
-
-        env = self.param_env(params, numeric=True)
-        formula = self.discretised(name, dt)
-        checked = self.check_signals(name, signals, dt, check_horizon, batch=True)
-        rho, _ = robustness_signal(formula, checked.arrays, dt, semantics, env,
-                                   self.extern_functions(name), self.sources, n=checked.n, batch=checked.batch)
-        return rho
+        if params is not None:
+            self.param_env(params, numeric=True)   # E203/E214 before a spec's E304, as always
+        # the compiled evaluator (stlc.evaluator), cached per spec, dt, semantics and params
+        return self.compiled(name, dt).evaluator(semantics, params)(signals, check_horizon)
 
     def evaluate(self, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),
                  params: Optional[Mapping[str, Any]] = None, t0: float = 0.0):
@@ -579,6 +576,12 @@ class Document:
                                                  f"{sorted(batches)}", help="give every batched signal the "
                                                  "shape (B, N) with one B")])
         return CheckedSignals(arrays, n, tuple(batches))
+
+    @staticmethod
+    def signal_mapping(signals: Any) -> Mapping[str, Any]:
+        """``signals`` as a mapping of signal name to samples (a pandas DataFrame gives its columns);
+        a ``TypeError`` for anything else. What every backend's signals go through first."""
+        return _as_mapping(signals)
 
     def signal_table(self, name: str, signals: Mapping[str, Any], read: Callable[[Any], tuple[Any, int]],
                      dt: float, check_horizon: bool = True, length_of: Optional[Callable[[Any], Optional[int]]] = None,

@@ -241,7 +241,10 @@ class Lowering:
         self.memo[node] = value
         return value
 
-    # ---- terms -------------------------------------------------------------------------
+    # Every rule is ``lower_X(node) = apply_X(node, *operand values)``: ``lower_X`` reads the
+    # operands (:func:`operands`, through the memo) and ``apply_X`` combines them. A backend may
+    # override either; the compiled numpy evaluator (:mod:`stlc.evaluator`) plans the reads once and
+    # calls ``apply_X`` with the values.
     def lower_Const(self, node: ir.Const):
         return float(node.value)
 
@@ -252,18 +255,49 @@ class Lowering:
         return self.params[node.name]
 
     def lower_Neg(self, node: ir.Neg):
-        return self.ops.neg(self.lower(node.arg))
+        return self.apply_Neg(node, self.lower(node.arg))
 
     def lower_BinOp(self, node: ir.BinOp):
-        a, b = self.lower(node.lhs), self.lower(node.rhs)
-        ops = self.ops
-        return {"+": ops.add, "-": ops.sub, "*": ops.mul, "/": ops.div}[node.op](a, b)
+        return self.apply_BinOp(node, self.lower(node.lhs), self.lower(node.rhs))
 
     def lower_Pow(self, node: ir.Pow):
-        return self.ops.pow(self.lower(node.base), node.exponent)
+        return self.apply_Pow(node, self.lower(node.base))
 
     def lower_Call(self, node: ir.Call):
-        args = [self.lower(a) for a in node.args]
+        return self.apply_Call(node, *[self.lower(a) for a in node.args])
+
+    def lower_Predicate(self, node: ir.Predicate):
+        return self.apply_Predicate(node, self.lower(node.term))
+
+    def lower_BoolConst(self, node: ir.BoolConst):
+        return self.apply_BoolConst(node)
+
+    def lower_Not(self, node: ir.Not):
+        return self.apply_Not(node, self.lower(node.arg))
+
+    def lower_And(self, node: ir.And):
+        return self.apply_And(node, *[self.lower(a) for a in node.args])
+
+    def lower_Or(self, node: ir.Or):
+        return self.apply_Or(node, *[self.lower(a) for a in node.args])
+
+    def lower_Iff(self, node: ir.Iff):
+        return self.apply_Iff(node, self.lower(node.lhs), self.lower(node.rhs))
+
+    def lower_Temporal(self, node: ir.Temporal):
+        return self.apply_Temporal(node, *[self.lower(c) for c in operands(node)])
+
+    # ---- terms -------------------------------------------------------------------------
+    def apply_Neg(self, node: ir.Neg, a):
+        return self.ops.neg(a)
+
+    def apply_BinOp(self, node: ir.BinOp, a, b):
+        return getattr(self.ops, _ARITHMETIC[node.op])(a, b)
+
+    def apply_Pow(self, node: ir.Pow, a):
+        return self.ops.pow(a, node.exponent)
+
+    def apply_Call(self, node: ir.Call, *args):
         ops = self.ops
         if node.func == "abs":
             return ops.abs(args[0])
@@ -278,46 +312,38 @@ class Lowering:
         return self.functions[node.func](*args)
 
     # ---- formulas ----------------------------------------------------------------------
-    def lower_Predicate(self, node: ir.Predicate):
-        return self.ops.broadcast(self.lower(node.term))
+    def apply_Predicate(self, node: ir.Predicate, term):
+        return self.ops.broadcast(term)
 
-    def lower_BoolConst(self, node: ir.BoolConst):
+    def apply_BoolConst(self, node: ir.BoolConst):
         return self.ops.full(INF if node.value else -INF)
 
-    def lower_Not(self, node: ir.Not):
-        return self.ops.neg(self.lower(node.arg))
+    def apply_Not(self, node: ir.Not, a):
+        return self.ops.neg(a)
 
-    def lower_And(self, node: ir.And):
-        return self.semantics.conj(self.ops, [self.lower(a) for a in node.args])
+    def apply_And(self, node: ir.And, *args):
+        return self.semantics.conj(self.ops, list(args))
 
-    def lower_Or(self, node: ir.Or):
-        return self.semantics.disj(self.ops, [self.lower(a) for a in node.args])
+    def apply_Or(self, node: ir.Or, *args):
+        return self.semantics.disj(self.ops, list(args))
 
-    def lower_Iff(self, node: ir.Iff):
-        return self.semantics.iff(self.ops, self.lower(node.lhs), self.lower(node.rhs))
+    def apply_Iff(self, node: ir.Iff, a, b):
+        return self.semantics.iff(self.ops, a, b)
 
-    def _window(self, node, kind: str):
-        iv = node.interval
-        return self.semantics.window(self.ops, self.lower(node.arg), iv.lo, iv.hi, kind, node.future)
-
-    def lower_Always(self, node: ir.Always):
-        return self._window(node, "min")
-
-    def lower_Eventually(self, node: ir.Eventually):
-        return self._window(node, "max")
-
-    def lower_Historically(self, node: ir.Historically):
-        return self._window(node, "min")
-
-    def lower_Once(self, node: ir.Once):
-        return self._window(node, "max")
-
-    def lower_Until(self, node: ir.Until):
-        return self._until(node)
-
-    def lower_Since(self, node: ir.Since):
-        return self._until(node)
-
-    def _until(self, node):
+    def apply_Temporal(self, node: ir.Temporal, *args):
+        """``always``/``eventually``/``historically``/``once`` (a min or max window) and
+        ``until``/``since`` (:meth:`stlc.semantics.Semantics.until`)."""
         lo, hi = node.interval.lo, node.interval.hi
-        return self.semantics.until(self.ops, self.lower(node.lhs), self.lower(node.rhs), lo, hi, node.future)
+        if isinstance(node, (ir.Until, ir.Since)):
+            return self.semantics.until(self.ops, args[0], args[1], lo, hi, node.future)
+        kind = "min" if isinstance(node, (ir.Always, ir.Historically)) else "max"
+        return self.semantics.window(self.ops, args[0], lo, hi, kind, node.future)
+
+
+_ARITHMETIC = {"+": "add", "-": "sub", "*": "mul", "/": "div"}
+
+
+def operands(node: ir.Node) -> tuple:
+    """The nodes whose values ``node``'s rule combines, in order: its children but the interval
+    (whose bounds, whole samples once discretised, the rule reads itself)."""
+    return tuple(c for c in node.children() if not isinstance(c, ir.Interval))

@@ -1,10 +1,13 @@
 """The numpy reference monitor: robustness at every sample of a recorded trace.
 
 It is the reference backend: the other backends are tested against it. Sliding minima and maxima use
-the van Herk / Gil-Werman algorithm (three vectorised passes, ``O(n)`` whatever the window), unbounded
-windows ``np.minimum.accumulate``, and ``until``/``since`` the associative scan of
-:mod:`stlc.lowering` (``O(n log n)``, vectorised); under :class:`~stlc.semantics.LogSumExp` the
-Moebius-map scan of :mod:`stlc.smooth_until` (also ``O(n log n)``, vectorised).
+the van Herk / Gil-Werman algorithm (``O(n)`` whatever the window: scipy.ndimage's filters where scipy
+is installed, else the three vectorised passes of :func:`sliding_extremum`), unbounded windows
+``np.minimum.accumulate``, and ``until``/``since`` the associative scan of :mod:`stlc.lowering` in
+place (``O(n log min(n, w))`` for a window of ``w`` samples, vectorised); under
+:class:`~stlc.semantics.LogSumExp` the Moebius-map scan of :mod:`stlc.smooth_until` (``O(n log n)``).
+:func:`robustness_signal` walks the formula through the memo (its values feed :func:`culprit`);
+:mod:`stlc.evaluator` runs the same rules from a plan made once per spec.
 """
 
 from __future__ import annotations
@@ -20,6 +23,11 @@ from .lowering import INF, ArrayOps, Lowering
 from .semantics import Semantics, Standard
 from .smooth_until import smooth_until_scan, smooth_until_window
 
+try:   # scipy is optional for the monitor: without it, the numpy van Herk below
+    from scipy import ndimage as _ndimage
+except ImportError:  # pragma: no cover - scipy is in the lock
+    _ndimage = None
+
 
 class NumpyOps(ArrayOps):
     name = "numpy"
@@ -29,6 +37,8 @@ class NumpyOps(ArrayOps):
         return np.full(self.n, float(value))
 
     def broadcast(self, x):
+        if type(x) is np.ndarray and x.ndim:   # the common case, kept cheap
+            return x
         if np.ndim(x) == 0:
             return np.full(self.n, float(x))
         return x
@@ -37,12 +47,16 @@ class NumpyOps(ArrayOps):
         x = self.broadcast(x)
         if k == 0:
             return x
-        out = np.full(x.shape, fill, dtype=np.result_type(x, np.float64))
-        if abs(k) < self.n:
-            if k > 0:
-                out[..., :-k] = x[..., k:]
-            else:
-                out[..., -k:] = x[..., :k]
+        out = np.empty(x.shape, dtype=np.result_type(x, np.float64))
+        m = abs(k)
+        if m >= self.n:
+            out.fill(fill)
+        elif k > 0:
+            out[..., :-k] = x[..., k:]
+            out[..., -k:] = fill
+        else:
+            out[..., m:] = x[..., :k]
+            out[..., :m] = fill
         return out
 
     def minimum(self, a, b):
@@ -94,6 +108,43 @@ class NumpyOps(ArrayOps):
             return sliding_extremum(x[..., ::-1], length, ufunc, identity)[..., ::-1]
         return sliding_extremum(x, length, ufunc, identity)
 
+    def window_extremum(self, x, lo, hi, kind, future):
+        """Min or max over ``[k+lo, k+hi]`` (``future``) or ``[k-hi, k-lo]``: the generic
+        :meth:`ArrayOps.window_reduce` with its two numpy cases inlined -- ``accumulate`` for a window
+        as long as the trace, scipy's van Herk filter (:func:`sliding_extremum`'s values) otherwise."""
+        ufunc, identity = (np.minimum, INF) if kind == "min" else (np.maximum, -INF)
+        x = self.broadcast(x)
+        if hi is None or hi - lo + 1 >= self.n:
+            inner = ufunc.accumulate(x[..., ::-1], axis=-1)[..., ::-1] if future else ufunc.accumulate(x, axis=-1)
+        else:
+            inner = sliding_window(x, hi - lo + 1, kind, future)
+        return self.shift(inner, lo if future else -lo, identity) if lo else inner
+
+    def clamp_scan(self, f, g, future, length=None):
+        """:meth:`ArrayOps.clamp_scan` in place on two buffers (the same operations, in the same
+        order, without the shifted copies). With ``length``, only the doublings that cover a window of
+        ``length`` samples: by the lattice identity of :meth:`clamp_window`,
+        ``min(max_{[k, k+L-1]} g, h_k o ... o h_{k+M-1}(-inf))`` is the same for every ``M >= L``."""
+        f, g = self.broadcast(f), self.broadcast(g)
+        if f.shape == g.shape:
+            a, b = np.array(g, dtype=np.float64), np.array(f, dtype=np.float64)
+        else:
+            a, b = (np.array(v, dtype=np.float64) for v in np.broadcast_arrays(g, f))
+        av, bv = (a, b) if future else (a[..., ::-1], b[..., ::-1])   # a since is an until in reversed time
+        n, limit, size = self.n, self.n if length is None else min(self.n, length), 1
+        while size < limit:
+            # past the trace the maps are the identity (-inf, +inf): samples n-size.. keep their values
+            head = np.minimum(bv[..., :n - size], av[..., size:])
+            np.maximum(av[..., :n - size], head, out=av[..., :n - size])
+            size *= 2
+            if size < limit:
+                np.minimum(bv[..., :n - size // 2], bv[..., size // 2:], out=bv[..., :n - size // 2])
+        return a
+
+    def clamp_window(self, f, g, length, future):
+        return self.minimum(self.window_extremum(g, 0, length - 1, "max", future),
+                            self.clamp_scan(f, g, future, length))
+
     def moebius_scan(self, f, g, semantics, future):
         """Smooth unbounded until: the Moebius-map doubling scan of :mod:`stlc.smooth_until`
         (vectorised, float64), the same code the torch backend runs. :meth:`recurrence` is the
@@ -119,6 +170,20 @@ class NumpyOps(ArrayOps):
             previous = semantics.disj2(self, g[..., i], semantics.conj2(self, f[..., i], previous))
             out[..., i] = previous
         return out
+
+
+def sliding_window(x: np.ndarray, w: int, kind: str, future: bool) -> np.ndarray:
+    """Min or max (``kind``) over ``[k, k+w-1]`` (``future``) or ``[k-w+1, k]``, clipped to the trace,
+    on the last axis. scipy's ``minimum_filter1d``/``maximum_filter1d`` (van Herk / Gil-Werman in C,
+    about twice as fast as :func:`sliding_extremum`) where scipy is installed: a min or max is one of
+    its operands, so both give the same values; the window is placed by ``origin`` (scipy centres a
+    size-``w`` filter at ``w // 2``) and the clipped part reads the identity ``cval``."""
+    ufunc, identity = (np.minimum, INF) if kind == "min" else (np.maximum, -INF)
+    if _ndimage is None:
+        return sliding_extremum(x, w, ufunc, identity) if future else \
+            sliding_extremum(x[..., ::-1], w, ufunc, identity)[..., ::-1]
+    filter1d = _ndimage.minimum_filter1d if kind == "min" else _ndimage.maximum_filter1d
+    return filter1d(x, w, axis=-1, mode="constant", cval=identity, origin=-(w // 2) if future else (w - 1) // 2)
 
 
 def sliding_extremum(x: np.ndarray, w: int, ufunc, identity: float) -> np.ndarray:
@@ -149,17 +214,28 @@ class NumpyLowering(Lowering):
     def lower(self, node):
         fresh = node not in self.memo
         value = super().lower(node)
-        if fresh and isinstance(node, ir.Term) and not isinstance(node, (ir.SignalRef, ir.Const, ir.ParamRef)):
-            bad = np.isnan(value)
-            if np.any(bad):
-                children_nan = any(np.any(np.isnan(self.memo[c])) for c in node.children() if c in self.memo)
-                if not children_nan:
-                    where = np.unravel_index(int(np.argmax(bad)), np.shape(bad)) if np.ndim(bad) else ()
-                    k = int(where[-1]) if where else 0
-                    operands = [self.memo[c] for c in node.children() if c in self.memo]
-                    at_k = [float(np.broadcast_to(v, np.shape(bad))[where]) for v in operands]
-                    self.nan_diagnostics.append(undefined_term(node, at_k, k, self.t0 + k * self.dt))
+        if fresh and isinstance(node, ir.Term) and not isinstance(node, LEAF_TERMS):
+            diagnostic = nan_origin(node, self.memo, self.t0, self.dt)
+            if diagnostic is not None:
+                self.nan_diagnostics.append(diagnostic)
         return value
+
+
+LEAF_TERMS = (ir.SignalRef, ir.Const, ir.ParamRef)
+
+
+def nan_origin(node: ir.Term, memo: Mapping[ir.Node, object], t0: float, dt: float) -> Optional[Diagnostic]:
+    """E402 if term ``node``'s value (in ``memo``, beside its operands') is NaN somewhere while no
+    operand is: the term where the NaN arises, at its first sample. ``None`` otherwise."""
+    value = memo[node]
+    bad = np.isnan(value)
+    if not np.any(bad) or any(np.any(np.isnan(memo[c])) for c in node.children() if c in memo):
+        return None
+    where = np.unravel_index(int(np.argmax(bad)), np.shape(bad)) if np.ndim(bad) else ()
+    k = int(where[-1]) if where else 0
+    operands = [memo[c] for c in node.children() if c in memo]
+    at_k = [float(np.broadcast_to(v, np.shape(bad))[where]) for v in operands]
+    return undefined_term(node, at_k, k, t0 + k * dt)
 
 
 def undefined_term(node: ir.Term, operands: Sequence[float], k: int, t: float) -> Diagnostic:

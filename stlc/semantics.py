@@ -4,32 +4,25 @@ A semantics says how ``and``/``or`` (and so ``always``/``eventually``, ``until``
 robustness values. It is written once against the small array API of :class:`stlc.lowering.ArrayOps`,
 so every backend gets it.
 
-Conventions shared by every semantics (discrete time, sample period ``dt``, trace ``x_0 .. x_{n-1}``):
-
-* ``rho(a >= b, k) = a_k - b_k``, ``rho(a <= b, k) = b_k - a_k``; ``>`` and ``<`` are the same;
-* ``rho(not f) = -rho(f)``; ``true = +inf``, ``false = -inf``;
-* ``rho(f iff g) = -|rho(f) - rho(g)|`` (rtamt's convention; the difference is taken as ``0`` where both
-  are the same infinity, so ``true iff true`` is ``0`` under the standard semantics, never NaN);
-* ``always[a,b] f`` at ``k`` aggregates ``f`` over ``k' in [k+a, k+b]`` with ``conj``, ``eventually`` with
-  ``disj``; ``historically``/``once`` over ``[k-b, k-a]``. Intervals are closed, ``b = inf`` allowed;
-* ``f until[a,b] g`` at ``k`` = ``disj`` over ``k' in [k+a, k+b]`` of ``conj(g(k'), conj of f over [k, k'-1])``
-  (``f`` need not hold at ``k'`` itself); ``f since[a,b] g`` = ``disj`` over ``k' in [k-b, k-a]`` of
-  ``conj(g(k'), conj of f over [k'+1, k])``;
-* windows are clipped to the trace ``[0, n-1]``; ``conj`` of nothing is ``+inf``, ``disj`` of nothing ``-inf``.
+Each operator's meaning is written once, in the docstrings of this module's classes: :class:`Semantics`
+defines every operator at sample ``k`` in terms of the semantics' own ``conj``/``disj``, with the
+conventions every semantics shares (closed intervals, ``until``'s, the end of the trace); each
+semantics says what its ``conj``/``disj`` are and, where it reads better, restates a row in its own
+terms. :mod:`stlc.semantics_table` renders them into docs/language.md (a test keeps the two equal).
 
 :class:`Standard` is the Donze-Maler semantics (``min``/``max``) and equals rtamt's discrete-time
 offline semantics exactly. :class:`LogSumExp` replaces them with
 
-.. math::  \max_k(x) = \tfrac1k \log \textstyle\sum_i e^{k x_i}, \qquad \min_k(x) = -\max_k(-x),
+.. math::  \max_K(x) = \tfrac1K \log \textstyle\sum_i e^{K x_i}, \qquad \min_K(x) = -\max_K(-x),
 
-a consistent pair (``min_k(x) = -max_k(-x)`` exactly, so ``not`` commutes as in the standard case) with
-``min(x) - log(m)/k <= min_k(x) <= min(x)`` and ``max(x) <= max_k(x) <= max(x) + log(m)/k`` for ``m``
+a consistent pair (``min_K(x) = -max_K(-x)`` exactly, so ``not`` commutes as in the standard case) with
+``min(x) - log(m)/K <= min_K(x) <= min(x)`` and ``max(x) <= max_K(x) <= max(x) + log(m)/K`` for ``m``
 values. Windows aggregate flat (one log-sum-exp over the whole window, not nested pairs).
 
 ``until``/``since`` are defined once, for every semantics, in :meth:`Semantics.until`: the composition of
 the maps ``u -> disj(g_j, conj(f_j, u))`` over the window (so the value at ``k`` reads ``k .. k+b`` and
 nothing later). Each semantics says how its maps compose on arrays: clamp maps for :class:`Standard`
-(:meth:`ArrayOps.clamp_scan`), Moebius maps of ``e^{kU}`` for :class:`LogSumExp`
+(:meth:`ArrayOps.clamp_scan`), Moebius maps of ``e^{KU}`` for :class:`LogSumExp`
 (:meth:`ArrayOps.moebius_scan`, a vectorised scan in :mod:`stlc.smooth_until`), a sequential
 recurrence for any other.
 """
@@ -44,7 +37,62 @@ from typing import Any, Sequence
 
 
 class Semantics(abc.ABC):
-    """Base class: subclasses give ``conj2``/``disj2`` and the window aggregations."""
+    """Base class: subclasses give ``conj2``/``disj2`` and the window aggregations.
+
+    Discrete time: a trace is sampled uniformly with period ``dt``, samples ``x_0 .. x_{n-1}``;
+    ``rho(f, k)`` is the robustness of ``f`` at sample ``k``, ``conj``/``disj`` the semantics' own
+    conjunction and disjunction of any number of values (associative, ``conj(x) = -disj(-x)``).
+
+    Robustness at sample ``k``:
+
+    ``conj``, ``disj`` of ``x_1 .. x_m``
+        each semantics' own (below)
+    ``a >= b``, ``a > b``
+        ``a_k - b_k``
+    ``a <= b``, ``a < b``
+        ``b_k - a_k``
+    ``true``, ``false``
+        ``+inf``, ``-inf``
+    ``not f``
+        ``-rho(f, k)``
+    ``f and g``, ``f or g``
+        ``conj(rho(f, k), rho(g, k))``, ``disj(rho(f, k), rho(g, k))``
+    ``f implies g``
+        ``disj(-rho(f, k), rho(g, k))``
+    ``f iff g``
+        ``-disj(d, -d)`` with ``d = rho(f, k) - rho(g, k)``, taken as ``0`` where both are the same infinity
+    ``always[a, b] f``
+        ``conj`` of ``rho(f, k')`` over ``k'`` in ``[k + a, k + b]``
+    ``eventually[a, b] f``
+        ``disj`` over the same window
+    ``historically[a, b] f``, ``once[a, b] f``
+        ``conj``, ``disj`` over ``[k - b, k - a]``
+    ``f until[a, b] g``
+        ``conj(conj of rho(f) over [k, k + a - 1], h_{k+a}(h_{k+a+1}(... h_{k+b}(-inf))))`` with the maps
+        ``h_j(u) = disj(rho(g, j), conj(rho(f, j), u))``; ``b = inf`` composes every map to the end of
+        the trace (``Semantics.until``)
+    ``f wuntil[a, b] g``
+        weak until: ``(f until[a, b] g) or always[0, b] f`` (``g`` need not come if ``f`` holds
+        throughout; ``always f`` when unbounded)
+    ``f since[a, b] g``
+        ``conj(conj of rho(f) over [k - a + 1, k], h_{k-a}(h_{k-a-1}(... h_{k-b}(-inf))))``, the same maps
+        composed back in time
+
+    Conventions:
+
+    * **Intervals are closed** at both ends; bounds are in seconds and must be whole multiples of
+      ``dt`` (to 1e-9 relative), otherwise error E304 names the nearest valid bounds; ``b = inf`` is
+      allowed.
+    * **until** does not require ``f`` at the instant ``k'`` where ``g`` is met (nor at ``k'`` when
+      ``a = 0`` and ``g`` holds now): ``f`` must hold on ``[k, k' - 1]``. The value at ``k`` reads
+      samples ``k .. k + b`` only, under every semantics: the horizon of ``f until[a, b] g`` is ``b``
+      plus its operands'.
+    * **The end of the trace**: windows are clipped to ``[0, n - 1]``. A ``conj`` over an empty window
+      is ``+inf`` and a ``disj`` is ``-inf``, so ``always[1, 2] f`` is ``+inf`` at the last sample and
+      ``eventually[1, 2] f`` is ``-inf``. ``stlc check`` refuses a trace shorter than a spec's finite
+      horizon (error E403) so that the value at ``t = 0`` never depends on clipping; the API's
+      ``check_horizon=False`` lifts that.
+    """
 
     name = "semantics"
     exact = False
@@ -114,7 +162,21 @@ class Semantics(abc.ABC):
 
 @dataclass(frozen=True)
 class Standard(Semantics):
-    """The standard (Donze-Maler) robustness: ``and = min``, ``or = max``."""
+    """The standard (Donze-Maler) robustness: ``and = min``, ``or = max``; it equals rtamt's
+    discrete-time offline semantics exactly.
+
+    Robustness at sample ``k``:
+
+    ``conj``, ``disj`` of ``x_1 .. x_m``
+        ``min``, ``max``
+    ``f iff g``
+        ``-abs(rho(f, k) - rho(g, k))`` (rtamt's convention; ``0`` where both are the same infinity)
+    ``f until[a, b] g``
+        ``max`` over ``k'`` in ``[k + a, k + b]`` of ``min(rho(g, k'), min of rho(f) over [k, k' - 1])``
+        (the maps' composition, in closed form)
+    ``f since[a, b] g``
+        ``max`` over ``k'`` in ``[k - b, k - a]`` of ``min(rho(g, k'), min of rho(f) over [k' + 1, k])``
+    """
 
     name = "standard"
     exact = True
@@ -149,7 +211,15 @@ class Standard(Semantics):
 
 @dataclass(frozen=True)
 class LogSumExp(Semantics):
-    """Smooth robustness: log-sum-exp with sharpness ``k > 0`` (larger is closer to min/max)."""
+    """Smooth robustness: log-sum-exp with sharpness ``k > 0`` (larger is closer to min/max), written
+    ``K`` below (``k`` is the sample).
+
+    Robustness at sample ``k``:
+
+    ``conj``, ``disj`` of ``x_1 .. x_m``
+        ``min_K(x) = -max_K(-x)``, ``max_K(x) = (1/K) log(exp(K x_1) + ... + exp(K x_m))``: flat over a
+        whole window, within ``log(m)/K`` of ``min``, ``max``
+    """
 
     k: float = 10.0
     name = "logsumexp"

@@ -16,6 +16,12 @@ Every control tick, with l = sqrt(g / H), T the step period and T_r the time lef
    alternating with the stance leg (sigma = +1 on a left stance, so the next step is a right stance
    whose end velocity points left, towards the following left foot).
 
+"ALIP + estimate" (``estimator``, a :class:`stlc.loco.observer.PushEstimator`): the STL-MPC's push
+estimate (the model residual of the observed CoM velocity, same threshold and persistence) given to
+ALIP: while a push is seen, step 1 predicts from the state the estimated push leaves after acting
+``persist`` more seconds (exact LIPM flow with the constant acceleration) over the time then left.
+This is the fairer comparison for the STL-MPC, which predicts with the same estimate.
+
 The step period is fixed: ALIP only moves the foot. It never crosses its legs: the lateral target
 is clipped to at least ``gait.width_min`` on the swing leg's own side (this is where the STL-MPC must
 win: inward lateral pushes). The foothold is also clipped to the same kinematic box the MPC uses.
@@ -110,7 +116,8 @@ def clip_foothold(f: np.ndarray, side: int, gait: Gait, allow_cross: bool) -> np
 
 
 class AlipFootPlacement:
-    """ALIP foot placement, recomputed every tick; fixed step period ``gait.T``.
+    """ALIP foot placement, recomputed every tick; fixed step period ``gait.T``; with an
+    ``estimator`` (:class:`stlc.loco.observer.PushEstimator`) "ALIP + estimate" (module docstring).
 
     ``__call__(state)`` takes a :class:`stlc.loco.state.ReducedState` (fields
     ``p, v, s`` relative to the stance foot, ``side``, ``t_step``) and returns a :class:`FootCommand`
@@ -119,19 +126,29 @@ class AlipFootPlacement:
 
     name = "alip"
 
-    def __init__(self, gait: Gait | None = None, control_dt: float = 0.02):
+    def __init__(self, gait: Gait | None = None, control_dt: float = 0.02, estimator=None):
         self.gait = gait or Gait()
         self.control_dt = control_dt
-        self.stats = {"ticks": 0}
+        self.estimator = estimator
+        if estimator is not None:
+            self.name = "alip-estimate"
+        self.reset()
 
     def reset(self) -> None:
-        self.stats = {"ticks": 0}
+        self.stats = {"ticks": 0, "disturbed": 0}
+        if self.estimator is not None:
+            self.estimator.reset()
 
     def __call__(self, state) -> FootCommand:
         g = self.gait
         self.stats["ticks"] += 1
         t_rem = max(g.T - state.t_step, 0.0)
-        target = clip_foothold(alip_foothold(state.p, state.v, t_rem, state.side, g), state.side, g, allow_cross=False)
+        p, v, t_pred = state.p, state.v, t_rem
+        a = self.estimator.update(state) if self.estimator is not None else None
+        if a is not None:
+            self.stats["disturbed"] += 1
+            p, v, t_pred = self.estimator.predict(p, v, a, t_rem)
+        target = clip_foothold(alip_foothold(p, v, t_pred, state.side, g), state.side, g, allow_cross=False)
         # go straight to the target so as to arrive at touchdown; per-axis speed limit
         horizon = max(t_rem, 1e-3)
         u = np.clip((target - state.s) / horizon, -g.u_max, g.u_max)

@@ -1,4 +1,5 @@
-"""``stlc walk`` and ``stlc sweep``: the reduced-order push-recovery experiments.
+"""``stlc walk`` and ``stlc sweep``: the reduced-order push-recovery experiments (and the registration of
+``stlc campaign``, :mod:`stlc.campaign.cli`, of which ``sweep`` is the reduced-model alias).
 
     stlc walk --controller stl-mpc --push 150,90,0.25,0.1 --out walk_out
     stlc sweep --quick --out sweep_out
@@ -7,7 +8,7 @@
 and CoM path, orbital energies) and prints the spec verdict; it exits 0 when the walk recovered
 (and ``phi_loco`` holds after the push), 1 when not, 2 on an error (every option is checked before the
 walk: :mod:`stlc.loco.options`, diagnostics E7xx). ``sweep`` writes ``sweep.csv``
-and ``spider.png``. Heavy modules (casadi, matplotlib) are imported only when a command runs.
+and the campaign's outputs. Heavy modules (casadi, matplotlib) are imported only when a command runs.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from .options import choice, guarded, integer, number, option_error, report, wri
 
 COLLISION_MODELS = ("mlp", "ellipse")   # = stlc.loco.nlp.COLLISION_MODELS (kept import-cheap here)
 
-__all__ = ["add_walk_parser", "add_sweep_parser", "run_walk", "run_sweep_cmd"]
+__all__ = ["add_walk_parser", "add_sweep_parser", "add_campaign_parser", "run_walk", "run_sweep_cmd"]
+
+SWEEP_SERIES = ("stl-mpc", "alip", "alip-estimate")   # the series of specs/loco/campaign.toml
 
 EXIT_OK, EXIT_VIOLATED, EXIT_ERROR = 0, 1, 2
 
@@ -70,9 +73,11 @@ def add_walk_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("sweep", help="push-recovery campaign: directions x phases, bisection on the force",
-                              description="Max recoverable push per direction and stance phase for the STL-MPC "
-                                          "and the ALIP baseline (same gait); writes sweep.csv and spider.png.",
+    p = subparsers.add_parser("sweep", help="push-recovery campaign on the reduced model (= stlc campaign --model reduced)",
+                              description="Confirmed push limit per direction and stance phase for the STL-MPC "
+                                          "and the ALIP baseline (same gait): stlc campaign --model reduced with "
+                                          "these options; writes sweep.csv, campaign.csv, summary.txt, spider.png "
+                                          "and records/ (a rerun resumes).",
                               formatter_class=_Help)
     p.add_argument("--quick", action="store_true", help="reduced campaign: 4 directions, phase 0.25, 5 bisection steps")
     p.add_argument("--directions", type=int, default=None, metavar="N",
@@ -84,11 +89,12 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                    help="upper force of the bisection [N], in (0, 10000] (default 600)")
     p.add_argument("--push-duration", "--duration", dest="duration", type=float, default=0.1, metavar="S",
                    help="push duration [s], in (0, 5] (--duration is the old name of this option)")
-    p.add_argument("--controllers", default="stl-mpc,alip", help="comma-separated controllers")
+    p.add_argument("--controllers", default="stl-mpc,alip",
+                   help="comma-separated series: stl-mpc, alip, alip-estimate (ALIP with the MPC's push estimate)")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC without crossed-leg steps")
     p.add_argument("--collision", default="ellipse", metavar="MODEL", help=COLLISION_HELP)
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                   help="worker processes (cases run in parallel; 1: in this process)")
+                   help="worker processes of the local Dask cluster")
     p.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (sweep.csv, spider.png)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run_sweep_cmd)
@@ -227,7 +233,12 @@ def plot_walk(res, path, title: str = "", controller: str = "stl-mpc") -> None:
 
 @guarded
 def run_sweep_cmd(args) -> int:
-    from .sweep import CONTROLLERS, SweepConfig, plot_spider, run_sweep, summarise, write_csv
+    """``stlc sweep``: ``stlc campaign --model reduced`` with the sweep's options mapped onto it (the
+    cells, the bisection, the push duration, the STL-MPC's crossing and collision model); writes the
+    campaign's outputs and ``sweep.csv`` (the old columns; ``max_force`` = the confirmed limit)."""
+    from stlc.campaign.cli import execute, parse_options
+
+    from .sweep import SweepConfig, rows_from_campaign, write_csv
 
     kw = {}
     if args.directions is not None:
@@ -242,30 +253,34 @@ def run_sweep_cmd(args) -> int:
         kw["iterations"] = integer("--iterations", args.iterations, 1, 30)
     if args.f_max is not None:
         kw["f_max"] = number("--f-max", args.f_max, 0.0, 10000.0, lo_open=True)
-    number("--push-duration", args.duration, 0.0, 5.0, lo_open=True)
+    duration = number("--push-duration", args.duration, 0.0, 5.0, lo_open=True)
     workers = integer("--workers", args.workers, 1, 256)
     ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    bad = [c for c in ctrls if c not in CONTROLLERS]
+    bad = [c for c in ctrls if c not in SWEEP_SERIES]
     if bad or not ctrls:
-        raise option_error("E701", f"unknown controller(s) {', '.join(bad) or '(none)'}: use {', '.join(CONTROLLERS)}")
+        raise option_error("E701", f"unknown controller(s) {', '.join(bad) or '(none)'}: use {', '.join(SWEEP_SERIES)}")
     collision = choice("--collision", args.collision, COLLISION_MODELS)
-    kw.update(duration=args.duration, controllers=ctrls, workers=workers, allow_cross=not args.no_cross,
-              collision=collision)
     cfg = SweepConfig.quick(**kw) if args.quick else SweepConfig(**kw)
-    writable_dir(args.out, "--out")
+    ns = argparse.Namespace(model="reduced", phases=",".join(f"{p:g}" for p in cfg.phases),
+                            directions=",".join(f"{d:g}" for d in cfg.directions), series=",".join(ctrls),
+                            scheduler=None, workers=workers, settings=None, iterations=cfg.iterations, f_max=cfg.f_max,
+                            out=args.out, no_progress=args.no_progress, unpushed=False)
+    opts = parse_options(ns, {"stl-mpc": {"allow_cross": not args.no_cross, "collision": collision}}
+                         if "stl-mpc" in ctrls else None)
+    opts.view["protocol"]["push_duration"] = duration
+    _mpc_note("stl-mpc" if "stl-mpc" in ctrls else "")
+    rows, _ = execute(opts)
     csv_path = os.path.join(args.out, "sweep.csv")
-    png_path = os.path.join(args.out, "spider.png")
     try:
-        _mpc_note("stl-mpc" if "stl-mpc" in ctrls else "")
-        rows = run_sweep(cfg, progress=not args.no_progress)
-    except ImportError as exc:
-        return report(option_error("E706", f"{exc}", "install the locomotion extras: pip install -e '.[loco]' "
-                                   "(and backends/casadi)"))
-    try:
-        write_csv(rows, csv_path)
-        plot_spider(rows, png_path)
+        write_csv(rows_from_campaign(rows), csv_path)
     except OSError as exc:
         raise write_failed("the results to", args.out, exc) from None
-    print(summarise(rows))
-    print(f"wrote {csv_path}, {png_path}")
+    print(f"wrote {csv_path}, {os.path.join(args.out, 'spider.png')}, {os.path.join(args.out, 'campaign.csv')}")
     return EXIT_OK
+
+
+def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
+    """``stlc campaign`` (:mod:`stlc.campaign.cli`)."""
+    from stlc.campaign.cli import add_parser
+
+    return add_parser(subparsers, formatter_class=_Help)

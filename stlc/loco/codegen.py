@@ -19,6 +19,8 @@ def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
     took): without that a first ``stlc walk --controller stl-mpc`` is silent for minutes.
     """
     import hashlib
+
+    import casadi as ca
     import os
     import shutil
     import subprocess
@@ -31,8 +33,15 @@ def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         try:
-            os.chdir(tmp)  # generate_dependencies writes into the working directory
-            solver.generate_dependencies("stl_mpc_nlp.c")
+            os.chdir(tmp)  # the code generator writes into the working directory
+            # the oracle and every function the solver evaluates, by name: what generate_dependencies
+            # writes (byte for byte), and also the functions given as options (the learned
+            # clearance's custom nlp_jac_g / nlp_hess_l), which it leaves out
+            cg = ca.CodeGenerator("stl_mpc_nlp.c")
+            cg.add(solver.oracle())
+            for name in solver.get_function():
+                cg.add(solver.get_function(name))
+            cg.generate()
         finally:
             os.chdir(cwd)
         src = os.path.join(tmp, "stl_mpc_nlp.c")

@@ -4,8 +4,10 @@ Success (:func:`judge_recovery`, the reduced sweep's protocol, applied to the re
 Cassie alike): no fall, no leg-leg contact, every foothold on the treadmill (``always phi_foot``),
 one of the first ``recovery_steps`` (2) keyframes after the push a proper apex keyframe inside the
 Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last ``walk_on_keyframes`` (2)
-keyframes of the trace too (walking on). It reads only the recorded signals (``specs/loco/signals.stl``),
-so any simulator whose trace has them can be judged.
+keyframes of the trace too (walking on), and -- when the compiled specs have it, as
+``specs/loco/recovery.stl`` does -- staying upright throughout (``phi_upright``: pelvis height band and
+tilt bound, ``specs/loco/upright.stl``). It reads only the recorded signals (``specs/loco/signals.stl``,
+and ``pelvis_tilt`` for the upright clause), so any simulator whose trace has them can be judged.
 
 Limit (:func:`push_limit`): the largest force F (fixed duration) such that a trial succeeds, by
 bisection on [0, f_max], assuming success is monotone in F. ``f_max`` itself is tried first, so a
@@ -23,7 +25,9 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit"]
+__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit", "UPRIGHT_SPEC"]
+
+UPRIGHT_SPEC = "phi_upright"   # specs/loco/upright.stl
 
 
 @dataclass
@@ -35,6 +39,7 @@ class Recovery:
     rho_loco_after_push: float
     rho_foot: float
     riem_at_keyframes: list
+    rho_upright: float = math.nan    # robustness of phi_upright over the whole trace (nan: not judged)
 
 
 def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, failed: bool = False,
@@ -57,18 +62,27 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
     kf = [k for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5) if time[k] >= t1 - 1e-9]
     riem_kf = [float(riem[k]) for k in kf]
     rho_loco = float(loco[max(k1, 0)])
+    rho_up = math.nan
+    if UPRIGHT_SPEC in doc.all_specs:
+        rho_up = float(np.asarray(doc.robustness(UPRIGHT_SPEC, signals, dt), dtype=float)[0])
+
+    def verdict(ok: bool, why: str) -> Recovery:
+        return Recovery(ok, why, rho_loco, rho_foot, riem_kf, rho_up)
+
     if failed:
-        return Recovery(False, reason, rho_loco, rho_foot, riem_kf)
+        return verdict(False, reason)
+    if rho_up < 0:
+        return verdict(False, f"did not stay upright (phi_upright robustness {rho_up:.3f})")
     if rho_foot < 0:
-        return Recovery(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})", rho_loco, rho_foot, riem_kf)
+        return verdict(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})")
     if len(riem_kf) < recovery_steps + walk_on_keyframes:
-        return Recovery(False, f"only {len(riem_kf)} steps after the push", rho_loco, rho_foot, riem_kf)
+        return verdict(False, f"only {len(riem_kf)} steps after the push")
     if max(riem_kf[:recovery_steps]) < 0:
-        return Recovery(False, f"keyframe not back in the region within {recovery_steps} steps "
-                        f"(phi_step {max(riem_kf[:recovery_steps]):.3f})", rho_loco, rho_foot, riem_kf)
+        return verdict(False, f"keyframe not back in the region within {recovery_steps} steps "
+                       f"(phi_step {max(riem_kf[:recovery_steps]):.3f})")
     if min(riem_kf[-walk_on_keyframes:]) < 0:
-        return Recovery(False, "did not walk on inside the region", rho_loco, rho_foot, riem_kf)
-    return Recovery(True, "recovered", rho_loco, rho_foot, riem_kf)
+        return verdict(False, "did not walk on inside the region")
+    return verdict(True, "recovered")
 
 
 @dataclass

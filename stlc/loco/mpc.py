@@ -78,12 +78,16 @@ class MpcConfig:
     # clearance_min along the swing (collision_points interior points per knot interval and the knots,
     # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
     # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
-    # The default stays "ellipse" until the MLP's Hessian is cheap: with the MLP a compiled tick takes
-    # ~1.4 s (median, 2.0 GHz Xeon) against ~9 ms, because casadi pushes every variable direction
-    # through each of the 75 networks; it also loses the 300 N inward push (see issue 13's note).
+    # With "mlp" the solver is IPOPT with the structured exact derivatives of stlc.collision.swing
+    # (FATROP takes no user derivatives). The default stays "ellipse": the MLP's tick is now ~4x the
+    # ellipse's (it was ~150x before the structured Hessian; bench/README.md) and, with the legs'
+    # real clearance, it does not recover the 300 N inward push the ellipse recovers (issue 13).
     collision: str = "ellipse"
     clearance_min: float = 0.02    # [m], specs/loco/collision.stl
     collision_points: int = 4      # interior points per knot interval (plus its end knot)
+    # one constraint per knot interval: the soft-min of its points' clearances, sharpness [1/m]
+    # (conservative by at most log(collision_points + 1) / collision_kappa: 4 mm)
+    collision_kappa: float = 400.0
     swing_height: float = 0.09     # swing apex of the profile [m] (the full-model swing's)
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
     keepout_b: float = 0.12        # lateral semi-axis [m]
@@ -308,8 +312,12 @@ class StlMpc:
         if c.backup_solver:
             attempts.append(("solved_backup", c.backup_solver, c.rho_min))
         attempts.append(("relaxed", c.backup_solver or c.solver, -np.inf))
+        tried = set()
         for attempt, name, rho_lo in attempts:
             solver = self.solvers[name]
+            if (id(solver), rho_lo) in tried:   # one solver under two names (the learned clearance)
+                continue
+            tried.add((id(solver), rho_lo))
             lbg = self._lbg.copy()
             lbg[self._rho_index] = rho_lo
             args = dict(x0=z0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=self._ubg)

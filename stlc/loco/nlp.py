@@ -37,9 +37,9 @@ self-collision (below). With ``allow_cross=False`` q >= width_min at every knot 
 
 Leg self-collision (``MpcConfig.collision``; crossed-leg steps allowed, ``allow_cross``):
 
-* ``"mlp"`` (issue 13; not the default yet: its exact Hessian makes a tick ~150x slower): the
-  learned signed leg-leg clearance of :mod:`stlc.collision` (a tanh MLP, smooth) is kept >= ``clearance_min`` (0.02 m, ``specs/loco/collision.stl``) along
-  the whole swing. Query, left-stance frame (a right stance mirrors y: side = -1):
+* ``"mlp"`` (issue 13): the learned signed leg-leg clearance of :mod:`stlc.collision` (a tanh MLP,
+  smooth) is kept >= ``clearance_min`` (0.02 m, ``specs/loco/collision.stl``) along the whole swing.
+  Query, left-stance frame (a right stance mirrors y: side = -1):
   x = (s_x, side s_y, dz, p_x, side p_y, H + pelvis_offset) with s = X[4:6] the swing foot and
   p = X[0:2] the CoM (standing in for the pelvis horizontally), both relative to the stance foot
   (side s_y = -q). The MPC plans the swing foot in the plane; its height is the full model's
@@ -47,16 +47,22 @@ Leg self-collision (``MpcConfig.collision``; crossed-leg steps allowed, ``allow_
   its step (the current step: (t_step + elapsed) / (t_step + T_1), a function of the variable T_1;
   later steps: (k + r) / N). Checked points: on every knot interval ``collision_points`` (4)
   equally spaced interior points and the interval's end knot, 5 per interval, 15 intervals: 75
-  constraints. The swing foot moves with a constant velocity on an interval, so the points lie
+  points, one constraint per interval, the soft-min of its points' clearances,
+  -1/kappa log sum_k exp(-kappa h_k) >= clearance_min (``collision_kappa`` 400 /m: the soft-min is
+  below the smallest h_k, by at most log(5)/kappa = 4 mm, so every point keeps the clearance; 15
+  rows instead of 75 keep IPOPT's system the size of the ellipse problem's). The swing foot moves with a constant velocity on an interval, so the points lie
   exactly on its path; the CoM between knots is interpolated linearly (its arc over one knot is a
-  few cm, and the clearance depends weakly on it). Coverage between points: the model's slope near
-  the boundary is <= L ~ 1.04 (``stlc collision train``'s report), so a point of the path at most
-  d / 2 from a checked point (d: their spacing) loses at most L d / 2 of clearance: the 0.02 m margin
-  keeps the true clearance > 0 on the whole path for d <= 2 * 0.02 / L = 3.8 cm, i.e. a knot interval
-  up to 19 cm of horizontal travel (the plans' swing moves ~12 cm per interval at the nominal gait;
-  the tests check the executed swing densely). The network is one casadi Function called from the
-  SX graph (``never_inline``): the generated C holds one copy of it and of its derivatives (exact
-  gradient and Hessian), not 75. Outside the data's domain (dx in +-0.6, dy in [-0.6, 0.25], dz in
+  few cm, and the clearance depends weakly on it). Coverage between the points (a Lipschitz
+  margin argument) and its limits: :mod:`stlc.collision.swing`.
+  Derivatives: exact, and cheap because of their structure. Each point's clearance is h(x_i(z))
+  with a 6-input network h, so its Hessian is J_i^T H_i J_i + sum_m dh/dx_m d2x_{i,m}/dz2
+  (J_i = dx_i/dz); the network's gradient and 6 x 6 Hessian are closed forms
+  (:mod:`stlc.collision.derivatives`), and the NLP's constraint Jacobian and Hessian of the
+  Lagrangian are assembled from them (:func:`stlc.collision.swing.structured_derivatives`: casadi's
+  SX differentiation of everything but the network, plus the blocks) and given to IPOPT. casadi's
+  own differentiation of the NLP with the network inside pushed each of the ~33 Hessian seed
+  directions through all 75 networks (a compiled tick took ~1.4 s).
+  Outside the data's domain (dx in +-0.6, dy in [-0.6, 0.25], dz in
   [0, 0.15], pelvis height [0.85, 1.10], pelvis within (0.25, 0.15) of the feet's midpoint) the
   network extrapolates; the footholds' kinematic box keeps dx, dy of the footholds inside it, and
   the swing points between lie on segments between them; a CoM farther than (0.25, 0.15) from the
@@ -80,7 +86,9 @@ read at each predicted keyframe) asks every keyframe of the horizon to be back i
 early as possible: ``eventually`` over three steps is content with a recovery at the third step,
 while the push protocol asks for two.
 
-Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
+Solver: FATROP (default) or IPOPT, both with the exact Hessian (with the learned clearance IPOPT
+only, given the structured derivatives as its ``jac_g`` / ``hess_lag``: FATROP through casadi takes
+none, and differentiates the NLP as a whole), warm-started from the shifted
 previous solution (IPOPT also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers
 start cold, ``mu_init`` 0.1, see MpcConfig); the NLP's functions are
 compiled to C (``codegen=True``, cached on disk). A solve that fails
@@ -101,6 +109,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, structured_derivatives, swing_height
 from .codegen import compile_nlp
 from .lipm import Gait, casadi_ops, flow, orbital_energy, reset
 from .spec import signal_names
@@ -214,7 +223,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
     if c.collision not in COLLISION_MODELS:
         raise ValueError(f"unknown collision model {c.collision!r}: use one of {', '.join(COLLISION_MODELS)}")
-    clearance = leg_clearance_function() if (c.allow_cross and c.collision == "mlp") else None
+    queries = []   # each clearance row's 6-vector queries (g_list holds None in its place)
 
     # the signals of specs/loco/signals.stl, in their declared order (sample() fills each)
     sig = {n: [] for n in signal_names()}
@@ -282,13 +291,15 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
             else:
                 # the learned leg clearance along this knot interval: collision_points interior
                 # points and the knot at its end (see "Leg self-collision" in the module docstring)
-                for i, r in enumerate(interval_fractions(c.collision_points)):
+                group = []
+                for r in interval_fractions(c.collision_points):
                     if j == 0:   # phase in the current step: t_step0 already spent, T_1 to go
                         phase = (t_step0 + (k + r) * dtj) / (t_step0 + T[0])
                     else:
                         phase = (k + r) / N
-                    x_in = clearance_inputs(X_start, X, r, side, phase, g, c)
-                    con(clearance(x_in), c.clearance_min, ca.inf, (j, "clear", k * (c.collision_points + 1) + i))
+                    group.append(clearance_inputs(X_start, X, r, side, phase, g, c))
+                queries.append(group)      # one row: the soft-min of the interval's points
+                con(None, c.clearance_min, ca.inf, (j, "clear", k))
         con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reachN", 0))
         # foothold: kinematic box
         q = -side * X[5]
@@ -335,18 +346,36 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
          + c.w_step * early - c.w_rho * rho)
 
-    nlp = {"x": z, "p": P, "f": J, "g": ca.vertcat(*g_list)}
+    custom = {}
+    if queries:
+        # the network in the clearance rows; the exact constraint Jacobian and Hessian assembled from
+        # its closed-form 6 x 6 blocks (stlc.collision.swing), handed to IPOPT
+        g_vec, jac_g, hess_lag = structured_derivatives(z, P, J, g_list, queries, c.collision_kappa)
+        custom = {"jac_g": jac_g, "hess_lag": hess_lag}
+    else:
+        g_vec = ca.vertcat(*g_list)
+    nlp = {"x": z, "p": P, "f": J, "g": g_vec}
     solvers, codegen_paths = {}, {}
-    for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
+    names = [c.solver] + ([c.backup_solver] if c.backup_solver else [])
+    if custom:
+        # FATROP (through casadi) takes no user derivatives: with the learned clearance the
+        # solver is IPOPT, once (a retry with the same solver would repeat the same iterations)
+        names = ["ipopt"]
+    for name in dict.fromkeys(names):
         opts = solver_options(name, c, nz, len(g_list))
-        solver = ca.nlpsol("stl_mpc_" + name, name, nlp, opts)
+        solver = ca.nlpsol("stl_mpc_" + name, name, nlp, {**opts, **custom})
         if c.codegen:
             so = compile_nlp(solver)
             if so is not None:
                 # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
+                # (the library holds the custom nlp_jac_g / nlp_hess_l under their names)
                 solver = ca.nlpsol("stl_mpc_" + name, name, so, opts)
                 codegen_paths[name] = so
         solvers[name] = solver
+    for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
+        solvers.setdefault(name, solvers["ipopt"])
+        if "ipopt" in codegen_paths:
+            codegen_paths.setdefault(name, codegen_paths["ipopt"])
     return MpcNlp(
         nlp=nlp, solvers=solvers, codegen_paths=codegen_paths, lbg=np.array(lbg, dtype=float),
         ubg=np.array(ubg, dtype=float), nz=nz, ng=len(g_list), N=N, S=S, rho_index=rho_index, shift_g=shift_g,
@@ -358,46 +387,6 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
 
 #: the leg self-collision constraints of a crossing plan (``MpcConfig.collision``)
 COLLISION_MODELS = ("mlp", "ellipse")
-
-
-def interval_fractions(points: int) -> tuple:
-    """Where the clearance is checked on one knot interval, as fractions of it: ``points`` equally
-    spaced interior points and the interval's end (the next knot): (1/(M+1), ..., M/(M+1), 1)."""
-    return tuple((i + 1) / (points + 1) for i in range(points)) + (1.0,)
-
-
-def swing_height(phase, height: float):
-    """The swing foot's height above the floor at ``phase`` in [0, 1] of its step: 16 h s^2 (1 - s)^2
-    (0 at lift-off and touchdown, ``height`` at mid-swing, the profile of the full-model swing)."""
-    return 16.0 * height * phase ** 2 * (1 - phase) ** 2
-
-
-def clearance_inputs(x_start, x_end, r, side, phase, gait, cfg):
-    """The learned model's left-stance query (dx, dy, dz, px, py, pz) at fraction ``r`` of the knot
-    interval from state ``x_start`` to ``x_end`` (stance-foot frame: CoM p = x[0:2], swing foot s = x[4:6]).
-    The swing foot moves with a constant velocity on the interval, so its point is the exact linear
-    interpolation; the CoM (a pendulum arc) is interpolated linearly too; a right stance (side = -1)
-    mirrors y. numpy or casadi."""
-    import casadi as ca
-
-    sx = x_start[4] + r * (x_end[4] - x_start[4])
-    sy = x_start[5] + r * (x_end[5] - x_start[5])
-    px = x_start[0] + r * (x_end[0] - x_start[0])
-    py = x_start[1] + r * (x_end[1] - x_start[1])
-    return ca.vertcat(sx, side * sy, swing_height(phase, cfg.swing_height), px, side * py,
-                      gait.H + gait.pelvis_offset)
-
-
-def leg_clearance_function(weights=None):
-    """The learned clearance (:func:`stlc.collision.leg_clearance_casadi`) as one casadi Function of the
-    6-vector query, so the NLP's graph calls it (and its derivatives) instead of inlining one copy of
-    the network per checked point."""
-    import casadi as ca
-
-    from ..collision import leg_clearance_casadi
-
-    x = ca.SX.sym("x", 6)
-    return ca.Function("leg_clearance", [x], [leg_clearance_casadi(x, weights)], {"never_inline": True})
 
 
 def solver_options(name: str, cfg, nz: int, ng: int) -> dict:

@@ -15,7 +15,9 @@ Failure modes the plant itself detects (independently of the controllers' own mo
   foothold is crossed deeper than ``gait.cross_max`` past the stance foot.
 
 The recorded trace has the signal names of ``specs/loco/signals.stl`` at a uniform dt, and
-:func:`evaluate_recovery` checks it with the numpy reference monitor against ``specs/loco/loco.stl``.
+:func:`evaluate_recovery` checks it with the numpy reference monitor against the locomotion specs
+(``specs/loco/loco.stl``, or ``recovery.stl`` with the upright clause of ``upright.stl``, whose
+``pelvis_tilt`` -- ``POINT_MASS_SIGNALS`` -- is 0 for a point mass, which has no attitude).
 """
 
 from __future__ import annotations
@@ -34,8 +36,11 @@ from .push import Push
 from .spec import default_spec_path, load_loco_spec, signal_names, spec_params
 from .state import ReducedState
 
+#: signals of the specs beyond signals.stl that the point mass has as constants (specs/loco/upright.stl)
+POINT_MASS_SIGNALS = {"pelvis_tilt": 0.0}
+
 __all__ = [
-    "SIGNALS", "Push", "ReducedState", "Trace", "SimResult", "simulate", "default_spec_path",
+    "SIGNALS", "POINT_MASS_SIGNALS", "Push", "ReducedState", "Trace", "SimResult", "simulate", "default_spec_path",
     "load_loco_spec", "spec_params", "evaluate_recovery", "Recovery",
 ]
 
@@ -243,8 +248,13 @@ def simulate(
 
 
 def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
-    """:func:`stlc.loco.limits.judge_recovery` of a reduced-model walk (a fall or a leg contact fails it)."""
+    """:func:`stlc.loco.limits.judge_recovery` of a reduced-model walk (a fall or a leg contact fails it);
+    the spec's signals that a point mass has as constants (``POINT_MASS_SIGNALS``) are added."""
     tr = result.trace
-    return judge_recovery(tr.time, tr.signals, tr.dt, doc, result.push_window[1],
+    signals = dict(tr.signals)
+    for name, value in POINT_MASS_SIGNALS.items():
+        if name in doc.signals and name not in signals:
+            signals[name] = np.full(len(tr.time), value)
+    return judge_recovery(tr.time, signals, tr.dt, doc, result.push_window[1],
                           failed=result.fallen or result.collided, reason=result.reason,
                           recovery_steps=recovery_steps, walk_on_keyframes=walk_on_keyframes)

@@ -8,20 +8,22 @@ on); the Cassie protocol (:mod:`stlc.sim.limits`) uses the same search and crite
 
 The stance phase is measured in units of the nominal step duration from the touchdown that starts
 the third stance (a left stance), for both controllers, even though the STL-MPC may shorten or
-lengthen that step. Both controllers run with the same :class:`stlc.loco.lipm.Gait`. Work is spread over processes
-(``concurrent.futures``); each worker builds its controllers once (the MPC's compiled NLP is cached on
-disk, so only the first build anywhere compiles).
+lengthen that step. Both controllers run with the same :class:`stlc.loco.lipm.Gait`.
+
+The campaign itself (``stlc sweep``, an alias of ``stlc campaign --model reduced``) runs on the
+distributed engine of :mod:`stlc.campaign` (bisection then a confirmation scan, resumable records);
+this module keeps the one-cell search (:func:`max_recoverable_force`, :func:`trial`), the per-process
+controller cache and the ``sweep.csv`` row format (:class:`SweepRow`, :func:`rows_from_campaign`).
 """
 
 from __future__ import annotations
 
 import csv
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from typing import Iterable
 
-__all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "run_sweep", "write_csv", "read_csv", "plot_spider",
-           "spider_figure", "summarise"]
+__all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "rows_from_campaign", "write_csv", "read_csv",
+           "plot_spider", "spider_figure", "summarise"]
 
 CONTROLLERS = ("stl-mpc", "alip")
 
@@ -116,41 +118,12 @@ def max_recoverable_force(controller_name: str, direction: float, phase: float, 
                     lim.simulations, lim.reason_above)
 
 
-def _task(args):
-    name, d, p, cfg = args
-    return max_recoverable_force(name, d, p, cfg)
-
-
-def run_sweep(cfg: SweepConfig, progress: bool = True) -> list:
-    """Run the campaign; returns the rows sorted by controller, direction, phase."""
-    tasks = [(c, float(d), float(p), cfg) for c in cfg.controllers for d in cfg.directions for p in cfg.phases]
-    # the MPC tasks are ~30x slower than ALIP's: submit them first so the pool stays balanced
-    tasks.sort(key=lambda t: t[0] != "stl-mpc")
-    rows = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(tasks), desc="push sweep", unit="case")
-    if cfg.workers <= 1:
-        for t in tasks:
-            rows.append(_task(t))
-            if bar:
-                bar.update(1)
-    else:
-        # build the MPC once in the parent first so that its compiled NLP is in the disk cache
-        if "stl-mpc" in cfg.controllers:
-            make_controller("stl-mpc", allow_cross=cfg.allow_cross, collision=cfg.collision)
-        with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
-            futs = [pool.submit(_task, t) for t in tasks]
-            for fut in as_completed(futs):
-                rows.append(fut.result())
-                if bar:
-                    bar.update(1)
-    if bar:
-        bar.close()
-    rows.sort(key=lambda r: (r.controller, r.direction_deg, r.phase))
-    return rows
+def rows_from_campaign(rows: Iterable[dict]) -> list:
+    """The campaign's rows (:func:`stlc.campaign.engine.limit_row`) as :class:`SweepRow` (``sweep.csv``):
+    ``max_force`` is the confirmed limit, ``reason_above`` why the first failure failed."""
+    return [SweepRow(r["controller"], float(r["direction_deg"]), float(r["phase"]), float(r["confirmed_N"]),
+                     float(r["confirmed_Ns"]), bool(r["capped"]), int(r["simulations"]), r["reason_first_failure"])
+            for r in rows]
 
 
 FIELDS = ["controller", "direction_deg", "phase", "max_force", "max_impulse", "capped", "simulations", "reason_above"]

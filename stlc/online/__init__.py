@@ -10,9 +10,11 @@ r"""Online monitoring: robustness sample by sample, with exactly the offline val
 
 What is final when
 ------------------
-The monitor is compiled from the discretised core IR (:meth:`stlc.Document.discretised`). Every
-sub-formula ``phi`` gets a *latency* ``d(phi)`` in samples, equal to its future horizon
-(:func:`stlc.passes.horizon`): its value at sample ``k`` is final once sample ``k + d`` has arrived,
+The monitor is built from the compiled spec (:meth:`stlc.Document.compiled`, a
+:class:`~stlc.compiled.CompiledSpec`): one stream node per node of its shared graph, in its post-order.
+Every sub-formula ``phi`` gets a *latency* ``d(phi)`` in samples, which *is* the compiled spec's
+horizon of that node (``compiled.horizon_of[phi]``, defined once, by :func:`stlc.passes.reach_rule`; the
+same number gives E403 and the MPC horizon): its value at sample ``k`` is final once sample ``k + d`` has arrived,
 because it reads nothing later. Atoms and past operators add nothing (``d = 0`` for a past-only
 formula: final at once); ``always/eventually[a, b]`` and ``until[a, b]`` add ``b``; a connective takes the
 max over its arguments (the faster ones wait in a delay line). So after the warm-up of ``d(top)``
@@ -28,14 +30,18 @@ nothing would ever be final before the trace ends. The monitor rejects it when i
 E601 at the operator and what to write instead (a bounded interval, the past dual, or an offline check).
 
 Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O(1)`` amortised, memory
-``O(b)`` per temporal node, plain Python floats and :class:`collections.deque`, no numpy per sample)
+``O(b)`` per temporal node, plain Python floats and preallocated lists, no numpy per sample)
 -----------------------------------------------------------------------------------------------------
 
-* ``always/eventually[a, b]`` (future) and ``historically/once[a, b]`` (past): Lemire's monotone wedge,
-  a deque of (index, value) whose values increase (min) from the front; a new value pops the back while it
-  is no larger, the front expires when its index leaves the window. Each value enters and leaves once.
-  A past window ``[k-b, k-a]`` delays its input by ``a`` samples first; an unbounded past window is a
-  running min/max.
+* ``always/eventually[a, b]`` (future) and ``historically/once[a, b]`` (past), standard semantics:
+  van Herk / Gil-Werman blocks generated inline (:class:`~stlc.online.windows.InlineWindow`): the min of
+  the last ``L = b - a + 1`` inputs is ``min(S[p + 1], r)`` with ``S`` the suffix minima of the previous
+  block of ``L`` inputs, ``r`` the running minimum of the current one and ``p`` the position in it; one
+  backward pass of ``L`` steps when a block completes. Per sample: a list store, two comparisons, an
+  index; no deque, no allocation; measured faster than Lemire's monotone wedge (two deques, four method
+  calls a sample), which remains for the realtime monitor's helpers and the ``a`` samples of ``until``.
+  A past window ``[k-b, k-a]`` delays its input by ``a`` samples first (a ring); an unbounded past
+  window is a running min/max. Delay lines are preallocated rings indexed by ``j mod d``.
 * ``f since[a, b] g``: the lowering's identity (exact in the max-min lattice)
 
   .. math:: (f\,S_{[0,w]}\,g)(k) = \min\big(\max_{[k-w,k]} g,\ (f\,S\,g)(k)\big), \qquad
@@ -58,7 +64,8 @@ Algorithms (a window ``[a, b]`` holds ``b - a + 1`` samples; every update is ``O
   ``a > 0`` is ``min(always[0, a-1] f, (f U[0, b-a] g)(k + a))``. At the trace end the open block is closed
   by a clipped backward pass, which is what the offline ``min(max g, U)`` gives there.
 
-  Worst case, not amortised: the block pass makes one update in ``L`` cost ``O(L)`` (about 0.13 us per
+  Worst case, not amortised: the block pass (of ``until`` and of the windows) makes one update in ``L``
+  cost ``O(L)`` (about 0.13 us per
   sample of the window: ~40 us for ``L = 300``, ~270 us for a 1 s window at 2 kHz); a wedge pops ``O(L)``
   values after a monotone run of ``L`` samples. ``OnlineMonitor(..., realtime=True)`` bounds every
   update instead (:mod:`stlc.online.realtime`: blocks of ``L/2`` whose backward pass is spread over the
@@ -80,6 +87,16 @@ Errors: E601 unbounded future operator; E602 time stamps that do not advance by 
 time going backwards); E603 an operator the online monitor cannot evaluate under the chosen semantics;
 E605 an update after :meth:`OnlineMonitor.finish`. Trace errors reuse the offline codes: E410 a missing
 signal, E411 a non-numeric value, E412 a non-finite value, E402 a term undefined (NaN).
+
+Blocks of samples: :meth:`OnlineMonitor.update_many` feeds ``n`` samples at once and returns exactly
+what ``n`` updates return (:mod:`stlc.online.blocks`: numpy over the whole block for predicates,
+connectives, delays and windows; the generated loop for specs with ``until``/``since``).
+
+Interval robustness (RoSI) and eager verdicts: ``OnlineMonitor(..., intervals=True)`` records the values
+that are final at once; :meth:`OnlineMonitor.pending` gives ``(t_k, lo, hi)`` for each sample not final
+yet, an interval that holds its final value for every continuation of the trace (values and length), and
+:meth:`OnlineMonitor.verdicts` the samples whose sign is decided (``lo > 0`` satisfied, ``hi < 0``
+violated) before their value is final (:mod:`stlc.online.intervals`).
 
 Early stopping (the simulator): :class:`ViolationWatch` turns a spec of the form ``always[a, b] psi`` (``b``
 may be unbounded), or a conjunction with such conjuncts, into a *sound* early verdict: the robustness at

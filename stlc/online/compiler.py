@@ -1,4 +1,9 @@
-"""The online monitor's compiler: the discretised formula to straight-line Python over its operators."""
+"""The online monitor's compiler: the :class:`~stlc.compiled.CompiledSpec`'s node graph to stream nodes.
+
+Each distinct node of the compiled graph becomes one :class:`StreamNode` (shared sub-formulas once), and
+its latency is the compiled spec's horizon of that node (``compiled.horizon_of``): the one definition of
+"how far ahead a value reads" that also gives E403 and the MPC horizon. :mod:`stlc.online.codegen`
+writes the per-sample program from these nodes."""
 
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ from ..semantics import Semantics
 from .semantics_code import SemanticsCode
 from .terms import fmax, fmin, is_literal, literal, power, sqrt
 from .until import since_op, until_op
-from .windows import InlineWedge
+from .windows import InlineWindow
 
 INF = math.inf
 NAN = math.nan
@@ -34,8 +39,13 @@ class StreamNode:
 
 
 class Compiler:
-    def __init__(self, formula: ir.Formula, semantics: Semantics, params: Mapping[str, float],
+    """Stream nodes, term code and the operator objects of one compiled spec (see the module doc)."""
+
+    def __init__(self, compiled, semantics: Semantics, params: Mapping[str, float],
                  functions: Mapping[str, Callable], diags: Collector, realtime: bool = False):
+        formula = compiled.formula
+        self.compiled = compiled
+        self.horizon_of = compiled.horizon_of
         self.sem = SemanticsCode(semantics, realtime)
         self.realtime = realtime
         self.params = dict(params)
@@ -49,13 +59,14 @@ class Compiler:
         self.signals: list[str] = []
         self.signal_vars: dict[str, str] = {}
         self.predicates: list[str] = []
+        self.nan_free: set[str] = set()   # predicate vars that cannot be NaN when every signal is finite
         self.ns: dict[str, Any] = {"INF": INF, "NAN": NAN, "_pow": power, "_sqrt": sqrt,
                                    "_fmin": fmin, "_fmax": fmax, "abs": abs, **self.sem.helpers}
         self.counter = 0
         self.check(formula)
-        self.delay_names: dict[tuple[int, int], str] = {}   # (child index, delay) -> name of its deque
+        self.delay_names: dict[tuple[int, int], str] = {}   # (child index, delay) -> name of its ring
         if not diags:
-            self.top = self.node(formula)
+            self.top = self.build()
             for n in self.order:
                 if n.kind in ("pred", "const"):
                     continue
@@ -63,6 +74,10 @@ class Compiler:
                     d = n.in_latency - c.latency
                     if d and (c.index, d) not in self.delay_names:
                         self.delay_names[(c.index, d)] = f"_dl{len(self.delay_names)}"
+
+    def latency(self, f: ir.Formula) -> int:
+        """The compiled spec's horizon of ``f``: its value at ``k`` is final with sample ``k + latency``."""
+        return int(self.horizon_of[f])
 
     # ---- what the online monitor cannot do, all reported at once
     def check(self, formula: ir.Formula) -> None:
@@ -160,11 +175,18 @@ class Compiler:
         self.terms[node] = var
         return var
 
-    # ---- formulas: one _Node each (shared sub-formulas once)
+    # ---- formulas: one StreamNode per node of the compiled graph, children first
+    def build(self) -> StreamNode:
+        """A :class:`StreamNode` for every formula node of ``compiled.nodes`` (post-order, so each
+        node's children exist when it is built; shared nodes once); returns the top one."""
+        for f in self.compiled.nodes:
+            if isinstance(f, ir.Formula):
+                self.node(f)
+        return self.nodes[self.compiled.formula]
+
     def node(self, f: ir.Formula) -> StreamNode:
-        if f in self.nodes:
-            return self.nodes[f]
         sem = self.sem
+        lat = self.latency(f)
         if isinstance(f, ir.Predicate):
             var = self.term(f.term)
             if not var.isidentifier():  # a constant predicate: give it a local
@@ -172,27 +194,29 @@ class Compiler:
                 self.term_lines.append(f"{v} = {var}")
                 var = v
             self.predicates.append(var)
+            if nan_free(f.term):
+                self.nan_free.add(var)
             n = StreamNode(f, "pred", var, 0, 0, [])
         elif isinstance(f, ir.BoolConst):
             var = self.fresh("t")
             self.term_lines.append(f"{var} = {'INF' if f.value else '(-INF)'}")
+            self.nan_free.add(var)
             n = StreamNode(f, "const", var, 0, 0, [])
         elif isinstance(f, (ir.Not, ir.And, ir.Or, ir.Iff)):
-            kids = [self.node(c) for c in f.children() if isinstance(c, ir.Formula)]
-            lat = max(c.latency for c in kids)
+            kids = [self.nodes[c] for c in f.children() if isinstance(c, ir.Formula)]
             kind = {ir.Not: "not", ir.And: "and", ir.Or: "or", ir.Iff: "iff"}[type(f)]
             n = StreamNode(f, kind, self.fresh("v"), lat, lat, kids)
         elif isinstance(f, ir.Temporal):
             iv = f.interval
             lo, hi = int(iv.lo), (None if iv.hi is None else int(iv.hi))
             if isinstance(f, (ir.Until, ir.Since)):
-                kids = [self.node(f.lhs), self.node(f.rhs)]
+                kids = [self.nodes[f.lhs], self.nodes[f.rhs]]
             else:
-                kids = [self.node(f.arg)]
+                kids = [self.nodes[f.arg]]
             lin = max(c.latency for c in kids)
             if sem.exact and not self.realtime and hi is not None\
                     and isinstance(f, (ir.Always, ir.Eventually, ir.Historically, ir.Once)):
-                op = InlineWedge(lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future)
+                op = InlineWindow(lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future)
                 op.lin = lin
             elif isinstance(f, (ir.Always, ir.Eventually)):
                 op = sem.future_window(lo, hi, isinstance(f, ir.Always))
@@ -202,7 +226,10 @@ class Compiler:
                 op = until_op(lo, hi, self.realtime)
             else:
                 op = since_op(lo, hi, sem)
-            n = StreamNode(f, "temporal", self.fresh("v"), lin + op.delay, lin, kids, op)
+            if lin + op.delay != lat:  # pragma: no cover - the operators' delays are the horizon's rule
+                raise RuntimeError(f"online delay {lin + op.delay} of {type(f).__name__} differs from its "
+                                   f"horizon {lat}")
+            n = StreamNode(f, "temporal", self.fresh("v"), lat, lin, kids, op)
         else:  # pragma: no cover
             raise TypeError(f"no online rule for {type(f).__name__}")
         n.index = len(self.order)
@@ -210,151 +237,29 @@ class Compiler:
         self.order.append(n)
         return n
 
-    # ---- the per-sample function
-    def body(self, warm: bool) -> list[str]:
-        """Lines computing every sub-formula of this sample from the signal locals ``s0, s1, ...``;
-        ``warm`` adds the guards of the first samples (``j`` is the sample's index)."""
-        lines = list(self.term_lines)
-        if self.predicates:
-            total = " + ".join(self.predicates)
-            lines.append(f"_c = {total}")
-            values = "".join(self.signal_vars[x] + ", " for x in self.signals)
-            lines.append(f"if _c != _c: _nan_found(j, ({values}))")
-        emitted: set = set()
 
-        def aligned(child: StreamNode, target_latency: int, out: list) -> str:
-            d = target_latency - child.latency
-            if d == 0:
-                return child.var
-            key = (child.index, d)
-            name = self.delay_names[key]
-            var = f"{child.var}_d{d}"
-            if key not in emitted:
-                emitted.add(key)
-                if warm:
-                    out.append(f"if j >= {child.latency}: {name}.append({child.var})")
-                    out.append(f"if j >= {target_latency}: {var} = {name}.popleft()")
-                else:
-                    out.append(f"{name}.append({child.var})")
-                    out.append(f"{var} = {name}.popleft()")
-            return var
+def nan_free(term: ir.Node) -> bool:
+    """Whether ``term`` is certainly not NaN when every signal is finite: sums and differences where
+    at most one side can overflow to an infinity (``inf - inf`` is the only NaN of ``+``/``-``), and
+    negation and ``abs`` of those. Conservative: anything else (products, divisions, roots, externs)
+    keeps its per-sample NaN check."""
+    return _nan_class(term) is not None
 
-        for n in self.order:
-            if n.kind in ("pred", "const"):
-                continue
-            body: list[str] = []
-            pre: list[str] = []
-            args = [aligned(c, n.in_latency, pre) for c in n.children]
-            if n.kind == "not":
-                body.append(f"{n.var} = -{args[0]}")
-            elif n.kind == "and":
-                body += self.sem.fold(n.var, args, "min")
-            elif n.kind == "or":
-                body += self.sem.fold(n.var, args, "max")
-            elif n.kind == "iff":
-                body += self.sem.iff_code(n.var, args[0], args[1])
-            else:
-                if isinstance(n.op, InlineWedge):
-                    arg = args[0]
-                    if not arg.isidentifier():
-                        body.append(f"_x{n.index} = {arg}")
-                        arg = f"_x{n.index}"
-                    body += n.op.lines(f"_w{n.index}", arg, n.var)
-                else:
-                    body.append(f"{n.var} = _push{n.index}({', '.join(args)})")
-            lines += pre
-            if warm and n.in_latency > 0:
-                lines.append(f"if j >= {n.in_latency}:")
-                lines += ["    " + b for b in body]
-            else:
-                lines += body
-        return lines
 
-    def program(self) -> str:
-        """Source of ``_factory()``, which returns the monitor's closures sharing one state:
-        ``update(t, vals)``, ``step(vals)``, ``run(columns)`` (a whole trace), ``state()``, ``close()``."""
-        sv = [self.signal_vars[s] for s in self.signals]
-        loads = [f"{v} = vals[{s!r}]" for s, v in zip(self.signals, sv)]
-        if sv:
-            loads += [f"_c = {' + '.join(sv)}", "if _c - _c != 0.0: _bad_input(vals, j)"]
-        top, lat = self.top.var, self.top.latency
-        steady, warm = self.body(False), self.body(True)
-
-        def block(lines, depth):
-            return ["    " * depth + ln for ln in [*lines, "pass"]]
-
-        out = ["def _factory():",
-               "    j = 0", "    t0 = 0.0", "    t_prev = None", "    closed = False",
-               "    def update(t, vals):",
-               "        nonlocal j, t0, t_prev",
-               "        if closed: _closed()",
-               "        prev = t_prev",
-               "        if t is not None:",
-               "            if prev is not None:",
-               "                _e = t - t0 - j * DT",
-               "                if _e > OFF_GRID or _e < -OFF_GRID: _time_error(t, prev, j)",
-               "            else:",
-               "                t0 = t - j * DT",
-               "            t_prev = t",
-               "        try:",
-               *block(loads, 3),
-               *(block(steady, 3) if lat == 0 else [
-                   f"            if j >= {lat}:",
-                   *block(steady, 4),
-                   "            else:",
-                   *block(warm, 4),
-                   "                j += 1",
-                   "                return []"]),
-               "        except KeyError as exc:",
-               "            t_prev = prev",
-               "            _missing_signal(exc, vals, j)",
-               "        except TypeError:",
-               "            t_prev = prev",
-               "            _bad_input(vals, j)",
-               "            raise",
-               "        except BaseException:",
-               "            t_prev = prev",
-               "            raise",
-               f"        k = j - {lat}",
-               "        j += 1",
-               f"        return [(t0 + k * DT, {top})]",
-               "    def step(vals):",
-               "        nonlocal j",
-               "        if closed: _closed()",
-               "        try:",
-               *block(loads, 3),
-               *(block(steady, 3) if lat == 0 else [
-                   f"            if j >= {lat}:",
-                   *block(steady, 4),
-                   "            else:",
-                   *block(warm, 4),
-                   "                j += 1",
-                   "                return None"]),
-               "        except KeyError as exc:",
-               "            _missing_signal(exc, vals, j)",
-               "        except TypeError:",
-               "            _bad_input(vals, j)",
-               "            raise",
-               "        j += 1",
-               f"        return {top}",
-               "    def run(columns, out):",
-               "        nonlocal j",
-               "        append = out.append",
-               f"        for {', '.join(sv) + ',' if sv else '_'} in {'zip(*columns)' if sv else 'columns[0]'}:",
-               f"            if j >= {lat}:",
-               *block(steady, 4),
-               f"                append({top})",
-               "            else:",
-               *block(warm, 4),
-               "            j += 1",
-               "    def state():",
-               "        return j, t0, t_prev, closed",
-               "    def close():",
-               "        nonlocal closed",
-               "        closed = True",
-               "    return update, step, run, state, close",
-               ""]
-        return "\n".join(out)
+def _nan_class(t: ir.Node):
+    """``"finite"`` (finite for finite signals), ``"inf"`` (maybe infinite, never NaN) or ``None``."""
+    if isinstance(t, ir.SignalRef):
+        return "finite"
+    if isinstance(t, (ir.Const, ir.ParamRef)):
+        return "finite" if isinstance(t, ir.ParamRef) or math.isfinite(float(t.value)) else "inf"
+    if isinstance(t, ir.Neg) or (isinstance(t, ir.Call) and t.func == "abs"):
+        return _nan_class(t.children()[0])
+    if isinstance(t, ir.BinOp) and t.op in "+-":
+        a, b = _nan_class(t.lhs), _nan_class(t.rhs)
+        if a is None or b is None or (a == "inf" and b == "inf"):
+            return None
+        return "inf"
+    return None
 
 
 def _missing(*args):  # pragma: no cover - only reached after a reported E232

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import repeat
 from typing import Any, Callable, Mapping, Optional
+
+import numpy as np
 
 from .. import ir
 from ..diagnostics import Collector, Diagnostic, SpecError, TraceError
@@ -12,8 +15,11 @@ from ..semantics import Semantics, Standard
 from ..trace import (
     TIME_TOLERANCE,  # sample j may sit this fraction of dt off t0 + j dt, as offline
 )
+from .blocks import BlockKernel, numpy_block, vectorisable
+from .codegen import Program
 from .compiler import Compiler
-from .windows import InlineWedge
+from .intervals import leaves_of, pending_intervals, record_length
+from .windows import InlineWindow, suffix_extremum
 
 INF = math.inf
 NAN = math.nan
@@ -54,35 +60,52 @@ class OnlineMonitor:
 
     def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(),
                  params: Optional[Mapping[str, float]] = None,
-                 functions: Optional[Mapping[str, Callable]] = None, realtime: bool = False):
+                 functions: Optional[Mapping[str, Callable]] = None, realtime: bool = False,
+                 intervals: bool = False):
         self.doc = doc
         self.realtime = realtime
         self.name = name
         self.dt = float(dt)
         self.semantics = semantics
-        formula = doc.discretised(name, dt)
-        self.formula = formula
+        compiled = doc.compiled(name, dt)
+        self.compiled = compiled
+        self.formula = compiled.formula
         fns = {**doc.functions("numpy"), **doc.functions("online"), **(functions or {})}
         diags = Collector()
-        comp = Compiler(formula, semantics, doc.param_env(params), fns, diags, realtime)
+        comp = Compiler(compiled, semantics, doc.param_env(params), fns, diags, realtime)
+        if intervals and not comp.sem.exact and not diags:
+            diags.error("E603", f"interval robustness of pending samples is computed under the standard "
+                                f"semantics only, not {semantics}", compiled.span,
+                        "use Standard() with intervals=True, or stream without intervals")
         diags.raise_if_any(SpecError, doc.sources)
         self._comp = comp
         self.signals: tuple[str, ...] = tuple(comp.signals)
         self.latency: int = comp.top.latency
         ns = dict(comp.ns)
         ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
-                  _bad_input=self._bad_input, _nan_found=self._nan_found, DT=self.dt,
+                  _bad_input=self._bad_input, _nan_found=self._nan_found, _suffix=suffix_extremum, DT=self.dt,
                   OFF_GRID=self.dt * TIME_TOLERANCE)
         for n in comp.order:
             if n.op is not None:
                 ns[f"_push{n.index}"] = n.op.push
-                if isinstance(n.op, InlineWedge):
-                    ns.update({f"_w{n.index}V": n.op.V, f"_w{n.index}I": n.op.I, f"_w{n.index}D": n.op.D})
-        self._delays = {name: deque() for name in comp.delay_names.values()}
+                if isinstance(n.op, InlineWindow):
+                    ns[f"_W{n.index}"] = n.op
+        self._delays = {name: [0.0] * d for (_, d), name in comp.delay_names.items()}
         ns.update(self._delays)
-        self._source = comp.program()
+        self.intervals = bool(intervals)
+        self._leaves = leaves_of(comp.top) if intervals else []
+        self._record: deque = deque(maxlen=record_length(comp.top) if intervals else 1)
+        self._decided: set = set()
+        ns["_rec"] = self._record.append
+        ns["_materialise"] = self._materialise
+        self._source = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
+                               tuple(leaf.var for leaf in self._leaves)).source()
         exec(compile(self._source, f"<stlc.online {name}>", "exec"), ns)
-        self.update, self.step, self._run, self._state, self._close = ns["_factory"]()
+        (self.update, self.step, self._run, self._many, self._state, self._set_time, self._close,
+         self._sync, load) = ns["_factory"]()
+        self._kernel = BlockKernel(comp, ns, self._delays, load) if vectorisable(comp) else None
+        if self._kernel is not None:
+            self._kernel.leaves = tuple(self._leaves)
         self.update.__doc__ = _UPDATE_DOC
         self.step.__doc__ = _STEP_DOC
         self._finished = False
@@ -109,6 +132,8 @@ class OnlineMonitor:
             return []
         self._finished = True
         self._close()
+        self._materialise()
+        self._sync()
         n = self.samples
         rest: dict[int, list] = {}
         sem = self._comp.sem
@@ -122,10 +147,12 @@ class OnlineMonitor:
                 d = lin - c.latency
                 vals = rest[c.index]
                 if d:
-                    vals = list(self._delays[self._comp.delay_names[(c.index, d)]]) + vals
+                    ring = self._delays[self._comp.delay_names[(c.index, d)]]
+                    held = max(0, n - c.latency) - max(0, n - lin)   # pushed, not yet read
+                    vals = [ring[i % d] for i in range(n - held, n)] + vals
                 inputs.append(vals)
             if node.kind == "temporal":
-                if isinstance(node.op, InlineWedge):
+                if isinstance(node.op, InlineWindow):
                     node.op.count = max(0, n - lin)
                 push = node.op.push
                 out = []
@@ -147,6 +174,101 @@ class OnlineMonitor:
         first = max(0, n - self.latency)
         return [(self.time_of(first + i), v) for i, v in enumerate(values)]
 
+    # ---- blocks of samples
+    def update_many(self, times, columns: Mapping[str, Any]) -> list[tuple[float, float]]:
+        """Feed a block of ``n`` samples at once: ``times`` (``n`` time stamps, ``None`` or a list of
+        ``None``s to skip the check as :meth:`update` does), ``columns`` a mapping signal -> ``n``
+        values. Returns what ``n`` calls of :meth:`update` would have returned, concatenated: the same
+        values, times and errors (E413 if the lengths differ, before anything is fed).
+
+        A block of at least :attr:`BlockKernel.min_block` samples of a spec of windows, delays and
+        connectives, all numbers finite and on the time grid (checked with numpy), is computed node by
+        node with numpy (:mod:`stlc.online.blocks`). Any other block runs :meth:`update`'s generated
+        body in one loop, without a call per sample; an error stops it at the same sample with the same
+        message as :meth:`update`, the samples before consumed (their values are on the exception as
+        ``exc.partial``)."""
+        j0, t0, t_prev, closed = self._state()
+        if closed:
+            self._closed()
+        lengths = {f"signal '{s}'": _length(columns[s]) for s in self.signals if s in columns}
+        if times is not None:
+            lengths["times"] = _length(times)
+        if len(set(lengths.values())) > 1:
+            raise TraceError([Diagnostic("E413", "the block's columns have different lengths: " + ", ".join(
+                f"{k} {v}" for k, v in lengths.items()), help="give update_many one value per sample "
+                                                              "and signal")])
+        n = next(iter(lengths.values()), None)
+        if n is None:
+            raise TypeError("update_many of a spec that reads no signal needs the time stamps (or a list of "
+                            "Nones) to know the block's length")
+        if any(s not in columns for s in self.signals):
+            return self._one_by_one(times, columns, max(n, 1))    # E410 from the first sample
+        if self._kernel is not None and n >= self._kernel.min_block:
+            values = numpy_block(self, j0, t0, t_prev, times, columns, n)
+            if values is not None:
+                return values
+        out: list = []
+        cols = [_as_list(columns[s]) for s in self.signals]
+        try:
+            self._many(_as_list(times) if times is not None else repeat(None, n), cols, out)
+        except TraceError as exc:
+            exc.partial = out
+            raise
+        return out
+
+    def _materialise(self) -> None:
+        """Write the windows' lists that a numpy block left lazy (before any per-sample code runs)."""
+        if self._kernel is not None and self._kernel.stale:
+            self._kernel.materialise()
+
+    def _stamped(self, values: list, j0: int, t0: float) -> list[tuple[float, float]]:
+        """``(t_0 + k dt, value)`` for the values that became final in a block started at sample ``j0``."""
+        k0 = max(0, j0 - self.latency)
+        times = t0 + np.arange(k0, k0 + len(values)) * self.dt
+        return list(zip(times.tolist(), values))
+
+    def _one_by_one(self, times, columns, n: int) -> list[tuple[float, float]]:
+        out: list = []
+        update = self.update
+        try:
+            for i in range(n):
+                out += update(None if times is None else times[i],
+                              {s: columns[s][i] for s in self.signals if s in columns})
+        except TraceError as exc:
+            exc.partial = out
+            raise
+        return out
+
+    # ---- interval robustness (RoSI) and eager verdicts
+    def pending(self) -> list[tuple[float, float, float]]:
+        """``(t_k, lo, hi)`` for every sample whose value is not final yet (the last ``latency``
+        samples): the final value of sample ``k`` lies in ``[lo, hi]`` whatever the trace does next
+        (any values, any length; :mod:`stlc.online.intervals`). Needs ``intervals=True``; standard
+        semantics. ``[]`` after :meth:`finish`."""
+        return [(self.time_of(k), lo, hi) for k, lo, hi in self._pending()]
+
+    def verdicts(self) -> list[tuple[float, bool, float, float]]:
+        """Eager verdicts that became known since the last call: ``(t_k, satisfied, lo, hi)`` for each
+        pending sample ``k`` whose interval no longer holds ``0`` (``lo > 0``: satisfied, ``hi < 0``:
+        violated), each sample once. Sound: the final value has the same sign. A sample whose sign is
+        decided only by its final value (at the latency, from :meth:`update`) is not repeated here."""
+        out = []
+        decided = self._decided
+        for k, lo, hi in self._pending():
+            if k not in decided and (lo > 0 or hi < 0):
+                decided.add(k)
+                out.append((self.time_of(k), lo > 0, lo, hi))
+        oldest = self.samples - self.latency
+        self._decided = {k for k in decided if k >= oldest}
+        return out
+
+    def _pending(self) -> list[tuple[int, float, float]]:
+        if not self.intervals:
+            raise ValueError("build the monitor with intervals=True to get the intervals of pending samples")
+        if self._finished:
+            return []
+        return pending_intervals(self.formula, self._leaves, self._record, self.samples, self.latency)
+
     # ---- memory
     def buffer_sizes(self) -> list[tuple[str, list[int], int]]:
         """``(sub-formula, current buffer lengths, documented bound)`` for every temporal node and delay
@@ -157,9 +279,9 @@ class OnlineMonitor:
         for n in self._comp.order:
             if n.op is not None:
                 out.append((print_formula(n.formula), n.op.sizes(), n.op.bound))
-        for (ci, d), name in self._comp.delay_names.items():
-            out.append((f"delay line of {print_formula(self._comp.order[ci].formula)} by {d}",
-                        [len(self._delays[name])], d))
+        for ci, d in self._comp.delay_names:
+            held = min(d, max(0, self.samples - self._comp.order[ci].latency))
+            out.append((f"delay line of {print_formula(self._comp.order[ci].formula)} by {d}", [held], d))
         return out
 
     # ---- errors (off the fast path)
@@ -231,6 +353,17 @@ class OnlineMonitor:
     def __repr__(self) -> str:
         return (f"OnlineMonitor({self.name!r}, dt={self.dt:g}, latency={self.latency} samples, "
                 f"signals={list(self.signals)}, semantics={self.semantics})")
+
+
+def _as_list(values) -> list:
+    return values.tolist() if isinstance(values, np.ndarray) else list(values)
+
+
+def _length(values) -> int:
+    try:
+        return len(values)
+    except TypeError:
+        raise TypeError(f"update_many takes sequences of values, got {type(values).__name__}") from None
 
 
 def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semantics: Semantics = Standard(),

@@ -150,90 +150,140 @@ def past_extremum(a: int, b: Optional[int], is_min: bool) -> StreamOp:
     return StreamOp(push, no_outputs, lambda: [len(vals), len(delay)], max(width + 1, a), 0)
 
 
-class InlineWedge:
-    """A bounded ``min``/``max`` window (standard semantics) whose per-sample code is generated inline
-    into the monitor's step function (no call per sample); the same wedge as :func:`_future_extremum`
-    / :func:`_past_extremum`, indexed by the global sample number ``j`` (input index + ``lin``).
+def suffix_extremum(src: list, dst: list, is_min: bool) -> None:
+    """``dst[i] = min(src[i:])`` (``max``) for every ``i``: one backward pass, in place."""
+    if is_min:
+        m = INF
+        for i in range(len(src) - 1, -1, -1):
+            v = src[i]
+            if v < m:
+                m = v
+            dst[i] = m
+    else:
+        m = -INF
+        for i in range(len(src) - 1, -1, -1):
+            v = src[i]
+            if v > m:
+                m = v
+            dst[i] = m
 
-    ``push``/``finish`` are the same algorithm in Python, for :meth:`OnlineMonitor.finish`, which first
-    sets ``count`` to the number of inputs the generated code has pushed."""
+
+class InlineWindow:
+    r"""A bounded ``min``/``max`` window (standard semantics) whose per-sample code is generated inline
+    into the monitor's step function: van Herk / Gil-Werman blocks over preallocated lists.
+
+    Every input ``x_c`` (``c = 0, 1, ...``) completes the sliding extremum of the last ``L = b - a + 1``
+    inputs, ``m(c) = min x[c-L+1 .. c]`` (inputs before ``0`` are the identity); a future window
+    ``[k+a, k+b]`` outputs ``m(c)`` as its value at ``k = c - b``, a past window ``[k-b, k-a]`` as its
+    value at ``k = c`` after a delay line of ``a`` samples (a ring prefilled with the identity: the
+    empty windows of the first ``a`` samples). Cut the inputs into blocks of ``L``: with ``S`` the
+    suffix minima of the previous (complete) block and ``r`` the running minimum of the current one,
+    at position ``p`` (``0 <= p < L``, ``p = c mod L``)
+
+    .. math:: m(c) = \min\big(S[p+1],\ r\big), \qquad S[L] = +\infty,
+
+    and when a block completes (``p = L - 1``), one backward pass of ``L`` steps gives its ``S``. So
+    each input costs a list store, two comparisons and an index, plus one pass step amortised; no
+    deque, no allocation; memory ``3 L + a`` floats, whatever the data (a monotone wedge's worst case,
+    ``O(L)`` pops on one update, becomes a fixed pass every ``L`` updates).
+
+    ``push``/``finish`` run the same algorithm in Python on the same lists, for
+    :meth:`OnlineMonitor.finish`, after :meth:`load` has taken the generated code's scalar state."""
 
     def __init__(self, a: int, b: int, is_min: bool, future: bool):
         self.a, self.b, self.is_min, self.future = a, b, is_min, future
+        self.L = L = b - a + 1
+        self.ident = ident = INF if is_min else -INF
+        self.cur = [ident] * L        # raw inputs of the current block
+        self.prev = [ident] * L       # raw inputs of the previous block
+        self.suf = [ident] * (L + 1)  # suffix extrema of the previous block; suf[L] = identity
+        self.delay_ring = [ident] * a if (a and not future) else []
+        self.pos = 0
+        self.run = ident
+        self.dpos = 0
+        self.count = 0                # inputs pushed (set by the monitor before finish)
         self.lin = 0
-        self.count = 0
-        self.V: deque = deque()
-        self.I: deque = deque()
-        self.D: deque = deque()   # past windows with a > 0: the last a inputs
-        self.ident = INF if is_min else -INF
+        self.block_tail = None        # (inputs so far, last inputs) as a numpy block left them
         self.delay = b if future else 0
-        self.bound = (b - a + 1) if future else max(b - a + 1, a)
+        self.bound = max(L + 1, a)
 
     def sizes(self) -> list[int]:
-        return [len(self.V), len(self.D)]
+        return [len(self.cur), len(self.prev), len(self.suf), len(self.delay_ring)]
+
+    def state_names(self, p: str) -> tuple[str, ...]:
+        """The generated code's scalars and rebound lists (nonlocals of the step functions)."""
+        return (f"{p}p", f"{p}r", f"{p}c", f"{p}q", f"{p}dp")
+
+    def init_lines(self, p: str, obj: str) -> list[str]:
+        """Factory-level bindings of this window's state, from the op object named ``obj``."""
+        return [f"{p}p = 0", f"{p}r = {literal(self.ident)}", f"{p}c = {obj}.cur", f"{p}q = {obj}.prev",
+                f"{p}s = {obj}.suf", f"{p}D = {obj}.delay_ring", f"{p}dp = 0"]
+
+    def sync_lines(self, p: str, obj: str) -> list[str]:
+        return [f"{obj}.pos, {obj}.run, {obj}.cur, {obj}.prev, {obj}.dpos = {p}p, {p}r, {p}c, {p}q, {p}dp"]
+
+    def load_lines(self, p: str, obj: str) -> list[str]:
+        return [f"{p}p, {p}r, {p}c, {p}q, {p}dp = {obj}.pos, {obj}.run, {obj}.cur, {obj}.prev, {obj}.dpos"]
 
     def lines(self, p: str, x: str, out: str) -> list[str]:
-        """Source for input ``x`` at sample ``j``, output into ``out``; ``p`` prefixes the deque names."""
-        cmp = ">=" if self.is_min else "<="
-        V, I, D = f"{p}V", f"{p}I", f"{p}D"
-
-        def wedge(v):
-            return [f"while {V} and {V}[-1] {cmp} {v}:", f"    {V}.pop()", f"    {I}.pop()",
-                    f"{V}.append({v})", f"{I}.append(j)",
-                    f"_s = j - {self.b - self.a}",
-                    f"while {I}[0] < _s:", f"    {I}.popleft()", f"    {V}.popleft()",
-                    f"{out} = {V}[0]"]
-
-        if self.future or not self.a:
-            return wedge(x)
-        return [f"{D}.append({x})",
-                f"if len({D}) > {self.a}:",
-                f"    _xin = {D}.popleft()",
-                *["    " + ln for ln in wedge("_xin")],
-                "else:",
-                f"    {out} = {literal(self.ident)}"]
+        """Source for input ``x``, output into ``out``; ``p`` prefixes the state names."""
+        better = "<" if self.is_min else ">"
+        lines = []
+        if self.delay_ring:
+            lines += [f"_xin = {p}D[{p}dp]", f"{p}D[{p}dp] = {x}", f"{p}dp += 1",
+                      f"if {p}dp == {self.a}: {p}dp = 0"]
+            x = "_xin"
+        lines += [f"{p}c[{p}p] = {x}",
+                  f"if {x} {better} {p}r: {p}r = {x}",
+                  f"{p}p += 1",
+                  f"if {p}p == {self.L}:",
+                  f"    {p}p = 0",
+                  f"    {p}r = {literal(self.ident)}",
+                  f"    {p}c, {p}q = {p}q, {p}c",
+                  f"    _suffix({p}q, {p}s, {self.is_min})",
+                  f"    {out} = {p}s[0]",
+                  "else:",
+                  f"    {out} = {p}s[{p}p]",
+                  f"    if {p}r {better} {out}: {out} = {p}r"]
+        return lines
 
     def push(self, x):
-        j = self.lin + self.count
+        if self.delay_ring:
+            ring = self.delay_ring
+            x, ring[self.dpos] = ring[self.dpos], x
+            self.dpos = (self.dpos + 1) % self.a
         self.count += 1
-        V, I = self.V, self.I
-        if not self.future and self.a:
-            self.D.append(x)
-            if len(self.D) <= self.a:
-                return self.ident
-            x = self.D.popleft()
-        if self.is_min:
-            while V and V[-1] >= x:
-                V.pop()
-                I.pop()
+        self.cur[self.pos] = x
+        if (x < self.run) if self.is_min else (x > self.run):
+            self.run = x
+        self.pos += 1
+        if self.pos == self.L:
+            self.pos, self.run = 0, self.ident
+            self.cur, self.prev = self.prev, self.cur
+            suffix_extremum(self.prev, self.suf, self.is_min)
+            out = self.suf[0]
         else:
-            while V and V[-1] <= x:
-                V.pop()
-                I.pop()
-        V.append(x)
-        I.append(j)
-        s = j - (self.b - self.a)
-        while I[0] < s:
-            I.popleft()
-            V.popleft()
-        if self.future and j - self.lin - self.b < 0:
+            s = self.suf[self.pos]
+            out = min(s, self.run) if self.is_min else max(s, self.run)
+        if self.future and self.count <= self.b:
             return None
-        return V[0]
-
-    def finish(self) -> list:
-        if not self.future:
-            return []
-        out = []
-        V, I = self.V, self.I
-        m = self.count
-        for k in range(max(0, m - self.b), m):
-            start = self.lin + k + self.a
-            while I and I[0] < start:
-                I.popleft()
-                V.popleft()
-            out.append(V[0] if V else self.ident)
         return out
 
+    def finish(self) -> list:
+        """A future window's last ``min(b, count)`` outputs, clipped at the end: output ``k`` is the
+        extremum of inputs ``[k+a, count-1]`` (the identity if empty)."""
+        if not self.future:
+            return []
+        m = self.count
+        raw = self.prev + self.cur[:self.pos]          # inputs m-len(raw) .. m-1 (ident before 0)
+        first = m - len(raw)
+        tail = [self.ident] * (len(raw) + 1)
+        suffix_extremum(raw, tail, self.is_min)
+        out = []
+        for k in range(max(0, m - self.b), m):
+            i = k + self.a - first
+            out.append(tail[i] if i < len(raw) else self.ident)
+        return out
 
 
 def lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> StreamOp:

@@ -1,7 +1,7 @@
 """stlc sim: run Cassie in MuJoCo under the whole-body controller and a planner.
 
     stlc sim --planner alip|stl-mpc --speed V --push FORCE,DIR_DEG[,PHASE[,DURATION]] --duration T
-             [--wbc qp|passivity] [--planner-latency measured|SECONDS|0]
+             [--wbc qp|passivity] [--planner-latency measured|SECONDS|0] [--speed-ramp SECONDS]
              [--steps-after N] [--video out.mp4] [--json] [--out DIR]
 
 Prints the outcome (fall or not, steps, real-time factor, tracking errors) and the spec verdict
@@ -41,7 +41,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--planner", choices=("alip", "stl-mpc"), default="alip", help="foot-placement planner")
     p.add_argument("--speed", type=float, default=0.3, metavar="V",
                    help=f"desired forward CoM velocity at the step switch [m/s], in [{-SPEED_MAX:g}, {SPEED_MAX:g}] "
-                        "(0: stepping in place; tested: -0.2 to 0.7)")
+                        "(0: stepping in place; tested: -0.2 to 1.0, ALIP above 0.7 with --speed-ramp)")
+    p.add_argument("--speed-ramp", type=float, default=0.0, metavar="SECONDS",
+                   help="raise the speed command linearly from 0 to --speed over this many seconds of walking "
+                        "(0: the full --speed at once; ALIP at 1.0 m/s needs a ramp, e.g. 2); the ALIP planner only")
     p.add_argument("--push", metavar=PUSH_METAVAR, default=None,
                    help=PUSH_HELP + "; on the pelvis, in the first left stance that starts at least "
                         "--push-after s after walking started (the same form as stlc walk --push)")
@@ -77,14 +80,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 #: The default whole-body controller and why (README_sim.md, "The passivity-based controller").
 DEFAULT_WBC = "passivity"
-WBC_HELP = ("whole-body controller: passivity (closed-form passivity-based law every 0.5 ms; --qp-rate is then "
-            "its reference rate) or qp (inverse-dynamics QP at --qp-rate under a 2 kHz damping layer). passivity "
-            "is the default: in the same runs it is faster (2.2x real time at 2 kHz vs 1.8x for the QP at 500 Hz and 0.6x at 2 kHz), tracks "
-            "CoM height and footholds better with both planners, and walks 1.0 m/s (ramped) where the QP "
-            "falls; numbers in stlc/sim/README_sim.md")
+WBC_HELP = ("whole-body controller: passivity (closed-form passivity-based law every 0.5 ms, compiled; --qp-rate is "
+            "then its reference rate) or qp (inverse-dynamics QP at --qp-rate under a 2 kHz damping layer). passivity "
+            "is the default (also SimConfig.wbc): in the same runs it is faster (1.5-1.7x the CPU-time speed of the QP at "
+            "500 Hz, ~5x the QP at 2 kHz), tracks CoM height and footholds better with both planners at 0-1.0 m/s, "
+            "and walks 1.0 m/s with ALIP (ramped) where the QP falls; numbers in stlc/sim/README_sim.md")
 LATENCY_MAX = 1.0  # [s] largest fixed planner latency
 
-SPEED_MAX = 1.5      # [m/s] hard limit of --speed (the tested range is -0.2 to 0.7)
+SPEED_MAX = 1.5      # [m/s] hard limit of --speed (the tested range is -0.2 to 1.0)
 DURATION_MAX = 600.0  # [s]
 #: The latest start of a push, in walking time: the first left stance at or after --push-after starts
 #: within two nominal steps, then PHASE of a step (the planner may stretch steps: a margin of 10 %).
@@ -104,10 +107,19 @@ def validate(args):
 
     number("--duration", args.duration, 0.0, DURATION_MAX, lo_open=True)
     number("--speed", args.speed, -SPEED_MAX, SPEED_MAX,
-           help="the controller is tested from -0.2 to 0.7 m/s (0.8 m/s falls within 6 s with ALIP)")
-    if not -0.3 <= args.speed <= 0.7:
-        warn(f"--speed {args.speed:g} m/s is outside the tested range -0.2 to 0.7 m/s "
-             "(0.8 m/s falls within 6 s with the ALIP planner)")
+           help="the controllers are tested from -0.2 to 1.0 m/s (30 s walks; ALIP above 0.7 m/s with --speed-ramp)")
+    if not -0.3 <= args.speed <= 1.0:
+        warn(f"--speed {args.speed:g} m/s is outside the tested range -0.2 to 1.0 m/s")
+    elif args.speed > 0.7 and args.planner == "alip" and args.speed_ramp == 0:
+        warn(f"--speed {args.speed:g} m/s from a standstill at once: ALIP falls within a few seconds "
+             "(30 s walks at 1.0 m/s were with --speed-ramp 2)")
+    number("--speed-ramp", args.speed_ramp, 0.0, DURATION_MAX)
+    if args.speed_ramp > args.duration:
+        raise option_error("E701", f"--speed-ramp {args.speed_ramp:g} s is longer than --duration {args.duration:g} s: "
+                           "the robot would never reach --speed", "use a shorter ramp or a longer --duration")
+    if args.speed_ramp > 0 and args.planner != "alip":
+        raise option_error("E701", "--speed-ramp applies to the ALIP planner only (the STL-MPC's gait speed is fixed "
+                           "when its NLP is built)", "drop --speed-ramp, or use --planner alip")
     number("--push-after", args.push_after, 0.0, DURATION_MAX)
     push = None
     if args.push:
@@ -179,7 +191,8 @@ def run(args) -> int:
     cfg = SimConfig(planner=args.planner, speed=args.speed, duration=args.duration, push=push, qp_every=qp_every,
                     record_frames=recorder, progress=not args.quiet,
                     monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after,
-                    wbc=args.wbc, planner_latency=args.planner_latency_value)
+                    wbc=args.wbc, planner_latency=args.planner_latency_value,
+                    speed_ramp=abs(args.speed) / args.speed_ramp if args.speed_ramp > 0 else 0.0)
     if args.planner == "stl-mpc" and not args.quiet:
         print("stlc: building the STL-MPC planner (casadi; a first run also compiles it to C)", file=sys.stderr,
               flush=True)

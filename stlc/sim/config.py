@@ -45,9 +45,12 @@ class SimConfig:
     monitor: Optional[str] = None  # "online": watch the spec sample by sample while running (stlc.online)
     stop_on_violation: bool = True  # with monitor="online": end the run at the first sure violation
     steps_after: Optional[int] = None  # with a push: stop this many touchdowns after the push ends
-    # the whole-body controller: "qp" (stlc.sim.wbc.WholeBodyController) or "passivity"
-    # (stlc.sim.passivity.PassivityController, same control(data, cmd)); see stlc.sim.loop.make_wbc
-    wbc: str = "qp"
+    # the whole-body controller: "passivity" (stlc.sim.passivity.PassivityController, its law every 0.5 ms)
+    # or "qp" (stlc.sim.wbc.WholeBodyController at 2000 / qp_every Hz under a 2 kHz damping layer); see
+    # stlc.sim.components.make_wbc. passivity is the default because it walks better and faster in the
+    # same runs (README_sim.md, "The passivity-based controller": lower CoM height and touchdown errors,
+    # no fall at 1.0 m/s where the QP falls, several times the QP's real-time factor at 2 kHz)
+    wbc: str = "passivity"
     # when a plan takes effect: 0 at once (the planner is free), a number of seconds after the state it
     # was planned from, or "measured": after the planner's measured wall time for that call
     planner_latency: Union[str, float] = 0.0

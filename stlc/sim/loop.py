@@ -1,6 +1,7 @@
 """The closed loop: Cassie + whole-body controller (2 kHz) + a planner (30 Hz), pushes, falls, traces.
 
-Timeline of a run (simulated time), one method of :class:`ClosedLoop` per phase:
+Timeline of a run (simulated time), one method of :class:`ClosedLoop` per phase (the double-support
+start, ``settle`` / ``weight_shift`` / ``launch``, is :class:`stlc.sim.startup.StartupPhases`):
   [0, settle)            ``settle``: double support; the home keyframe has unloaded springs, so the
                          robot sinks (pelvis 1.006 m -> ~0.92 m) while the WBC holds the CoM over the feet.
   [settle, settle+shift) ``weight_shift``: a rest-to-rest quintic leans the CoM ~2 cm toward the right foot.
@@ -34,12 +35,13 @@ from .components import make_planner, make_wbc, planner_delay
 from .config import RunResult, SimConfig, tracking_summary
 from .planner import GRAVITY
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
-from .swing import SwingRef, poly_eval, quintic
+from .startup import StartupPhases
+from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
 
 __all__ = ["ClosedLoop"]
 
-class ClosedLoop:
+class ClosedLoop(StartupPhases):
     """One closed-loop run (module docstring): ``ClosedLoop(cfg, planner, model).run() -> RunResult``.
 
     The state of the run lives in attributes; :meth:`tick` advances one 2 kHz step and returns False
@@ -101,62 +103,13 @@ class ClosedLoop:
             self.wbc.solve_times = []
         self.watch = online_watch(cfg.trace_dt, self.w) if cfg.monitor == "online" else None
         self.violation = None
+        # bound once: a tick runs 2000 times per simulated second
+        self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
+        self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
+        self._rel_ends = [e.tolist() for e in plant.rel_ends]
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
-
-    # ------------------------------------------------------------------ double support
-    def _double_support(self):
-        fl, fr = self.plant.foot_center(LEFT), self.plant.foot_center(RIGHT)
-        cmd = self.cmd
-        cmd.contact = (True, True)
-        cmd.swing_side = -1
-        cmd.com_xy_feedback = True
-        return fl, fr, 0.5 * (fl + fr)
-
-    def settle(self):
-        _, _, mid = self._double_support()
-        self.cmd.com_pos = np.array([mid[0], mid[1], self.H])
-        self.cmd.com_vel = np.zeros(3)
-        self.cmd.com_acc = np.zeros(3)
-        self.shift_x = mid[0]
-
-    def weight_shift(self, t):
-        """Rest-to-rest quintic to a small lean toward the right foot: from there, with the centre of
-        pressure on the right foot, the LIP reaches the midline with the periodic orbit's lateral
-        velocity v1 (orbital energy: (y_R - y_lean)^2 = (y_R - y_mid)^2 - v1^2/w^2)."""
-        fl, fr, mid = self._double_support()
-        w = self.w
-        if self.shift_coef is None:
-            half = 0.5 * abs(fl[1] - fr[1])
-            com = self.d.subtree_com[self.idx.pelvis]
-            v1 = half * w * math.tanh(w * self.cfg.period / 2.0)
-            cop = fr[1] + 0.02  # centre of pressure a little inside the right foot
-            d0 = mid[1] - cop
-            lean = d0 - math.sqrt(max(d0 * d0 - (v1 / w) ** 2, 0.0))
-            self.shift_coef = quintic(com[1], 0.0, 0.0, mid[1] - lean, 0.0, 0.0, self.cfg.shift)
-            self.launch_v = v1
-        y, vy, ay = poly_eval(self.shift_coef, t - self.n_settle * self.dt)
-        self.cmd.com_pos = np.array([self.shift_x, y, self.H])
-        self.cmd.com_vel = np.array([0.0, vy, 0.0])
-        self.cmd.com_acc = np.array([0.0, ay, 0.0])
-
-    def launch(self, k, t):
-        """Let the CoM fall toward the midline as a LIP about the right foot's CoP; walking starts when
-        it reaches the orbit's lateral velocity or the midline."""
-        _, fr, mid = self._double_support()
-        com = self.d.subtree_com[self.idx.pelvis]
-        vcom = self._last_vcom()
-        cop = fr[1] + 0.02
-        self.cmd.com_pos = np.array([self.shift_x, com[1], self.H])
-        self.cmd.com_vel = np.array([0.0, vcom[1], 0.0])
-        self.cmd.com_acc = np.array([0.0, self.w * self.w * (com[1] - cop), 0.0])
-        if vcom[1] >= self.launch_v or com[1] >= mid[1] or k - self.launch_k >= self.n_launch_max:
-            self.phase, self.walk_k, self.walk_start = "walk", k, t
-
-    def _last_vcom(self):
-        v = getattr(self.wbc, "last_vcom", None)  # the QP's CoM velocity of its last solve
-        return self.plant.com_vel().copy() if v is None else v
 
     # ------------------------------------------------------------------ walking
     def start_walking(self, t):
@@ -210,9 +163,8 @@ class ClosedLoop:
         if build:
             cmd = self.cmd
             com = self.d.subtree_com[self.idx.pelvis]
-            tgt_ends = self.plant.rel_ends[swing].copy()
-            tgt_ends[:, :2] += np.asarray(plan.footholds[0], dtype=float)
-            tgt_ends[:, 2] = self.r
+            fx, fy = float(plan.footholds[0][0]), float(plan.footholds[0][1])
+            tgt_ends = np.array([[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]])
             sp, sv, sa = self.swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, self.plant.rel_ends[swing])
             cmd.contact = (self.stance == LEFT, self.stance == RIGHT)
             cmd.swing_side = swing
@@ -330,9 +282,8 @@ class ClosedLoop:
         t = k * dt
         if self.walk_k is not None and k - self.walk_k >= self.n_walk:
             return False
-        self.plant.mj.mj_step1(self.m, self.d)
-        will_solve = getattr(self.wbc, "will_solve", None)
-        build = will_solve() if will_solve is not None else True  # the command is only read on QP ticks
+        self._step1(self.m, self.d)
+        build = self._will_solve() if self._will_solve is not None else True  # the command is only read on QP ticks
         if self.phase == "settle" and k >= self.n_settle:
             self.phase = "lean"
         elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
@@ -346,9 +297,10 @@ class ClosedLoop:
                 self.launch(k, t)
         if self.phase == "walk":
             self.walk_tick(k, t, build)
-        self.push(t)
-        self.wbc.control(self.d, self.cmd)
-        self.plant.mj.mj_step2(self.m, self.d)
+        if self.push_time is not None:
+            self.push(t)
+        self._control(self.d, self.cmd)
+        self._step2(self.m, self.d)
         if self.swing_ref is not None and not self.touchdown():
             return False
         if k % 10 == 0 and not self.check_fall(k):

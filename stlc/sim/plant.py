@@ -57,7 +57,8 @@ class CassiePlant:
         return self._foot_points(self.m, self.d, self.idx, side)
 
     def foot_center(self, side):
-        return self.foot_points(side).mean(axis=0)
+        p = self.foot_points(side)
+        return 0.5 * (p[0] + p[1])  # the capsule's midpoint (np.mean costs ~5x more on two rows)
 
     def foot_pivot(self, side):
         """The stance-foot point the planner pivots about (and the trace's foot_x, foot_y).

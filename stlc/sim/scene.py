@@ -77,6 +77,11 @@ def build_scene(treadmill: Treadmill = TREADMILL):
     spec.option.timestep = 0.0005  # the 2 kHz control period; one controller tick per physics step
     # Dense constraint Jacobians: the controller reads the loop-closure rows from efc_J.
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    # Nothing in stlc.sim reads the sensors (the controllers read MjData's state): skip computing them.
+    # They feed nothing back, so the dynamics are bit-identical (tests/sim: test_sensors_off_changes_no_state),
+    # and the IMU's accelerometer no longer makes every step run MuJoCo's post-constraint RNE (~10 % of
+    # a walking step, ~6 us).  ``model.opt.disableflags`` clears it for a caller who wants sensordata.
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
 

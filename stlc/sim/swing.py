@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["quintic", "poly_eval", "minjerk", "SwingRef"]
+__all__ = ["SwingRef", "minjerk", "poly_eval", "quintic"]
 
 
 def quintic(p0, v0, a0, p1, v1, a1, T):
@@ -39,48 +39,54 @@ class SwingRef:
 
     def __init__(self, ends0: np.ndarray, height: float, z_end: float, v_down: float = 0.3):
         self.p0 = ends0.copy()
+        self._p0 = self.p0.tolist()
         self.h = height
         self.z_end = z_end
         self.v_down = v_down
 
     def __call__(self, t: float, T: float, target_ends: np.ndarray, path=None, t_abs: float = 0.0, rel=None):
-        pos = np.empty((2, 3))
-        vel = np.zeros((2, 3))
-        acc = np.zeros((2, 3))
+        # Python floats: called at 500 Hz on six numbers, where numpy's per-call cost dominates
+        p0 = self._p0
+        pos = [[0.0] * 3, [0.0] * 3]
+        vel = [[0.0] * 3, [0.0] * 3]
+        acc = [[0.0] * 3, [0.0] * 3]
         if path is not None and len(path) >= 2 and t_abs < path[-1, 0]:
             # follow the plan's horizontal path (linear between its knots, as the planner's model moves)
             ts = path[:, 0]
-            x = np.interp(t_abs, ts, path[:, 1])
-            y = np.interp(t_abs, ts, path[:, 2])
+            x = float(np.interp(t_abs, ts, path[:, 1]))
+            y = float(np.interp(t_abs, ts, path[:, 2]))
             i = min(max(int(np.searchsorted(ts, t_abs)) - 1, 0), len(ts) - 2)
             dtk = max(ts[i + 1] - ts[i], 1e-6)
-            vx = (path[i + 1, 1] - path[i, 1]) / dtk
-            vy = (path[i + 1, 2] - path[i, 2]) / dtk
-            pos[:, 0] = x + rel[:, 0]
-            pos[:, 1] = y + rel[:, 1]
-            vel[:, 0] = vx
-            vel[:, 1] = vy
+            vx = float(path[i + 1, 1] - path[i, 1]) / dtk
+            vy = float(path[i + 1, 2] - path[i, 2]) / dtk
+            for e, (rx, ry, _) in enumerate(rel.tolist()):
+                pos[e][0], pos[e][1], vel[e][0], vel[e][1] = x + rx, y + ry, vx, vy
         else:
             Th = 0.85 * T
             sh = min(max(t / Th, 0.0), 1.0)
             b, db, ddb = minjerk(sh)
             if sh >= 1.0:
                 db = ddb = 0.0
-            dxy = target_ends[:, :2] - self.p0[:, :2]
-            pos[:, :2] = self.p0[:, :2] + dxy * b
-            vel[:, :2] = dxy * db / Th
-            acc[:, :2] = dxy * ddb / Th**2
+            tg = target_ends.tolist()
+            for e in (0, 1):
+                for j in (0, 1):
+                    dxy = tg[e][j] - p0[e][j]
+                    pos[e][j] = p0[e][j] + dxy * b
+                    vel[e][j] = dxy * db / Th
+                    acc[e][j] = dxy * ddb / (Th * Th)
         s = min(max(t / T, 0.0), 1.0)
         bz, dbz, ddbz = minjerk(s)
-        dz = self.z_end - self.p0[:, 2]
+        h = self.h
         bump = 16 * s**2 * (1 - s) ** 2
         dbump = 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
         ddbump = 32 * (1 - s) ** 2 - 128 * s * (1 - s) + 32 * s**2
-        if t < T:
-            pos[:, 2] = self.p0[:, 2] + dz * bz + self.h * bump
-            vel[:, 2] = (dz * dbz + self.h * dbump) / T
-            acc[:, 2] = (dz * ddbz + self.h * ddbump) / T**2
-        else:
-            pos[:, 2] = self.z_end - self.v_down * (t - T)
-            vel[:, 2] = -self.v_down
-        return pos, vel, acc
+        for e in (0, 1):
+            if t < T:
+                dz = self.z_end - p0[e][2]
+                pos[e][2] = p0[e][2] + dz * bz + h * bump
+                vel[e][2] = (dz * dbz + h * dbump) / T
+                acc[e][2] = (dz * ddbz + h * ddbump) / (T * T)
+            else:
+                pos[e][2] = self.z_end - self.v_down * (t - T)
+                vel[e][2] = -self.v_down
+        return np.array(pos), np.array(vel), np.array(acc)

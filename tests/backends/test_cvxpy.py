@@ -17,7 +17,7 @@ import stlc
 cp = pytest.importorskip("cvxpy")
 pytest.importorskip("highspy")
 
-from stlc.backend import get_backend  # noqa: E402
+from stlc.backend import get_backend, robustness  # noqa: E402
 from stlc.diagnostics import BackendError  # noqa: E402
 
 from stlc_cvxpy.encoding import encode  # noqa: E402
@@ -37,7 +37,7 @@ def backend():
 def fixed(doc, sig, **options):
     """Robustness signal through the backend's numpy path (signals pinned, one MILP/LP)."""
     options.setdefault("fixed_bounds", "range")
-    return backend().robustness(doc, "s", sig, 1.0, check_horizon=False, **options)
+    return robustness(backend(), doc, "s", sig, 1.0, check_horizon=False, **options)
 
 
 def reference(doc, sig):
@@ -69,7 +69,7 @@ def test_pow_and_calls_in_constant_terms_are_fine():
 def test_smooth_semantics_is_refused():
     doc = spec("always[0, 1] (x >= 0)")
     with pytest.raises(BackendError) as err:
-        backend().robustness(doc, "s", {"x": np.zeros(3), "y": np.zeros(3)}, 1.0, semantics=stlc.LogSumExp(5))
+        robustness(backend(), doc, "s", {"x": np.zeros(3), "y": np.zeros(3)}, 1.0, semantics=stlc.LogSumExp(5))
     assert err.value.diagnostics[0].code == "E505"
 
 
@@ -123,7 +123,7 @@ def test_milp_with_variables_is_exact_at_the_optimum():
     """The expression API: pin the signals ourselves, maximise rho, compare with the monitor."""
     doc = spec("always[0, 2] (eventually[0, 3] ((x >= 0.3) or (y <= -0.5)))")
     x, y = cp.Variable(6), cp.Variable(6)
-    enc = backend().robustness(doc, "s", {"x": x, "y": y}, 1.0, encoding="milp", bounds={"x": (-3, 3), "y": (-3, 3)})
+    enc = robustness(backend(), doc, "s", {"x": x, "y": y}, 1.0, encoding="milp", bounds={"x": (-3, 3), "y": (-3, 3)})
     enc.problem(constraints=[x == X, y == Y]).solve(solver=cp.HIGHS, mip_rel_gap=0)
     assert float(enc.rho.value) == pytest.approx(reference(doc, {"x": X, "y": Y})[0], abs=TOL)
     assert enc.stats.binaries > 0 and enc.stats.constraints > 0
@@ -135,7 +135,7 @@ def test_bounds_upper_and_exact(bound, senses):
     """``upper``: the minimum of rho is the robustness (falsification); ``exact``: rho is pinned."""
     doc = spec("(eventually[0, 3] (x >= 0.3) and not always[1, 2] (y <= -0.5)) iff (x <= 1)")
     x, y = cp.Variable(6), cp.Variable(6)
-    enc = backend().robustness(doc, "s", {"x": x, "y": y}, 1.0, bound=bound, bounds={"x": (-3, 3), "y": (-3, 3)})
+    enc = robustness(backend(), doc, "s", {"x": x, "y": y}, 1.0, bound=bound, bounds={"x": (-3, 3), "y": (-3, 3)})
     expected = reference(doc, {"x": X, "y": Y})[0]
     for sense in senses:
         cp.Problem(sense(enc.rho), [*enc.constraints, x == X, y == Y]).solve(solver=cp.HIGHS, mip_rel_gap=0)
@@ -219,7 +219,7 @@ def test_lp_equals_monitor_on_fixed_signals(body):
     assert_same(fixed(doc, sig, encoding="lp"), ref)
     # and through the expression API: an LP (no binaries) whose optimum is the robustness at t = 0
     x, y = cp.Variable(6), cp.Variable(6)
-    enc = backend().robustness(doc, "s", {"x": x, "y": y}, 1.0, encoding="lp", check_horizon=False)
+    enc = robustness(backend(), doc, "s", {"x": x, "y": y}, 1.0, encoding="lp", check_horizon=False)
     assert enc.binaries is None and enc.stats.binaries == 0
     if isinstance(enc.rho, float):
         assert enc.rho == ref[0]
@@ -264,7 +264,7 @@ def test_lp_or_over_parameters_is_allowed():
     doc = spec("always[0, 2] ((x >= 0) and ((c >= 0.5) or (d >= 0)))", "x", "param c = 0\nparam d = 0\n")
     x = cp.Variable(3)
     c, d = cp.Parameter(value=2.0), cp.Parameter(value=-1.0)
-    enc = backend().robustness(doc, "s", {"x": x}, 1.0, encoding="lp", params={"c": c, "d": d})
+    enc = robustness(backend(), doc, "s", {"x": x}, 1.0, encoding="lp", params={"c": c, "d": d})
     enc.problem(constraints=[x == np.array([3.0, 4.0, 5.0])]).solve(solver=cp.HIGHS)
     assert float(enc.rho.value) == pytest.approx(1.5)
 
@@ -276,7 +276,7 @@ def offending(body, encoding="lp", signals=None):
     doc = spec(body)
     sig = signals or {"x": cp.Variable(5), "y": cp.Variable(5)}
     with pytest.raises(BackendError) as err:
-        backend().robustness(doc, "s", sig, 1.0, encoding=encoding, check_horizon=False)
+        robustness(backend(), doc, "s", sig, 1.0, encoding=encoding, check_horizon=False)
     d = err.value.diagnostics[0]
     assert d.code == "E510"
     text = doc.sources["<string>"]
@@ -313,7 +313,7 @@ def test_non_affine_predicate_is_blamed_in_both_encodings():
 
 def test_milp_accepts_what_the_lp_refuses():
     doc = spec("(x >= 0) and eventually[1, 3] (y >= 1)")
-    enc = backend().robustness(doc, "s", {"x": cp.Variable(4), "y": cp.Variable(4)}, 1.0)
+    enc = robustness(backend(), doc, "s", {"x": cp.Variable(4), "y": cp.Variable(4)}, 1.0)
     assert enc.stats.binaries > 0
 
 

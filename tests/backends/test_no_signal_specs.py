@@ -112,6 +112,7 @@ def test_torch_tensors(doc):
     rho = doc.robustness("e", {"x": torch.zeros(N, dtype=torch.float64)}, DT, backend="torch",
                          check_horizon=False)
     assert isinstance(rho, torch.Tensor) and rho.tolist() == EXPECTED["e"]
+    assert rho.dtype == torch.float64   # the given tensors' dtype, though the spec reads none of them
 
 
 @pytest.mark.parametrize("backend", ["numpy", *BACKENDS])

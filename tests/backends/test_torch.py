@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import stlc  # noqa: E402
+from stlc.backend import robustness  # noqa: E402
 from stlc.diagnostics import SpecError, TraceError  # noqa: E402
 from stlc.semantics import LogSumExp, Standard  # noqa: E402
 from stlc_torch import TorchBackend, TorchOps  # noqa: E402
@@ -35,7 +36,7 @@ TOL = dict(rtol=1e-9, atol=1e-9)
 
 def torch_rho(doc, name, signals, semantics=Standard(), **options):
     options.setdefault("check_horizon", False)
-    return BACKEND.robustness(doc, name, signals, 1.0, semantics=semantics, **options)
+    return robustness(BACKEND, doc, name, signals, 1.0, semantics=semantics, **options)
 
 
 def numpy_rho(doc, name, signals, semantics=Standard()):
@@ -101,7 +102,7 @@ def test_conformance_table(row, inputs):
     def run(doc, name, signals, dt):
         if inputs == "tensor":
             signals = as_tensors(signals)
-        return BACKEND.robustness(doc, name, signals, dt, check_horizon=row.check_horizon)
+        return robustness(BACKEND, doc, name, signals, dt, check_horizon=row.check_horizon)
 
     check_row(row, run)
 
@@ -386,15 +387,15 @@ def test_missing_extern_is_a_diagnostic():
 def test_trace_errors():
     doc = stlc.loads("signal x, y\nspec s = always[0, 5] (x > y)\n")
     with pytest.raises(TraceError) as err:
-        BACKEND.robustness(doc, "s", {"x": torch.zeros(3)}, 1.0)
+        robustness(BACKEND, doc, "s", {"x": torch.zeros(3)}, 1.0)
     assert err.value.codes == ["E410"]
     with pytest.raises(TraceError) as err:
-        BACKEND.robustness(doc, "s", {"x": torch.zeros(8), "y": torch.zeros(9)}, 1.0)
+        robustness(BACKEND, doc, "s", {"x": torch.zeros(8), "y": torch.zeros(9)}, 1.0)
     assert err.value.codes == ["E413"]
     with pytest.raises(TraceError) as err:
-        BACKEND.robustness(doc, "s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0)
+        robustness(BACKEND, doc, "s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0)
     assert err.value.codes == ["E403"]
-    assert BACKEND.robustness(doc, "s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0,
+    assert robustness(BACKEND, doc, "s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0,
                               check_horizon=False).shape == (3,)
     # the Document forwards check_horizon to the backend
     assert doc.robustness("s", {"x": torch.zeros(3), "y": torch.zeros(3)}, 1.0, backend="torch",

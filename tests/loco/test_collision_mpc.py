@@ -1,6 +1,6 @@
 """The STL-MPC's leg self-collision constraint (issue 13): the learned clearance of stlc.collision
-along the swing (``MpcConfig.collision = "mlp"``) and the ellipse stand-in (the default until the
-MLP's solve time is fixed)."""
+along the swing (``MpcConfig.collision = "mlp"``, IPOPT with the structured exact derivatives of
+stlc.collision.swing) and the ellipse stand-in (the default: see MpcConfig.collision)."""
 
 import numpy as np
 import pytest
@@ -83,6 +83,36 @@ def _g(mpc):
     return ca.Function("g", [mpc.nlp["x"], mpc.nlp["p"]], [mpc.nlp["g"]])
 
 
+def test_mlp_nlp_derivatives_are_exact(mlp_problem, gait):
+    """The assembled constraint Jacobian and Hessian of the Lagrangian (network blocks, IPOPT's
+    jac_g / hess_lag) against central differences of the constraints and of the Lagrangian's
+    gradient, at a perturbed nominal plan with random multipliers."""
+    mpc = mlp_problem
+    solver = mpc.solvers["ipopt"]
+    assert mpc.solvers["fatrop"] is solver          # FATROP takes no user derivatives
+    st = _nominal_state(gait)
+    P = mpc._params(st)
+    rng = np.random.default_rng(4)
+    z = mpc.cold_guess(st) + 0.01 * rng.normal(size=mpc._nz)
+    lam_f, lam_g = 1.0, rng.normal(size=mpc._ng)
+    jac_g, grad_f = solver.get_function("nlp_jac_g"), solver.get_function("nlp_grad_f")
+    hess = np.asarray(ca.densify(solver.get_function("nlp_hess_l")(z, P, lam_f, lam_g)))
+    g_fn = _g(mpc)
+
+    def grad_lag(v):
+        return lam_f * np.asarray(grad_f(v, P)[1]).ravel() + np.asarray(ca.densify(jac_g(v, P)[1])).T @ lam_g
+
+    e = 1e-6
+    J = np.asarray(ca.densify(jac_g(z, P)[1]))
+    J_fd = np.stack([(np.asarray(g_fn(z + e * d, P)) - np.asarray(g_fn(z - e * d, P))).ravel() / (2 * e)
+                     for d in np.eye(mpc._nz)], axis=1)
+    np.testing.assert_allclose(J, J_fd, atol=2e-5 * max(1.0, np.abs(J).max()))
+    H_fd = np.stack([(grad_lag(z + e * d) - grad_lag(z - e * d)) / (2 * e) for d in np.eye(mpc._nz)], axis=1)
+    H_full = np.triu(hess) + np.triu(hess, 1).T
+    np.testing.assert_allclose(H_full, H_fd, atol=2e-5 * max(1.0, np.abs(H_fd).max()))
+    assert np.allclose(np.tril(hess, -1), 0)
+
+
 def test_a_foothold_in_the_legs_contact_region_violates_the_constraint(mlp_problem, gait):
     """A plan whose first step lands the swing foot just beside the stance foot (5 cm to the swing
     side, 5 cm ahead: where the legs touch) violates the clearance constraints; the nominal plan
@@ -93,7 +123,7 @@ def test_a_foothold_in_the_legs_contact_region_violates_the_constraint(mlp_probl
     lbx, ubx = mpc._bounds(st.t_step)
     clear = np.flatnonzero(np.isclose(mpc._lbg, CLEARANCE_MIN))
     N, S = mpc._N, mpc._S
-    assert len(clear) == S * N * (mpc.cfg.collision_points + 1)
+    assert len(clear) == S * N     # one soft-min row per knot interval
     z = mpc.cold_guess(st)
     gv = np.asarray(_g(mpc)(z, P)).ravel()
     assert np.all(gv[clear] >= CLEARANCE_MIN)
@@ -103,7 +133,7 @@ def test_a_foothold_in_the_legs_contact_region_violates_the_constraint(mlp_probl
     u = (target - st.s) / z[0]
     z_bad[S:S + 2 * N] = np.tile(u, N)
     gv = np.asarray(_g(mpc)(z_bad, P)).ravel()
-    first_touchdown = clear[N * (mpc.cfg.collision_points + 1) - 1]
+    first_touchdown = clear[N - 1]    # the last interval of the first step ends at the touchdown
     assert gv[first_touchdown] < 0 < CLEARANCE_MIN
     expected = clearance_numpy([0.05, -0.05, 0.0, *np.zeros(2), gait.H + gait.pelvis_offset])
     assert expected < 0
@@ -131,9 +161,11 @@ def test_mlp_mpc_solves_the_nominal_state_within_the_clearance(mlp_problem, gait
     assert np.all(np.asarray(_g(mpc)(plan.z, plan.params)).ravel()[clear] >= CLEARANCE_MIN - 1e-4)
 
 
-# Only the ellipse here: with the learned clearance (75 checked points) the 300 N inward push is not
-# recovered yet (57 of 121 ticks relaxed, a foothold leaves the treadmill; the crossed step comes late,
-# at dx 0.43 m) and a compiled tick takes ~1.4 s median, 6 minutes of CI for a known failure (issue 13).
+# Only the ellipse here: with the learned clearance the 300 N inward push at phase 0.5 is not recovered
+# (57 of 121 ticks relaxed, a foothold leaves the treadmill; the crossed step comes late): the legs'
+# real clearance forbids the crossing the ellipse allows (the ellipse's recovery has a learned
+# clearance of -0.077 m on its executed swing, i.e. leg contact). A compiled MLP tick is now ~2-4x the
+# ellipse's, not ~150x (bench/README.md), but the failing case is still ~2 min of CI (issue 13).
 @pytest.mark.slow
 @pytest.mark.parametrize("collision", ["ellipse"])
 def test_inward_push_recovered_with_a_crossed_step_and_clear_legs(collision, gait, doc):

@@ -44,10 +44,14 @@ def test_reduced_model_projection_satisfies_the_loops(model):
 def test_standing_holds_height_and_torque_limits(model):
     from stlc.sim.run import SimConfig, simulate
 
-    r = simulate(SimConfig(speed=0.0, duration=0.05, settle=2.0, shift=0.1, check_spec=False), model=model)
+    # the default (passivity) controller, the default 0.6 s weight shift: CoM height error from the end of
+    # settling to the first step, measured 2.8 mm rms (the QP: 1.8 mm). A 0.1 s shift (the QP-era value of
+    # this test) launches the first step with the CoM still off the stance foot: the passivity
+    # controller's CoM then jumps by up to 8.5 cm (37 mm rms), the QP's does not (README_sim.md)
+    r = simulate(SimConfig(speed=0.0, duration=0.05, settle=2.0, check_spec=False), model=model)
     assert not r.fell
     assert r.qp_failures == 0
-    assert r.tracking["com_height_rms_m"] < 0.03
+    assert r.tracking["com_height_rms_m"] < 0.01
 
 
 @pytest.mark.slow
@@ -73,7 +77,8 @@ def test_moderate_lateral_push_is_recovered(model):
 
     # outward (to the right during a left stance): 10 N s; the measured limit is ~14 N s (README_sim.md)
     push = Push(force=100.0, direction_deg=-90.0, phase=0.25, duration=0.1, after=2.0)
-    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False), model=model)
+    # the QP (tests/sim/test_passivity.py has the same push with the default passivity controller)
+    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False, wbc="qp"), model=model)
     assert r.push_time is not None
     assert not r.fell, r.fall_reason
 
@@ -83,7 +88,7 @@ def test_large_push_is_detected_as_a_fall(model):
     from stlc.sim.run import Push, SimConfig, simulate
 
     push = Push(force=600.0, direction_deg=-90.0, phase=0.25, duration=0.1, after=2.0)
-    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False), model=model)
+    r = simulate(SimConfig(speed=0.3, duration=5.0, push=push, check_spec=False, wbc="qp"), model=model)
     assert r.push_time is not None
     assert r.fell and r.fall_time > r.push_time
     assert r.fall_reason
@@ -134,7 +139,30 @@ def test_find_push_limit_uses_the_reduced_sweeps_search_and_criterion(model):
     # f_hi is tried first (a 600 N lateral push is a fall), then one bisection step: 300 N is not
     # recovered either under the sweep's criterion, so the bracket is [0, 300]
     res = find_push_limit(-90.0, phase=0.25, speed=0.3, f_hi=600.0, iterations=1, after=2.0, walk_after=2.0,
-                          model=model)
+                          model=model, wbc="qp")
     assert res["simulations"] == 2 and not res["capped"]
     assert res["max_force_N"] == 0.0 and res["first_fail_N"] == 300.0 and res["reason_above"]
     assert res["impulse_Ns"] == 0.0
+
+
+@pytest.mark.menagerie
+def test_sensors_off_changes_no_state(model):
+    """build_model() disables MuJoCo's sensors (nothing reads them): 0.2 s of stepping under a fixed
+    command gives bit-identical states with and without them."""
+    import copy
+
+    import mujoco
+
+    assert model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    on = copy.deepcopy(model)
+    on.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    states = []
+    for m in (model, on):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        d.ctrl[:] = 0.1
+        for _ in range(400):
+            mujoco.mj_step(m, d)
+        states.append((d.qpos.copy(), d.qvel.copy(), d.sensordata.copy()))
+    assert np.array_equal(states[0][0], states[1][0]) and np.array_equal(states[0][1], states[1][1])
+    assert not states[0][2].any() and states[1][2].any()  # only the sensors' outputs differ

@@ -44,6 +44,10 @@ def blocker(tmp_path):
     (["--push", "100,90,0.25,0.1", "--duration", "8", "--push-after", "7.5"], "E703", "would not fit"),
     (["--steps-after", "2"], "E701", "needs --push"),
     (["--steps-after", "0", "--push", "100,90"], "E701", "--steps-after"),
+    (["--speed-ramp", "nan"], "E701", "--speed-ramp"),
+    (["--speed-ramp=-1"], "E701", "--speed-ramp"),
+    (["--speed-ramp", "12", "--duration", "10"], "E701", "never reach"),
+    (["--speed-ramp", "2", "--planner", "stl-mpc"], "E701", "ALIP planner only"),
 ])
 def test_bad_numbers_exit_2_before_simulating(argv, code, needle, tmp_path, capsys):
     rc, out, err, wall = _main(["sim", *argv, "--out", str(tmp_path / "o"), "--quiet"], capsys)
@@ -125,3 +129,27 @@ def test_unknown_wbc_exits_2(tmp_path, capsys):
         cli.main(["sim", "--wbc", "lqr", "--out", str(tmp_path / "o"), "--quiet"])
     assert exc.value.code == 2
     assert "--wbc" in capsys.readouterr().err
+
+
+def test_speed_ramp_seconds_become_the_config_rate(monkeypatch, tmp_path):
+    """--speed-ramp S: the command rises from 0 to --speed in S seconds, i.e. SimConfig.speed_ramp =
+    |speed| / S m/s^2 (1.0 m/s over 2 s: 0.5 m/s^2); 0 (the default) is no ramp."""
+    from stlc.sim import cli as sim_cli
+    from stlc.sim import run as sim_run
+
+    seen = []
+
+    class Stop(BaseException):  # past the CLI's last-resort handler of Exception
+        pass
+
+    def fake_simulate(cfg):
+        seen.append(cfg.speed_ramp)
+        raise Stop
+
+    monkeypatch.setattr(sim_run, "simulate", fake_simulate)
+    for argv, want in ((["--speed", "1.0", "--speed-ramp", "2"], 0.5), (["--speed", "-0.2", "--speed-ramp", "4"], 0.05),
+                       (["--speed", "0.6"], 0.0)):
+        with pytest.raises(Stop):
+            cli.main(["sim", *argv, "--out", str(tmp_path / "o"), "--quiet", "--no-plots"])
+        assert seen[-1] == pytest.approx(want)
+    assert "--speed-ramp" in sim_cli.__doc__

@@ -9,9 +9,11 @@ from stlc.sim.components import WBC_CLASSES, make_wbc, planner_delay
 from stlc.sim.config import SimConfig
 
 
-def test_config_defaults_keep_the_qp_and_no_latency():
+def test_config_defaults_are_the_passivity_controller_and_no_latency():
+    from stlc.sim.cli import DEFAULT_WBC
+
     cfg = SimConfig()
-    assert cfg.wbc == "qp" and cfg.planner_latency == 0
+    assert cfg.wbc == "passivity" == DEFAULT_WBC and cfg.planner_latency == 0  # the library and stlc sim agree
     assert WBC_CLASSES["qp"] == ("stlc.sim.wbc", "WholeBodyController")
     assert WBC_CLASSES["passivity"] == ("stlc.sim.passivity", "PassivityController")
 

@@ -255,8 +255,88 @@ def test_planner_latency_is_honoured_on_the_plan_queue(model):
 
 
 def test_inverse_transpose_3x3():
-    from stlc.sim.passivity import _inv_transpose3
+    """The closed-form (H^T)^-1 of the stance-hip term (casadi, as the controller evaluates it) against
+    numpy's inverse; a singular H gives zeros (the pelvis term is dropped), never a NaN."""
+    import casadi as ca
 
+    from stlc.sim.passivity_law import inv_transpose3
+
+    x = ca.SX.sym("x", 9)
+    f = ca.Function("f", [x], [inv_transpose3(ca, x)])
     H = np.random.default_rng(1).normal(size=(3, 3))
-    assert np.allclose(_inv_transpose3(H.tolist()), np.linalg.inv(H.T), atol=1e-12)
-    assert _inv_transpose3([[1, 0, 0], [1, 0, 0], [0, 0, 1]]) is None
+    assert np.allclose(np.asarray(f(H.reshape(-1))), np.linalg.inv(H.T), atol=1e-12)
+    assert np.array_equal(np.asarray(f([1, 0, 0, 1, 0, 0, 0, 0, 1])), np.zeros((3, 3)))
+
+
+@pytest.mark.menagerie
+def test_compiled_tick_equals_the_docstring_equations_in_numpy(standing_run):
+    """One tick of the compiled law (stlc.sim.passivity_law: casadi, read in place from MjData) against
+    a second implementation of the module docstring's steps 1-3 in numpy (its own loop projection by
+    least squares, point Jacobians at cassie.foot_points, force map by np.linalg.solve, the numpy
+    rotation-vector error, np.linalg.inv for the hip term), on a single-support command (left stance,
+    right swing 1 cm ahead of the foot) from the standing state."""
+    import mujoco
+
+    from stlc.sim.cassie import foot_points, orientation_error
+    from stlc.sim.passivity import PassivityController
+    from stlc.sim.wbc import WbcCommand
+
+    r = standing_run
+    m = r["model"]
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = r["data"].qpos, r["data"].qvel
+    d.qvel[3:6] += [0.05, -0.03, 0.02]  # a pelvis rate, so that the damping terms are not zero
+    mujoco.mj_forward(m, d)
+    c = PassivityController(m, qp_every=4)
+    idx, g, nv = c.idx, c.g, m.nv
+    sw_pts = foot_points(m, d, idx, 1)
+    cmd = WbcCommand(contact=(True, False), swing_side=1, com_xy_feedback=False, yaw=0.05,
+                     com_pos=d.subtree_com[idx.pelvis] + [0.0, 0.0, 0.01], com_vel=np.array([0.1, 0.0, 0.02]),
+                     com_acc=np.array([0.3, -0.2, 0.0]), swing_pos=sw_pts + [0.01, 0.0, 0.005],
+                     swing_vel=np.full((2, 3), 0.1), swing_acc=np.full((2, 3), 0.5))
+    tau = c.control(d, cmd).copy()
+
+    # ---- the second implementation
+    mass, dt = idx.mass, m.opt.timestep
+    J = d.efc_J[:12 * nv].reshape(12, nv)
+    dep = c._dep_used
+    Ga = np.zeros((nv, 10))
+    Ga[idx.act_dof, np.arange(10)] = 1.0
+    Ga[dep] = -np.linalg.lstsq(J[:, dep], J[:, idx.act_dof], rcond=None)[0]
+    pts = np.vstack([foot_points(m, d, idx, 0), sw_pts])
+    Jr = np.zeros((12, nv))
+    for i in range(4):
+        jp = np.zeros((3, nv))
+        mujoco.mj_jac(m, d, jp, None, pts[i], idx.foot_body[i // 2])
+        Jr[3 * i:3 * i + 3] = jp
+    JG = Jr @ Ga
+    com, vcom = d.subtree_com[idx.pelvis], d.subtree_linvel[idx.pelvis]
+    ez = cmd.com_pos[2] - com[2]
+    fz = mass * (cmd.com_acc[2] + g.com_kp[2] * ez + g.com_kd[2] * (cmd.com_vel[2] - vcom[2]) + g.com_ki_z * ez * dt + 9.81)
+    om = d.xmat[idx.pelvis].reshape(3, 3) @ d.qvel[3:6]
+    e = orientation_error(d.xquat[idx.pelvis], cmd.yaw)
+    tau_d = c._Ic * (np.array(g.ori_kp) * e - np.array(g.ori_kd) * om + g.ori_ki * e * dt)
+    w = np.r_[mass * cmd.com_acc[0], mass * cmd.com_acc[1], fz, tau_d]
+    P = pts[:2] - com  # the left foot's heel and toe
+    A = np.vstack([np.hstack([np.eye(3)] * 2), np.hstack([np.cross(np.eye(3), p) for p in P])])  # rows e_i x p: [p]x
+    Wi = np.diag([1 / g.w_tangent, 1 / g.w_tangent, 1.0] * 2)
+    f = (Wi @ A.T @ np.linalg.solve(A @ Wi @ A.T + np.diag([g.reg_force] * 3 + [g.reg_moment] * 3), w)).reshape(2, 3)
+    f[:, 2] = np.maximum(f[:, 2], g.f_min)
+    ft = np.hypot(f[:, 0], f[:, 1])
+    f[:, :2] *= np.minimum(1.0, g.mu * f[:, 2] / ft)[:, None]
+    Mp = np.array(g.hip_ori_kp) * e - np.array(g.hip_ori_kd) * om
+    H = d.xaxis[c._hip_jnt[0]]  # rows: the left hip's roll, yaw, pitch axes
+    tau_ref = Ga.T @ (d.qfrc_bias - d.qfrc_passive) - c.damping * d.qvel[idx.act_dof] - JG[:6].T @ f.reshape(-1)
+    tau_ref[0:3] -= np.linalg.inv(H.T) @ Mp
+    Jss = JG[6:12, 5:10]
+    F = g.swing_kp * (cmd.swing_pos - sw_pts).reshape(-1) + g.swing_kd * cmd.swing_vel.reshape(-1)
+    Mfull = np.zeros((nv, nv))
+    mujoco.mj_fullM(m, d, Mfull)
+    Gs = Ga[:, 5:10]
+    ff = Gs.T @ Mfull @ Gs @ np.linalg.solve(Jss.T @ Jss + 1e-4 * np.eye(5), Jss.T) @ cmd.swing_acc.reshape(-1)
+    tau_ref[5:10] += Jss.T @ (F - g.swing_kd * (Jr[6:12] @ d.qvel)) + ff
+    tau_ref = np.clip(tau_ref, -c._tau_max, c._tau_max)
+    assert c.n_fail == 0
+    assert np.abs(tau - tau_ref).max() < 1e-6 * max(1.0, np.abs(tau_ref).max())
+    assert np.allclose(d.ctrl, tau_ref / idx.gear, atol=1e-8)
+    assert np.allclose(c.last_forces[:6], f.reshape(-1), rtol=1e-7, atol=1e-7) and not c.last_forces[6:].any()

@@ -13,11 +13,15 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-__all__ = ["CasadiBackend", "robustness", "compile_spec", "epigraph", "CasadiOps"]
+from stlc.backend import LoweringBackend
+
+__all__ = ["CasadiBackend", "compile_spec", "epigraph", "CasadiOps"]
 
 
-class CasadiBackend:
-    """The ``casadi`` entry of the ``stlc.backends`` group (see :mod:`stlc.backend`)."""
+class CasadiBackend(LoweringBackend):
+    """The ``casadi`` entry of the ``stlc.backends`` group (see :mod:`stlc.backend`): the ``N x 1``
+    robustness expression of a spec over symbolic signals or params, or a numpy array of ``N`` values
+    when everything given is numeric (``stlc check --backend casadi``)."""
 
     name = "casadi"
     description = "symbolic robustness over casadi SX/MX signals; compiled casadi.Function; epigraph for NLPs"
@@ -25,14 +29,26 @@ class CasadiBackend:
     semantics = ("standard", "logsumexp")
     encodings = ("expression", "epigraph")
     unsupported: Mapping[str, str] = {}
+    # An NLP over N knots builds the robustness on windows clipped to them (the MPC's prediction
+    # window may be shorter than the spec's horizon): check_horizon applies to numeric signals only.
+    symbolic_horizon_check = False
 
-    def robustness(self, doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None,
-                   params=None, **options):
-        """The ``N x 1`` robustness expression of spec ``name`` (symbolic signals or params), or a numpy
-        array of ``N`` values when everything given is numeric (``stlc check --backend casadi``)."""
-        from .backend import robustness
+    def numbers(self, value):
+        from .backend import numbers
 
-        return robustness(doc, name, signals, dt, semantics=semantics, params=params, **options)
+        return numbers(value)
+
+    def read_signal(self, value) -> tuple[Any, int]:
+        from .backend import read_column
+
+        return read_column(value)
+
+    def lower(self, compiled, signals, semantics, params, functions, **options):
+        from .backend import lower_expression
+
+        if options:
+            raise TypeError(f"unexpected options for the casadi backend: {', '.join(options)}")
+        return lower_expression(compiled, signals, semantics, params, functions)
 
     def compile(self, doc, name: str, dt: float, *, samples=None, semantics=None, output=None) -> str:
         """``stlc compile --backend casadi -o FILE``: build :func:`compile_spec`, save it, summarise it."""
@@ -52,10 +68,10 @@ class CasadiBackend:
 
 
 def __getattr__(attr: str):
-    if attr in ("robustness", "compile_spec"):
-        from . import backend
+    if attr == "compile_spec":
+        from .backend import compile_spec
 
-        return getattr(backend, attr)
+        return compile_spec
     if attr == "epigraph":
         from .epigraph import epigraph
 

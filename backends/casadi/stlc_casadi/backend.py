@@ -1,51 +1,34 @@
 """Robustness expressions, compiled ``casadi.Function`` s and their files.
 
-``robustness`` lowers a spec over the signals it is given: casadi columns (``SX``/``MX``, ``N x 1`` or
-``1 x N``), lists of casadi scalars and numbers, numpy arrays or ``DM``. If anything given (a signal or a
-param) is symbolic, it returns the ``N x 1`` robustness expression in that symbol type; if everything is
-numeric it builds the same graph over ``SX`` symbols, evaluates it as a ``casadi.Function`` and returns
-a numpy array, so ``stlc check --backend casadi`` checks exactly the graph an NLP would use.
+:class:`stlc_casadi.CasadiBackend` lowers a spec over the signals it is given: casadi columns
+(``SX``/``MX``, ``N x 1`` or ``1 x N``), lists of casadi scalars and numbers, numpy arrays or ``DM``. If
+anything given (a signal or a param) is symbolic, :func:`lower_expression` returns the ``N x 1``
+robustness expression in that symbol type; if everything is numeric it builds the same graph over ``SX``
+symbols, evaluates it as a ``casadi.Function`` and returns a numpy array, so ``stlc check --backend
+casadi`` checks exactly the graph an NLP would use.
 """
 
 from __future__ import annotations
 
-import math
 import re
 from typing import Any, Mapping, Optional
 
 import casadi as ca
 import numpy as np
 
-from stlc import passes
-from stlc.diagnostics import BackendError, Diagnostic, TraceError
+from stlc.diagnostics import BackendError, Diagnostic
 from stlc.document import SignalProblem
 from stlc.outputs import output_error
-from stlc.semantics import Semantics, Standard
+from stlc.semantics import Semantics, as_semantics
 
 from .ops import CasadiLowering, CasadiOps
 
 SYMBOLIC = (ca.SX, ca.MX)
 
 
-def _semantics(semantics: Optional[Semantics]) -> Semantics:
-    from stlc.backend import check_semantics
-
-    from . import CasadiBackend
-
-    semantics = semantics or Standard()
-    check_semantics(CasadiBackend, semantics)   # the declared capability, one message for every backend
-    return semantics
-
-
-def extern_functions(doc, name: str) -> dict:
-    """The casadi implementations of the externs spec ``name`` calls (E232 if one is missing);
-    each takes and returns casadi columns."""
-    return doc.extern_functions(name, "casadi")
-
-
 def as_column(value):
     """A casadi ``N x 1`` column from a casadi matrix, a list of scalars, or numbers (raises
-    :class:`stlc.document.SignalProblem`, which :func:`columns_of` reports as E411/E414)."""
+    :class:`stlc.document.SignalProblem`, reported as E411/E414 by the shared signal checks)."""
     if isinstance(value, (ca.SX, ca.MX, ca.DM)):
         x = value
     elif isinstance(value, (list, tuple)):
@@ -68,21 +51,33 @@ def as_column(value):
     return x
 
 
-def columns_of(doc, name: str, signals: Mapping[str, Any], dt: float, samples: Optional[int] = None):
-    """``({signal: N x 1 column}, N)`` for spec ``name``, through the shared signal checks
-    (:meth:`stlc.Document.signal_table`); ``samples`` gives ``N`` for a spec that reads no signal."""
-    def read(value):
-        column = as_column(value)
-        return column, column.shape[0]
+def read_column(value) -> tuple[Any, int]:
+    column = as_column(value)
+    return column, column.shape[0]
 
+
+def numbers(value):
+    """``value`` as numbers for the shared numpy checks (a ``DM`` column or row as a flat array), or
+    ``None`` for a symbol or a list holding casadi values (read by :func:`as_column` instead)."""
+    if isinstance(value, SYMBOLIC):
+        return None
+    if isinstance(value, ca.DM):
+        return np.asarray(value, dtype=float).reshape(-1) if 1 in value.shape else np.asarray(value, dtype=float)
+    if isinstance(value, (list, tuple)) and any(isinstance(v, (ca.SX, ca.MX, ca.DM)) for v in value):
+        return None
+    return value
+
+
+def columns_of(doc, name: str, signals: Mapping[str, Any], dt: float):
+    """``({signal: N x 1 column}, N)`` for spec ``name``, through the shared signal checks
+    (:meth:`stlc.Document.signal_table`), for the epigraph encoding."""
     def length_of(value):
         try:
             return as_column(value).shape[0]
         except SignalProblem:
             return None
 
-    return doc.signal_table(name, signals, read, dt, check_horizon=False,
-                            length_of=None if samples is not None else length_of, n=samples)
+    return doc.signal_table(name, signals, read_column, dt, check_horizon=False, length_of=length_of)
 
 
 def symbol_type(values) -> Optional[type]:
@@ -93,48 +88,25 @@ def symbol_type(values) -> Optional[type]:
     return kinds.pop() if kinds else None
 
 
-def lower(doc, name: str, columns: Mapping[str, Any], n: int, dt: float, semantics: Semantics,
-          env: Mapping[str, Any]):
-    """The ``n x 1`` robustness of spec ``name`` over the casadi ``columns`` (each ``n x 1``)."""
-    formula = doc.discretised(name, dt)
-    functions = extern_functions(doc, name)
-    ops = CasadiOps(n)
-    return CasadiLowering(ops, semantics, columns, env, functions).lower_formula(formula)
+def lower(formula, columns: Mapping[str, Any], n: int, semantics: Semantics, env: Mapping[str, Any],
+          functions: Mapping[str, Any]):
+    """The ``n x 1`` robustness of the discretised ``formula`` over the casadi ``columns`` (each ``n x 1``)."""
+    return CasadiLowering(CasadiOps(n), semantics, columns, env, functions).lower_formula(formula)
 
 
-def robustness(doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None, params=None,
-               check_horizon: bool = False, samples: Optional[int] = None, **options):
-    """Robustness of spec ``name`` at every sample; see the module docstring for the return type.
-
-    ``check_horizon`` (numeric signals only) makes a trace shorter than the spec's horizon an error, as
-    the numpy monitor does by default; ``samples`` gives ``N`` for a spec that reads no signal.
-    """
-    if options:
-        raise TypeError(f"unexpected options for the casadi backend: {', '.join(options)}")
-    semantics = _semantics(semantics)
-    env = doc.param_env(params)
-    columns, n = columns_of(doc, name, signals, dt, samples)
+def lower_expression(compiled, signals, semantics: Semantics, env: Mapping[str, Any], functions):
+    """What :meth:`stlc_casadi.CasadiBackend.lower` returns; see the module docstring."""
+    n = signals.n
+    columns = {s: ca.DM(a) for s, a in signals.items()} if signals.numeric else dict(signals.arrays)
     sym = symbol_type([*columns.values(), *env.values()])
     if sym is not None:
         # in the symbols' type even where the value is constant (e.g. ``... or true``)
-        return sym(lower(doc, name, columns, n, dt, semantics, env))
+        return sym(lower(compiled.formula, columns, n, semantics, env, functions))
     # numeric: the same graph over SX symbols, evaluated as a Function
-    arrays = {s: np.asarray(c, dtype=float).reshape(-1) for s, c in columns.items()}
-    if arrays:
-        doc.check_signals(name, arrays, dt, check_horizon)
     symbols = {s: ca.SX.sym(s, n) for s in columns}
-    rho = lower(doc, name, symbols, n, dt, semantics, {k: _number(v) for k, v in env.items()})
+    rho = lower(compiled.formula, symbols, n, semantics, {k: _number(v) for k, v in env.items()}, functions)
     f = ca.Function("rho", list(symbols.values()), [rho])
-    out = np.asarray(f.call(list(columns.values()))[0], dtype=float).reshape(-1)
-    bad = np.flatnonzero(np.isnan(out))
-    if bad.size:
-        k = int(bad[0])
-        raise TraceError([Diagnostic("E402", f"the robustness of spec '{name}' is undefined (NaN) at t = {k * dt:g} s "
-                                             f"(sample {k}): a term is undefined there",
-                                     doc.scope.specs[name].span,
-                                     "the numpy monitor (stlc check without --backend) names the term; guard it, "
-                                     "e.g. sqrt(max(x, 0))")], doc.sources)
-    return out
+    return np.asarray(f.call(list(columns.values()))[0], dtype=float).reshape(-1)
 
 
 def _number(v):
@@ -146,23 +118,23 @@ def _number(v):
 MAX_SAMPLES = 1_000_000
 
 
-def default_samples(doc, name: str, dt: float, samples: Optional[int]) -> int:
+def default_samples(compiled, samples: Optional[int]) -> int:
     if samples is not None:
         if not 1 <= samples <= MAX_SAMPLES:
             raise BackendError([Diagnostic("E504", f"--samples must be between 1 and {MAX_SAMPLES}, got {samples}")])
         return int(samples)
-    hor = passes.horizon(doc.discretised(name, dt))
-    if math.isinf(hor):
+    hor = compiled.horizon
+    if hor == float("inf"):
         raise BackendError([Diagnostic(
-            "E504", f"spec '{name}' has an unbounded horizon, so the number of samples cannot be inferred",
-            doc.scope.specs[name].span, "pass --samples N (samples=N): windows are clipped to the N samples")],
-            doc.sources)
+            "E504", f"spec '{compiled.name}' has an unbounded horizon, so the number of samples cannot be inferred",
+            compiled.span, "pass --samples N (samples=N): windows are clipped to the N samples")],
+            compiled.sources)
     if hor + 1 > MAX_SAMPLES:
         raise BackendError([Diagnostic(
-            "E504", f"spec '{name}' looks {hor:.6g} samples ahead at dt = {dt:g} s: too many to build a symbolic "
-                    f"graph (at most {MAX_SAMPLES} samples)", doc.scope.specs[name].span,
+            "E504", f"spec '{compiled.name}' looks {hor:.6g} samples ahead at dt = {compiled.dt:g} s: too many to "
+                    f"build a symbolic graph (at most {MAX_SAMPLES} samples)", compiled.span,
             "pass --samples N (samples=N) for a shorter trace: windows are clipped to the N samples")],
-            doc.sources)
+            compiled.sources)
     return int(hor) + 1
 
 
@@ -172,14 +144,17 @@ def compile_spec(doc, name: str, dt: float, samples: Optional[int] = None, seman
     params in *terms*; interval bounds keep the document's values), ``rho0`` the robustness at ``t = 0``
     and ``rho`` the ``N x 1`` signal. ``N`` defaults to the spec's horizon + 1. Derivatives are exact
     (casadi's AD of the graph; min/max are differentiated as casadi does, averaging at ties)."""
-    semantics = _semantics(semantics)
-    info = doc.info(name)
-    n = default_samples(doc, name, dt, samples)
-    X = ca.SX.sym("signals", n, len(info.signals))
-    p = ca.SX.sym("params", len(info.params))
-    columns = {s: X[:, j] for j, s in enumerate(info.signals)}
-    env = doc.param_env({q: p[i] for i, q in enumerate(info.params)})
-    rho = lower(doc, name, columns, n, dt, semantics, env)
+    from . import CasadiBackend
+
+    semantics = as_semantics(semantics)
+    compiled = doc.compiled(name, dt)
+    CasadiBackend().accepts(compiled, semantics)   # before anything is built
+    n = default_samples(compiled, samples)
+    X = ca.SX.sym("signals", n, len(compiled.signals))
+    p = ca.SX.sym("params", len(compiled.params))
+    columns = {s: X[:, j] for j, s in enumerate(compiled.signals)}
+    env = doc.param_env({q: p[i] for i, q in enumerate(compiled.params)})
+    rho = lower(compiled.formula, columns, n, semantics, env, doc.extern_functions(name, "casadi"))
     fname = re.sub(r"\W", "_", name) or "spec"
     return ca.Function(fname, [X, p], [rho[0], rho], ["signals", "params"], ["rho0", "rho"])
 
@@ -187,7 +162,7 @@ def compile_spec(doc, name: str, dt: float, samples: Optional[int] = None, seman
 def compile_to_file(doc, name: str, dt: float, *, samples=None, semantics=None, output=None) -> str:
     """Build :func:`compile_spec`, ``save`` it to ``output`` (``{name}`` in it becomes the spec's name;
     default ``NAME.casadi``) and return a one-line summary."""
-    semantics = _semantics(semantics)
+    semantics = as_semantics(semantics)
     f = compile_spec(doc, name, dt, samples, semantics)
     info = doc.info(name)
     path = (output or "{name}.casadi").replace("{name}", name)

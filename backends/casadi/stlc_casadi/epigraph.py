@@ -49,7 +49,7 @@ from stlc import ir
 from stlc.backend import unsupported_error
 from stlc.semantics import LogSumExp, Semantics
 
-from .backend import columns_of, extern_functions, symbol_type
+from .backend import columns_of, symbol_type
 from .ops import CasadiLowering, CasadiOps, take
 
 
@@ -158,7 +158,7 @@ def epigraph(doc, name: str, signals, dt: float, r=0.0, *, k: float = 10.0, para
     symbol_type([*columns.values(), *env.values()])
     formula = negation_normal_form(doc.discretised(name, dt))
     ops = CasadiOps(n)
-    lowering = CasadiLowering(ops, SmoothLowerBound(k), columns, env, extern_functions(doc, name))
+    lowering = CasadiLowering(ops, SmoothLowerBound(k), columns, env, doc.extern_functions(name, "casadi"))
     rows: list = []
     _encode(formula, np.array([at]), r, lowering, rows)
     g = ca.vertcat(*rows) if rows else ca.DM(0, 1)

@@ -8,7 +8,8 @@
     >>> round(float(enc.rho.value), 6)
     0.5
 
-``robustness(doc, name, signals, dt, encoding="milp"|"lp", **options)``:
+``stlc.backend.robustness("cvxpy", doc, name, signals, dt, encoding="milp"|"lp", **options)`` (or
+``doc.robustness(..., backend="cvxpy")``):
 
 * with cvxpy expressions as signals (shape ``(N,)`` each) it returns an :class:`Encoding` (``rho`` at
   ``t = 0``, its ``constraints`` and ``stats``; see :func:`stlc_cvxpy.encoding.encode` for the options
@@ -27,75 +28,50 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from stlc.backend import LoweringBackend
+from stlc.document import SignalProblem
+
 __all__ = ["CvxpyBackend", "encode", "Encoding", "Stats", "solve_fixed"]
 
 
-class CvxpyBackend:
+class CvxpyBackend(LoweringBackend):
+    """The ``cvxpy`` entry of the ``stlc.backends`` group (see :mod:`stlc.backend` and the module
+    docstring). Every node class is lowered; the fragment is a matter of position, checked while
+    encoding (E510 at the smallest offending sub-formula): every atom affine in the signals (``^``,
+    ``abs``, ``sqrt``, ``min``, ``max`` and externs only where their value is), and for ``lp`` no
+    extremum that needs a binary."""
+
     name = "cvxpy"
-    description = "robustness as LP (concave fragment) or big-M MILP constraints, solved with HiGHS"
+    description = ("robustness as LP (concave fragment) or big-M MILP constraints over atoms affine in the "
+                   "signals, solved with HiGHS")
     requires = ("cvxpy", "highspy")
     semantics = ("standard",)
     encodings = ("lp", "milp")
-    unsupported: Mapping[str, str] = {
-        "Pow": "only in constant terms: an atom must be affine in the signals",
-        "Call": "abs, sqrt, min, max and externs only in constant terms: an atom must be affine in the signals",
-    }
+    unsupported: Mapping[str, str] = {}
 
-    def robustness(self, doc, name: str, signals: Mapping[str, Any], dt: float, *, semantics=None,
-                   params=None, encoding: str = "milp", check_horizon: bool = True, **options):
-        from stlc.backend import check_semantics
-        from stlc.diagnostics import BackendError
-
-        if semantics is not None:
-            check_semantics(self, semantics)
+    def numbers(self, value):
         import cvxpy as cp
 
-        from .encoding import encode
+        return None if isinstance(value, cp.Expression) else value
 
-        formula = doc.discretised(name, dt)
-        symbolic = any(isinstance(v, cp.Expression) for v in signals.values())
-        try:
-            if not symbolic:
-                checked = doc.check_signals(name, signals, dt, check_horizon)
-                return solve_fixed(formula, checked.arrays, n=checked.n, encoding=encoding,
-                                   params=doc.param_env(params), functions=doc.functions("cvxpy"), **options)
-            info = doc.info(name)
-            _check_symbolic(doc, name, info, signals, dt, check_horizon)
-            used = {s: signals[s] for s in info.signals}
-            n = _length(signals)
-            return encode(formula, used, encoding=encoding, params=doc.param_env(params),
-                          functions=doc.functions("cvxpy"), n=n, **options)
-        except BackendError as exc:
-            if exc.sources:
-                raise
-            raise BackendError(exc.diagnostics, doc.sources) from None   # render with the source line
+    def read_signal(self, value) -> tuple[Any, int]:
+        """A cvxpy expression (or numbers) of shape ``(N,)``."""
+        import numpy as np
 
-
-def _length(signals) -> int:
-    import numpy as np
-
-    for v in signals.values():
-        shape = getattr(v, "shape", None) or np.shape(v)
-        if shape:
-            return int(shape[0])
-    return 1
-
-
-def _check_symbolic(doc, name, info, signals, dt, check_horizon) -> None:
-    """cvxpy expressions (or numbers) of shape ``(N,)``, through the shared
-    :meth:`stlc.Document.signal_table`."""
-    import numpy as np
-
-    from stlc.document import SignalProblem
-
-    def read(value):
         shape = getattr(value, "shape", None)
         shape = np.shape(value) if shape is None else shape
         if len(shape) != 1:
             raise SignalProblem("E411", f"must have shape (N,), got {tuple(shape)}")
         return value, shape[0]
 
-    doc.signal_table(name, signals, read, dt, check_horizon)
+    def lower(self, compiled, signals, semantics, params, functions, *, encoding: str = "milp", **options):
+        from .encoding import encode
+
+        if signals.numeric:
+            return solve_fixed(compiled.formula, signals.arrays, n=signals.n, encoding=encoding, params=params,
+                               functions=functions, **options)
+        return encode(compiled.formula, dict(signals.arrays), encoding=encoding, params=params,
+                      functions=functions, n=signals.n, **options)
 
 
 def solve_fixed(formula, arrays: Mapping[str, Any], *, n: int | None = None, encoding: str = "milp", params=(),

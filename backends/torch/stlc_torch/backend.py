@@ -7,22 +7,24 @@ say that torch is missing) without importing it.
 from __future__ import annotations
 
 import functools
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional
 
+from stlc.backend import LoweringBackend
 from stlc.diagnostics import Diagnostic, TraceError
+from stlc.document import SignalProblem
 
 
-class TorchBackend:
-    """Robustness of a spec as a differentiable torch tensor.
-
-    ``robustness(doc, name, signals, dt, semantics=, params=, **options)``:
+class TorchBackend(LoweringBackend):
+    """Robustness of a spec as a differentiable torch tensor (through :func:`stlc.backend.robustness`,
+    or ``doc.robustness(..., backend="torch")``).
 
     * ``signals`` maps each signal to a tensor with time on the last axis, ``(time,)`` or
       ``(batch, time)`` (any leading batch shape; the shapes broadcast), or is one tensor
       ``(..., time, n_signals)`` whose last axis follows ``signal_order`` (default: the file's signal
       declarations). The result is a tensor of the broadcast batch shape by ``time``, in the inputs'
-      dtype (integer inputs become torch's default float) and on their device: the robustness at every
-      sample, differentiable wherever the robustness is.
+      dtype (integer inputs become torch's default float) and on their device (for a spec that reads
+      no signal, those of the first tensor given): the robustness at every sample, differentiable
+      wherever the robustness is.
     * ``signals`` of numpy arrays or lists (as ``stlc check --backend torch`` passes) are validated as
       the numpy monitor validates them and evaluated in float64 on the CPU; the result is then a float64
       numpy array.
@@ -42,38 +44,52 @@ class TorchBackend:
     encodings = ("differentiable",)
     unsupported: Mapping[str, str] = {}
 
-    def robustness(self, doc, name: str, signals, dt: float, *, semantics=None, params=None,
-                   check_horizon: bool = True, signal_order: Optional[Sequence[str]] = None,
-                   dtype=None, device=None) -> Any:
-        import numpy as np
+    def prepare(self, doc, signals, options: dict) -> Mapping[str, Any]:
         import torch
 
-        from stlc.semantics import Standard
+        order = options.pop("signal_order", None)
+        if isinstance(signals, torch.Tensor):
+            return _split_stacked(signals, list(order or doc.signals))
+        return doc.signal_mapping(signals)
+
+    def numbers(self, value):
+        import torch
+
+        return None if isinstance(value, torch.Tensor) else value
+
+    def read_signal(self, t) -> tuple[Any, int]:
+        import torch
+
+        if not isinstance(t, torch.Tensor):
+            t = torch.as_tensor(t)
+        if t.ndim == 0:
+            raise SignalProblem("E411", "must have a time axis (the last one), got a scalar")
+        if t.is_complex():
+            raise SignalProblem("E411", "is complex")
+        return t, t.shape[-1]
+
+    def signal_length(self, value) -> Optional[int]:
+        import torch
+
+        return int(value.shape[-1]) if isinstance(value, torch.Tensor) and value.ndim > 0 else None
+
+    def lower(self, compiled, signals, semantics, params, functions, *, dtype=None, device=None) -> Any:
+        import torch
 
         from stlc.lowering import Lowering
 
         from .ops import TorchOps
 
-        semantics = semantics if semantics is not None else Standard()
-        compiled = doc.compiled(name, dt)   # built once: a training loop calls this thousands of times
-        formula, info = compiled.formula, doc.info(name)
-
-        if isinstance(signals, torch.Tensor):
-            signals = _split_stacked(signals, list(signal_order or doc.signals))
-        numpy_in = not any(isinstance(v, torch.Tensor) for v in signals.values())
-        if numpy_in:
-            checked = doc.check_signals(name, signals, dt, check_horizon)
-            n = checked.n
+        n = signals.n
+        if signals.numeric:
             dtype = dtype or torch.float64
-            tensors = {s: torch.as_tensor(checked[s], dtype=dtype, device=device) for s in info.signals}
+            tensors = {s: torch.as_tensor(a, dtype=dtype, device=device) for s, a in signals.items()}
         else:
-            tensors, n, dtype, device = _check_tensors(doc, name, info, signals, dt,
-                                                       check_horizon, dtype, device)
+            tensors, dtype, device = _on_one_device(signals.arrays, signals.given, dtype, device)
 
         ops = TorchOps(n, dtype, device)
-        env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in doc.param_env(params).items()}
-        functions = doc.extern_functions(name, "torch")
-        rho = ops.broadcast(Lowering(ops, semantics, tensors, env, functions)(formula))
+        env = {k: ops.tensor(v) if isinstance(v, torch.Tensor) else v for k, v in params.items()}
+        rho = ops.broadcast(Lowering(ops, semantics, tensors, env, functions)(compiled.formula))
 
         batch = torch.broadcast_shapes(*(t.shape[:-1] for t in tensors.values())) if tensors else ()
         batch = torch.broadcast_shapes(batch, rho.shape[:-1])
@@ -81,17 +97,8 @@ class TorchBackend:
             rho = rho.expand(*batch, n)
         if not rho.is_contiguous() or rho.data_ptr() in {t.data_ptr() for t in tensors.values()}:
             rho = rho.clone()  # never hand back a view of (or aliasing) the caller's signals
-        if numpy_in:
-            out = rho.detach().to("cpu", torch.float64).numpy()
-            bad = np.flatnonzero(np.isnan(out))
-            if bad.size:  # on the CPU cross-check path a host sync is free: never return a silent NaN
-                from stlc import Diagnostic, TraceError
-
-                raise TraceError([Diagnostic("E404", f"the robustness is undefined (NaN) at sample {int(bad[0])}",
-                                             doc.scope.specs[name].span,
-                                             "a term is undefined there (sqrt of a negative, 0/0); "
-                                             "stlc check --backend numpy names it")], doc.sources)
-            return out
+        if signals.numeric:   # numpy in, numpy out (stlc.backend.robustness refuses a NaN in it)
+            return rho.detach().to("cpu", torch.float64).numpy()
         return rho
 
 
@@ -104,32 +111,17 @@ def _split_stacked(stacked, order: list[str]) -> dict:
     return {s: stacked[..., i] for i, s in enumerate(order)}
 
 
-def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
-    """Validate tensor signals through the shared :meth:`stlc.Document.signal_table` (without
-    looking at their values, which would cost a device sync)."""
+def _on_one_device(given: Mapping[str, Any], others: Mapping[str, Any], dtype, device):
+    """The validated tensors on one device in one dtype (without looking at their values, which would
+    cost a device sync): ``device``/``dtype`` if given, else the tensors' own (floating, promoted), or
+    for a spec that reads none, those of the first tensor among ``others``."""
     import torch
 
-    from stlc.document import SignalProblem
-
-    def read(t):
-        if not isinstance(t, torch.Tensor):
-            t = torch.as_tensor(t)
-        if t.ndim == 0:
-            raise SignalProblem("E411", "must have a time axis (the last one), got a scalar")
-        if t.is_complex():
-            raise SignalProblem("E411", "is complex")
-        return t, t.shape[-1]
-
-    def length_of(v):
-        return int(v.shape[-1]) if isinstance(v, torch.Tensor) and v.ndim > 0 else None
-
-    given, n = doc.signal_table(name, signals, read, dt, check_horizon, length_of=length_of)
     devices = {t.device for t in given.values()}
     if len(devices) > 1 and device is None:
         raise TraceError([Diagnostic("E411", f"signals are on different devices: "
                                              f"{', '.join(sorted(map(str, devices)))}",
                                      help="move them to one device, or pass device=...")])
-    others = [v for v in signals.values() if isinstance(v, torch.Tensor) and v.ndim > 0]
     if given:
         device = device or devices.pop()
         if dtype is None:
@@ -137,8 +129,8 @@ def _check_tensors(doc, name, info, signals, dt, check_horizon, dtype, device):
             if not dtype.is_floating_point:
                 dtype = torch.get_default_dtype()
     else:
-        device = device or (others[0].device if others else None)
-        dtype = dtype or (others[0].dtype if others and others[0].dtype.is_floating_point
-                          else torch.get_default_dtype())
-    tensors = {s: t.to(device=device, dtype=dtype) for s, t in given.items()}
-    return tensors, n, dtype, device
+        like = [v for v in others.values() if isinstance(v, torch.Tensor) and v.ndim > 0]
+        device = device or (like[0].device if like else None)
+        dtype = dtype or (like[0].dtype if like and like[0].dtype.is_floating_point else None)
+    dtype = dtype or torch.get_default_dtype()
+    return {s: t.to(device=device, dtype=dtype) for s, t in given.items()}, dtype, device

@@ -1,0 +1,150 @@
+"""The campaign's trial on Cassie in MuJoCo, through the simulator's public functions
+(:func:`stlc.sim.run.simulate` with a planner object, :func:`stlc.sim.limits.judge_run`).
+
+The planners are built here from the campaign's one gait, so both controllers get the same step time,
+width, speed and step box: :class:`stlc.sim.planner.ALIPPlanner` with the box's ``max_step`` /
+``min_width`` / ``max_width`` (its own defaults, 0.55 m and 0.18 m, differ from the MPC's), and
+:class:`stlc.sim.planner.StlMpcPlanner` (whose box is :class:`stlc.loco.lipm.Gait`'s defaults; the
+simulator offers no way to pass another, so a settings file with another box is refused).
+"ALIP + estimate" is ``EstimatingALIP`` (:func:`estimating_alip_class`): ALIPPlanner planning from the state that the shared push
+estimate predicts (:class:`stlc.loco.observer.PushEstimator`).
+
+The trace gets ``pelvis_tilt`` (for ``phi_upright``): the simulator records no attitude, so a
+``record_frames`` hook samples the floating base's tilt, arccos(1 - 2 (q_x^2 + q_y^2)) from its
+quaternion, every trace step and it is interpolated onto the trace's times.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .trials import _cached, estimator, loco_doc, mpc_options
+
+__all__ = ["cassie_trial", "cassie_unpushed", "estimating_alip_class"]
+
+
+def estimating_alip_class():
+    """:class:`stlc.sim.planner.ALIPPlanner` with the shared push estimate ("ALIP + estimate")."""
+    from stlc.sim.planner import ALIPPlanner
+
+    class EstimatingALIP(ALIPPlanner):
+        """ALIPPlanner on the state the estimated push leaves after ``persist`` more seconds: CoM
+        offset and velocity from the LIPM flow with the estimate, the angular momentum about the
+        contact moved by m H dv (L_y = m H v_x, L_x = -m H v_y), the time in the step advanced."""
+
+        estimator = None
+
+        def reset(self) -> None:
+            super().reset()
+            if self.estimator is not None:
+                self.estimator.reset()
+
+        def plan(self, state, t):
+            a = self.estimator.update(state) if self.estimator is not None else None
+            if a is None:
+                return super().plan(state, t)
+            t_left = self.period - state.t_step
+            p, v, t_rest = self.estimator.predict(state.p, state.v, a, t_left)
+            L = state.ang_mom
+            if L is not None:
+                dv = v - np.asarray(state.v, float)
+                L = np.asarray(L, float) + state.mass * self.com_height * np.array([-dv[1], dv[0]])
+            return super().plan(dataclasses.replace(state, p=p, v=v, ang_mom=L,
+                                                    t_step=self.period - t_rest), t)
+
+    return EstimatingALIP
+
+
+def _planner(view: dict, series_name: str, digest: str):
+    from stlc.loco.lipm import Gait
+
+    from .settings import make_gait
+
+    series = view["series"][series_name]
+    gait = make_gait(view)
+
+    def build():
+        from stlc.sim.planner import ALIPPlanner, StlMpcPlanner
+
+        if series["controller"] == "stl-mpc":
+            base = Gait()
+            box = ("step_max_x", "width_max", "width_min", "cross_max")
+            if any(getattr(gait, k) != getattr(base, k) for k in box):
+                raise ValueError("the Cassie STL-MPC's step box is stlc.loco.lipm.Gait's default; stlc.sim offers no "
+                                 "way to set another (StlMpcPlanner takes no gait)")
+            return StlMpcPlanner(speed=gait.v_des, com_height=gait.H, period=gait.T, width=gait.width,
+                                 **mpc_options(view, series))
+        cls = estimating_alip_class() if series.get("estimate") else ALIPPlanner
+        pl = cls(speed=(gait.v_des, 0.0), com_height=gait.H, period=gait.T, width=gait.width,
+                 max_step=gait.step_max_x, min_width=gait.width_min, max_width=gait.width_max)
+        if series.get("estimate"):
+            pl.estimator = estimator(view, gait.w)
+        return pl
+
+    return _cached(("cassie", digest, series_name), build), gait
+
+
+def _config(view: dict, series_name: str, gait, push, tilt_log: list, duration: float):
+    from stlc.sim.config import SimConfig
+
+    ms = view["model_settings"]
+
+    def tilt(model, data):
+        q = data.qpos[3:7]   # the floating base (the pelvis): w, x, y, z
+        tilt_log.append((float(data.time), math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))))))
+
+    base = SimConfig()
+    return SimConfig(planner=view["series"][series_name]["controller"], speed=gait.v_des, duration=duration, push=push, com_height=gait.H,
+                     period=gait.T, width=gait.width, wbc=str(ms["wbc"]), check_spec=False,
+                     record_frames=tilt, frame_dt=base.trace_dt)
+
+
+def _with_tilt(r, tilt_log):
+    t, a = np.asarray(tilt_log).T if tilt_log else (np.zeros(1), np.zeros(1))
+    r.trace["pelvis_tilt"] = np.interp(r.trace["time"], t, a)
+    return r
+
+
+def _model():
+    from stlc.sim.scene import build_model
+
+    return _cached(("cassie-model",), build_model)
+
+
+def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
+    """(verdict, extra) of one pushed walk on Cassie."""
+    from stlc.loco.limits import Recovery
+    from stlc.loco.push import Push
+    from stlc.sim.limits import judge_run
+    from stlc.sim.plant import SimulationUnstable
+    from stlc.sim.run import simulate
+
+    planner, gait = _planner(view, series_name, digest)
+    ms, proto = view["model_settings"], view["protocol"]
+    dur = float(proto["push_duration"])
+    push = Push(force, direction, phase, dur, after=float(ms["after"]))
+    log: list = []
+    cfg = _config(view, series_name, gait, push, log, float(ms["after"]) + float(ms["walk_after"]))
+    try:
+        r = _with_tilt(simulate(cfg, planner=planner, model=_model()), log)
+    except SimulationUnstable as exc:
+        return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
+    doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
+    verdict = judge_run(r, doc, dur)
+    return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf)}
+
+
+def cassie_unpushed(view: dict, digest: str, series_name: str):
+    """(trace, touchdown times) of an unpushed Cassie walk of ``after + walk_after`` seconds."""
+    from stlc.sim.run import simulate
+
+    planner, gait = _planner(view, series_name, digest)
+    ms = view["model_settings"]
+    log: list = []
+    r = _with_tilt(simulate(_config(view, series_name, gait, None, log, float(ms["after"]) + float(ms["walk_after"])),
+                            planner=planner, model=_model()), log)
+    td = np.asarray([s.get("t_touchdown", s.get("time", math.nan)) for s in r.steps], float)
+    return r.trace, td

@@ -1,0 +1,295 @@
+r"""The compiled offline evaluator: a spec's robustness on numpy traces with no per-call set-up.
+
+``ev = doc.compiled(name, dt).evaluator(semantics, params)`` plans, once, everything that does not
+depend on the data; ``ev(signals)`` then does the array work and cheap checks only.
+:meth:`stlc.Document.robustness` runs the same evaluator (cached per spec, ``dt``, semantics and
+params), so both return the same bits.
+
+What is planned once:
+
+* the steps: every distinct node of the shared graph, children first, each with its rule of
+  :class:`stlc.lowering.Lowering` (``apply_X``) already chosen and the slots of its operands (so the
+  values are those of the one lowering: the same numpy operations in the same order, without the
+  memo's look-ups); constants and param values are placed once;
+* which terms can be NaN at all. With finite signals, constants and params (all three are checked),
+  ``a + b``, ``a - b`` and ``a * b`` are NaN only where an operand is infinite (``inf - inf``,
+  ``0 * inf``), ``-a``, ``|a|``, ``min``/``max`` and whole powers only where an operand is NaN;
+  ``/``, ``sqrt``, negative powers and externs may produce one from anything. Only the terms that may
+  be NaN are checked, by one sum each (a sum is NaN iff an element is NaN or both infinities occur);
+  a NaN found sends every term through :func:`stlc.monitor.nan_origin`, the numpy monitor's check,
+  for its E402;
+* the signal checks of :meth:`stlc.Document.check_signals` for the common case -- a dict of float64
+  numpy arrays of shape ``(N,)`` or ``(B, N)``, one ``N`` and ``B``, finite (a sum again: finite iff
+  every sample is, or it overflowed), long enough. Anything else (lists, other dtypes, a missing
+  signal, a NaN) goes through :meth:`~stlc.Document.check_signals` itself, so the diagnostics are
+  its own, word for word.
+
+A call returns a fresh array (``-0.0`` read as ``0.0``), of shape ``(N,)`` or ``(B, N)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from . import ir
+from .diagnostics import Diagnostic, TraceError
+from .lowering import Lowering, operands
+from .monitor import LEAF_TERMS, NumpyOps, robustness_signal
+from .semantics import Semantics, Standard
+
+_F64 = np.dtype(np.float64)
+_PROPAGATING_CALLS = ("abs", "min", "max")   # NaN in iff NaN in an argument; sqrt and externs are not
+
+
+class _Planned(Lowering):
+    """The lowering whose rules the evaluator calls with the operands' values (``apply_X``)."""
+
+
+def may_be_nan(nodes) -> set:
+    """The non-leaf terms among ``nodes`` (post-order) whose value may be NaN when every signal,
+    constant and param is finite (see the module docstring for the rules)."""
+    infinite: dict[ir.Node, bool] = {}
+    nan: dict[ir.Node, bool] = {}
+    for node in nodes:
+        if not isinstance(node, ir.Term):
+            continue
+        kids = node.children()
+        any_inf = any(infinite.get(c, True) for c in kids)
+        any_nan = any(nan.get(c, True) for c in kids)
+        if isinstance(node, ir.Const):
+            infinite[node], nan[node] = not math.isfinite(node.value), math.isnan(node.value)
+        elif isinstance(node, LEAF_TERMS):
+            infinite[node], nan[node] = False, False
+        elif isinstance(node, ir.Neg) or (isinstance(node, ir.Call) and node.func in _PROPAGATING_CALLS):
+            infinite[node], nan[node] = any_inf, any_nan
+        elif isinstance(node, ir.BinOp) and node.op in "+-":
+            infinite[node] = True   # overflow
+            nan[node] = any_nan or (infinite[node.lhs] and infinite[node.rhs])
+        elif isinstance(node, ir.BinOp) and node.op == "*":
+            infinite[node], nan[node] = True, any_nan or any_inf
+        elif isinstance(node, ir.Pow) and node.exponent >= 0:
+            infinite[node], nan[node] = True, any_nan
+        else:  # division, sqrt, negative powers, externs
+            infinite[node], nan[node] = True, True
+    return {node for node, flag in nan.items() if flag and not isinstance(node, LEAF_TERMS)}
+
+
+def may_be_negative_zero(nodes, params: Mapping[str, Any]) -> set:
+    """The nodes among ``nodes`` (post-order) whose standard-semantics value may hold ``-0.0``
+    (which the result reads as ``+0.0``). ``a - b`` is ``-0.0`` only for ``a = -0.0, b = +0.0``,
+    ``a + b`` only for two ``-0.0``, ``-a`` and ``not`` for ``a = +0.0``, ``|a|`` never; min, max,
+    windows and until return one of their operands (or an infinity); the rest may."""
+    zero: dict[ir.Node, bool] = {}      # may be a zero of either sign
+    negative: dict[ir.Node, bool] = {}  # may be -0.0
+    for node in nodes:
+        kids = operands(node)
+        if isinstance(node, (ir.Const, ir.ParamRef)):
+            value = float(node.value if isinstance(node, ir.Const) else params[node.name])
+            zero[node], negative[node] = value == 0, value == 0 and math.copysign(1.0, value) < 0
+        elif isinstance(node, ir.BoolConst):
+            zero[node], negative[node] = False, False
+        elif isinstance(node, (ir.Neg, ir.Not)):
+            zero[node] = negative[node] = zero[kids[0]]
+        elif isinstance(node, ir.BinOp) and node.op in "+-":
+            a, b = kids
+            zero[node] = True
+            negative[node] = negative[a] and (negative[b] if node.op == "+" else zero[b])
+        elif isinstance(node, ir.Call) and node.func == "abs":
+            zero[node], negative[node] = zero[kids[0]], False
+        elif isinstance(node, (ir.Predicate, ir.And, ir.Or, ir.Temporal)) or \
+                (isinstance(node, ir.Call) and node.func in ("min", "max")):
+            zero[node] = any(zero[c] for c in kids)
+            negative[node] = any(negative[c] for c in kids)
+        elif not isinstance(node, ir.Interval):   # signals, products, quotients, iff, externs
+            zero[node] = negative[node] = True
+    return {node for node, flag in negative.items() if flag}
+
+
+def array_valued(nodes) -> set:
+    """The terms among ``nodes`` (post-order) that are always a signal-shaped numpy array: they read
+    a signal through builtin operations only (a whole power ``^ 0`` is the scalar 1, an extern may
+    return anything)."""
+    out: set = set()
+    for node in nodes:
+        builtin = isinstance(node, (ir.Neg, ir.BinOp)) or (isinstance(node, ir.Pow) and node.exponent != 0) \
+            or (isinstance(node, ir.Call) and node.func in ("abs", "sqrt", "min", "max"))
+        if isinstance(node, ir.SignalRef) or (builtin and any(c in out for c in node.children())):
+            out.add(node)
+    return out
+
+
+class Evaluator:
+    """Robustness of one compiled spec under one semantics and one set of param values.
+
+    ``ev(signals, check_horizon=True)`` (also ``ev.robustness(...)``) takes what
+    :meth:`stlc.Document.robustness` takes for the numpy monitor and returns the same array; see
+    :meth:`stlc.compiled.CompiledSpec.evaluator`."""
+
+    def __init__(self, spec, semantics: Semantics, params: Mapping[str, Any],
+                 functions: Mapping[str, Callable]):
+        self.spec, self.semantics = spec, semantics
+        self.params, self.functions = dict(params), dict(functions)
+        self._document = spec.document
+        slot: dict[ir.Node, int] = {}
+        self._nodes: list[ir.Node] = []        # one slot per node, in post-order
+        self._constants: list[tuple[int, Any]] = []
+        self._signal_slots: list[tuple[int, str]] = []
+        self._steps: list[tuple[int, Callable, ir.Node, tuple[int, ...]]] = []
+        arrays = array_valued(spec.nodes)
+        for node in spec.nodes:
+            if isinstance(node, ir.Interval):
+                continue                   # bounds are whole samples, read by the temporal rules
+            if isinstance(node, ir.Predicate) and node.term in arrays:
+                slot[node] = slot[node.term]   # apply_Predicate would return the term's array itself
+                continue
+            i = slot[node] = len(self._nodes)
+            self._nodes.append(node)
+            if isinstance(node, ir.SignalRef):
+                self._signal_slots.append((i, node.name))
+            elif isinstance(node, ir.Const):
+                self._constants.append((i, float(node.value)))
+            elif isinstance(node, ir.ParamRef):
+                self._constants.append((i, self.params[node.name]))
+            else:
+                self._steps.append((i, _rule(node), node, tuple(slot[c] for c in operands(node))))
+        maybe = may_be_nan(spec.nodes)
+        self._root = slot[spec.formula]
+        # after step s: the values no later step reads (dropped, so that large intermediate arrays
+        # are freed as a hand-written evaluation frees them), and whether the step's own value must
+        # be checked for NaN
+        last_use = {k: s for s, (_, _, _, kids) in enumerate(self._steps) for k in kids}
+        keep = {i for i, _ in self._signal_slots} | {i for i, _ in self._constants} | {self._root}
+        self._steps = [(i, apply, node, kids, node in maybe,
+                        tuple(k for k in set(kids) if last_use[k] == s and k not in keep))
+                       for s, (i, apply, node, kids) in enumerate(self._steps)]
+        self._check_output = type(semantics) is not Standard   # Standard: no NaN but from a term
+        self._normalise_zero = self._check_output or spec.formula in may_be_negative_zero(spec.nodes, self.params)
+        self._min_length = spec.horizon + 1 if math.isfinite(spec.horizon) else 0   # E403 below it
+        self._names = spec.signals
+        self._lowering = _Planned(NumpyOps(0), semantics, (), self.params, self.functions)
+
+    def __repr__(self) -> str:
+        return f"<Evaluator of spec '{self.spec.name}' at dt = {self.spec.dt:g} s, {self.semantics}>"
+
+    def robustness(self, signals: Mapping[str, Any], check_horizon: bool = True) -> np.ndarray:
+        """The robustness at every sample: ``(N,)``, or ``(B, N)`` for a batch of ``B`` traces."""
+        with np.errstate(invalid="ignore", over="ignore"):   # a sum may overflow; inf - inf is checked
+            arrays, n, batch = self._read(signals, check_horizon)
+            lowering = self._lowering
+            if lowering.ops.n != n:   # the rules keep no state but the length: one per length in a row
+                lowering = self._lowering = _Planned(NumpyOps(n), self.semantics, (), self.params, self.functions)
+            values: list[Any] = [None] * len(self._nodes)
+            for i, value in self._constants:
+                values[i] = value
+            for i, name in self._signal_slots:
+                values[i] = arrays[name]
+            for i, apply, node, kids, check, done in self._steps:
+                if len(kids) == 1:
+                    value = apply(lowering, node, values[kids[0]])
+                elif len(kids) == 2:
+                    value = apply(lowering, node, values[kids[0]], values[kids[1]])
+                else:
+                    value = apply(lowering, node, *[values[k] for k in kids])
+                if check and _nan_sum(value) and np.isnan(value).any():
+                    self._raise_nan(arrays, n, batch)
+                values[i] = value
+                for k in done:
+                    values[k] = None
+            return self._finish(values[self._root], arrays, (*batch, n))
+
+    __call__ = robustness
+
+    # ---- the checks and the output
+    def _read(self, signals, check_horizon: bool):
+        """``(arrays, n, batch)``, exactly as :meth:`stlc.Document.check_signals` (``batch=True``)
+        returns them; the common case is checked here, every other one there."""
+        if type(signals) is dict:
+            fast = self._read_fast(signals, check_horizon)
+            if fast is not None:
+                return fast
+        checked = self._document.check_signals(self.spec.name, signals, self.spec.dt, check_horizon, batch=True)
+        return checked.arrays, checked.n, checked.batch
+
+    def _read_fast(self, signals: dict, check_horizon: bool):
+        arrays = {}
+        n = batch = None
+        for name in self._names:
+            a = signals.get(name)
+            if type(a) is not np.ndarray or a.dtype != _F64:
+                return None
+            shape = a.shape
+            if len(shape) == 2 and not shape[1] == 1 < shape[0]:
+                if batch is None:
+                    batch = shape[0]
+                elif batch != shape[0]:
+                    return None
+            elif len(shape) != 1:
+                return None
+            if n is None:
+                n = shape[-1]
+            elif n != shape[-1]:
+                return None
+            arrays[name] = a
+        if len(arrays) < len(signals):   # the ones the spec does not read still set N and B
+            for key, a in signals.items():
+                if key in arrays:
+                    continue
+                if type(a) is not np.ndarray:
+                    return None
+                if a.ndim in (1, 2):
+                    if n is None:
+                        n = a.shape[-1]
+                    if n != a.shape[-1] or (a.ndim == 2 and batch not in (None, a.shape[0])):
+                        return None
+                    if a.ndim == 2:
+                        batch = a.shape[0]
+        if n is None:
+            n = 1
+        if n == 0 or (check_horizon and n < self._min_length):
+            return None
+        for a in arrays.values():
+            if not math.isfinite(np.add.reduce(a, axis=None)):
+                return None
+        return arrays, n, () if batch is None else (batch,)
+
+    def _raise_nan(self, arrays, n, batch) -> None:
+        """A term is NaN: the numpy monitor's own walk over the same arrays finds every term where a
+        NaN arises and raises its E402 (the rare path, so it may recompute)."""
+        spec = self.spec
+        robustness_signal(spec.formula, arrays, spec.dt, self.semantics, self.params, self.functions,
+                          spec.sources, n=n, batch=batch)
+        raise AssertionError("a NaN term the numpy monitor does not see")  # pragma: no cover
+
+    def _finish(self, rho, arrays, shape) -> np.ndarray:
+        """A fresh float array of ``shape`` with ``+0.0`` for ``-0.0`` (``not`` of a zero), as the
+        numpy monitor returns; E404 if NaN is left (a safety net: terms are checked above)."""
+        if type(rho) is not np.ndarray or rho.shape != shape or rho.dtype != _F64 or \
+                any(np.may_share_memory(rho, a) for a in arrays.values()):
+            rho = np.broadcast_to(np.asarray(rho, dtype=float), shape) + 0.0
+        elif self._normalise_zero:   # else no -0.0 can occur (planned): x + 0.0 would be x
+            np.add(rho, 0.0, out=rho)
+        if self._check_output and _nan_sum(rho):
+            bad = np.flatnonzero(np.isnan(rho))
+            if bad.size:
+                raise TraceError([Diagnostic("E404", f"the robustness is undefined (NaN) at sample {int(bad[0])}",
+                                             self.spec.formula.span)], self.spec.sources)
+        return rho
+
+
+def _nan_sum(value) -> bool:
+    """True if ``value`` may hold a NaN: its sum is NaN (also for ``+inf`` beside ``-inf``)."""
+    total = np.add.reduce(value, axis=None) if type(value) is np.ndarray else value
+    return bool(np.isnan(total))
+
+
+def _rule(node: ir.Node) -> Callable:
+    """The ``apply_X`` rule of ``node``'s class, found through the MRO as ``Lowering.lower`` does."""
+    for cls in type(node).__mro__:
+        rule = getattr(_Planned, "apply_" + cls.__name__, None)
+        if rule is not None:
+            return rule
+    raise TypeError(f"no lowering rule for {type(node).__name__}")  # pragma: no cover - tests cover every class

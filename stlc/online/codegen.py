@@ -1,0 +1,251 @@
+"""The online monitor's per-sample program: straight-line Python source over a :class:`Compiler`'s nodes.
+
+One closure factory per monitor. Its locals are the state the hot path touches -- the sample count
+``j``, each inline window's block position, running extremum and block lists, each delay line's ring
+-- so the per-sample code reads them as closure cells (``LOAD_DEREF``), never a global or attribute
+lookup, and allocates nothing but the returned value. Delay lines are preallocated rings indexed by
+``j mod d`` (the slot written ``d`` samples ago is the one read), shared by every consumer of the
+same child and delay.
+"""
+
+from __future__ import annotations
+
+from .windows import InlineWindow
+
+
+class Program:
+    """Source of ``_factory()`` for one compiled formula (see :meth:`source`)."""
+
+    def __init__(self, comp, dt: float, off_grid: float, record: tuple[str, ...] = ()):
+        self.comp = comp
+        self.dt, self.off = repr(float(dt)), repr(float(off_grid))   # literals: no global lookups
+        self.record = record          # vars appended, as one tuple per sample, to ``_rec`` (intervals)
+        self.windows = [n for n in comp.order if isinstance(n.op, InlineWindow)]
+
+    def state_names(self) -> list[str]:
+        names = ["j"]
+        for n in self.windows:
+            names += n.op.state_names(f"_w{n.index}")
+        return names
+
+    # ---- one sample
+    def body(self, warm: bool) -> list[str]:
+        """Lines computing every sub-formula of this sample from the signal locals ``s0, s1, ...``;
+        ``warm`` adds the guards of the first samples (``j`` is the sample's index)."""
+        comp = self.comp
+        lines = list(comp.term_lines)
+        checked = [p for p in comp.predicates if p not in comp.nan_free]
+        if checked:
+            lines.append(f"_c = {' + '.join(checked)}")
+            values = "".join(comp.signal_vars[x] + ", " for x in comp.signals)
+            lines.append(f"if _c != _c: _nan_found(j, ({values}))")
+        moduli = sorted({d for (_, d) in comp.delay_names})
+        lines += [f"_m{d} = j % {d}" for d in moduli]
+        emitted: set = set()
+
+        def aligned(child, target_latency: int, out: list) -> str:
+            d = target_latency - child.latency
+            if d == 0:
+                return child.var
+            key = (child.index, d)
+            ring = comp.delay_names[key]
+            var = f"{child.var}_d{d}"
+            if key not in emitted:
+                emitted.add(key)
+                step = [f"{var} = {ring}[_m{d}]", f"{ring}[_m{d}] = {child.var}"]
+                if warm and child.latency:
+                    out.append(f"if j >= {child.latency}:")
+                    out += ["    " + s for s in step]
+                else:
+                    out += step
+            return var
+
+        for n in comp.order:
+            if n.kind in ("pred", "const"):
+                continue
+            body: list[str] = []
+            pre: list[str] = []
+            args = [aligned(c, n.in_latency, pre) for c in n.children]
+            if n.kind == "not":
+                body.append(f"{n.var} = -{args[0]}")
+            elif n.kind == "and":
+                body += comp.sem.fold(n.var, args, "min")
+            elif n.kind == "or":
+                body += comp.sem.fold(n.var, args, "max")
+            elif n.kind == "iff":
+                body += comp.sem.iff_code(n.var, args[0], args[1])
+            elif isinstance(n.op, InlineWindow):
+                arg = args[0]
+                if not arg.isidentifier():
+                    body.append(f"_x{n.index} = {arg}")
+                    arg = f"_x{n.index}"
+                body += n.op.lines(f"_w{n.index}", arg, n.var)
+            else:
+                body.append(f"{n.var} = _push{n.index}({', '.join(args)})")
+            lines += pre
+            if warm and n.in_latency > 0:
+                lines.append(f"if j >= {n.in_latency}:")
+                lines += ["    " + b for b in body]
+            else:
+                lines += body
+        if self.record:
+            lines.append(f"_rec(({''.join(v + ', ' for v in self.record)}))")
+        return lines
+
+    def many(self, steady, warm, block) -> list[str]:
+        """``many(times, columns, out)``: :meth:`update`'s body in one loop over a block (``times`` an
+        iterable of stamps or ``None``s, ``columns`` one list per signal), appending ``(t, value)``; the
+        same checks, errors and state, without a call per sample."""
+        comp = self.comp
+        sv = [comp.signal_vars[s] for s in comp.signals]
+        lat, top = comp.top.latency, comp.top.var
+        row = "{" + ", ".join(f"{s!r}: {v}" for s, v in zip(comp.signals, sv)) + "}"
+        if len(sv) == 1:
+            check = [f"if {sv[0]} - {sv[0]} != 0.0: _bad_input({row}, j)"]
+        elif sv:
+            check = [f"_c = {' + '.join(sv)}", f"if _c - _c != 0.0: _bad_input({row}, j)"]
+        else:
+            check = []
+        if lat:
+            compute = [f"if j >= {lat}:", *block(steady, 1), f"    append((t0 + (j - {lat}) * {self.dt}, {top}))",
+                       "else:", *block(warm, 1)]
+        else:
+            compute = [*steady, f"append((t0 + j * {self.dt}, {top}))"]
+        return ["    def many(times, columns, out):",
+                f"        {'nonlocal ' + ', '.join(self.state_names())}, t0, t_prev",
+                "        if closed: _closed()",
+               "        if stale: _materialise()",
+                "        append = out.append",
+                f"        for t, {''.join(v + ', ' for v in sv)} in zip(times, *columns):",
+                "            prev = t_prev",
+                "            if t is not None:",
+                "                if prev is not None:",
+                f"                    _e = t - t0 - j * {self.dt}",
+                f"                    if _e > {self.off} or _e < -{self.off}: _time_error(t, prev, j)",
+                "                else:",
+                f"                    t0 = t - j * {self.dt}",
+                "                t_prev = t",
+                "            try:",
+                *["                " + ln for ln in [*check, *compute, "pass"]],
+                "            except TypeError:",
+                "                t_prev = prev",
+                f"                _bad_input({row}, j)",
+                "                raise",
+                "            except BaseException:",
+                "                t_prev = prev",
+                "                raise",
+                "            j += 1"]
+
+    # ---- the closures
+    def source(self) -> str:
+        """Source of ``_factory()``, which returns the monitor's closures sharing one state:
+        ``update(t, vals)``, ``step(vals)``, ``run(columns, out)`` (many samples: a whole trace or an
+        ``update_many`` block), ``state()``, ``close()``, ``sync()`` (the windows' scalars back into
+        their op objects, for ``finish`` and blocks), ``load(count, lazy)`` (the reverse, and the sample
+        count, after a block computed by :mod:`stlc.online.blocks`; ``lazy``: the windows' lists are
+        not written yet, and the first per-sample call writes them, ``_materialise()``)."""
+        comp = self.comp
+        sv = [comp.signal_vars[s] for s in comp.signals]
+        loads = [f"{v} = vals[{s!r}]" for s, v in zip(comp.signals, sv)]
+        # finite inputs only (E411/E412): x - x is 0.0 for a finite x, NaN for NaN and +-inf
+        if len(sv) == 1:
+            loads.append(f"if {sv[0]} - {sv[0]} != 0.0: _bad_input(vals, j)")
+        elif sv:
+            loads += [f"_c = {' + '.join(sv)}", "if _c - _c != 0.0: _bad_input(vals, j)"]
+        top, lat = comp.top.var, comp.top.latency
+        steady, warm = self.body(False), self.body(True)
+        nonlocal_line = "nonlocal " + ", ".join(self.state_names())
+
+        def block(lines, depth):
+            return ["    " * depth + ln for ln in [*lines, "pass"]]
+
+        def guarded(depth, warm_return):
+            if lat == 0:
+                return block(steady, depth)
+            ind = "    " * depth
+            return [f"{ind}if j >= {lat}:", *block(steady, depth + 1), f"{ind}else:", *block(warm, depth + 1),
+                    f"{ind}    j += 1", f"{ind}    return {warm_return}"]
+
+        init = ["    j = 0", "    t0 = 0.0", "    t_prev = None", "    closed = False", "    stale = False"]
+        for n in self.windows:
+            init += ["    " + ln for ln in n.op.init_lines(f"_w{n.index}", f"_W{n.index}")]
+        sync = []
+        for n in self.windows:
+            sync += ["        " + ln for ln in n.op.sync_lines(f"_w{n.index}", f"_W{n.index}")]
+        load = []
+        for n in self.windows:
+            load += ["        " + ln for ln in n.op.load_lines(f"_w{n.index}", f"_W{n.index}")]
+        out = ["def _factory():", *init,
+               "    def update(t, vals):",
+               f"        {nonlocal_line}, t0, t_prev",
+               "        if closed: _closed()",
+               "        if stale: _materialise()",
+               "        prev = t_prev",
+               "        if t is not None:",
+               "            if prev is not None:",
+               f"                _e = t - t0 - j * {self.dt}",
+               f"                if _e > {self.off} or _e < -{self.off}: _time_error(t, prev, j)",
+               "            else:",
+               f"                t0 = t - j * {self.dt}",
+               "            t_prev = t",
+               "        try:",
+               *block(loads, 3),
+               *guarded(3, "[]"),
+               "        except KeyError as exc:",
+               "            t_prev = prev",
+               "            _missing_signal(exc, vals, j)",
+               "        except TypeError:",
+               "            t_prev = prev",
+               "            _bad_input(vals, j)",
+               "            raise",
+               "        except BaseException:",
+               "            t_prev = prev",
+               "            raise",
+               "        j += 1",
+               f"        return [(t0 + (j - {lat + 1}) * {self.dt}, {top})]",
+               "    def step(vals):",
+               f"        {nonlocal_line}",
+               "        if closed: _closed()",
+               "        if stale: _materialise()",
+               "        try:",
+               *block(loads, 3),
+               *guarded(3, "None"),
+               "        except KeyError as exc:",
+               "            _missing_signal(exc, vals, j)",
+               "        except TypeError:",
+               "            _bad_input(vals, j)",
+               "            raise",
+               "        j += 1",
+               f"        return {top}",
+               "    def run(columns, out):",
+               f"        {nonlocal_line}",
+               "        if stale: _materialise()",
+               "        append = out.append",
+               f"        for {', '.join(sv) + ',' if sv else '_'} in {'zip(*columns)' if sv else 'columns[0]'}:",
+               f"            if j >= {lat}:",
+               *block(steady, 4),
+               f"                append({top})",
+               "            else:",
+               *block(warm, 4),
+               "            j += 1",
+               *self.many(steady, warm, block),
+               "    def state():",
+               "        return j, t0, t_prev, closed",
+               "    def set_time(first, last):",
+               "        nonlocal t0, t_prev",
+               "        if first is not None:",
+               "            t0 = first",
+               "        t_prev = last",
+               "    def close():",
+               "        nonlocal closed",
+               "        closed = True",
+               "    def sync():",
+               *sync, "        pass",
+               "    def load(count, lazy):",
+               f"        {nonlocal_line}, stale",
+               "        j = count",
+               "        stale = lazy",
+               *load,
+               "    return update, step, run, many, state, set_time, close, sync, load",
+               ""]
+        return "\n".join(out)
