@@ -244,6 +244,37 @@ def hand_table(sizes, repeat):
                   f"| {fmt_time(ht[1])} | {st[0] / ht[0]:.2f} |", flush=True)
 
 
+def fixed_table(calls):
+    """The call's cost above the bare array work at N = 1e3: the evaluator, the hand evaluation and
+    the pre-issue-16 path (``check_signals`` + the memoised lowering walk), interleaved call by call;
+    the minimum over ``calls`` (the least disturbed by other processes) and the median."""
+    from stlc.monitor import robustness_signal
+
+    print(f"\n### Fixed cost at N = 1e3: interleaved calls, minimum / median over {calls}\n")
+    print("| formula | evaluator | hand | evaluator - hand (minima) | old path: check_signals + lowering walk |")
+    print("|" + "---|" * 5)
+    sig = signals(1_000)
+    for name, text in FORMULAS.items():
+        doc = stlc.loads(f"signal x, y\nspec phi = {text['stlc']}\n")
+        ev, formula = doc.compiled("phi", 1.0).evaluator(), doc.discretised("phi", 1.0)
+
+        def old(doc=doc, formula=formula):
+            c = doc.check_signals("phi", sig, 1.0, False, batch=True)
+            return robustness_signal(formula, c.arrays, 1.0, stlc.Standard(), doc.param_env(None, numeric=True),
+                                     {}, doc.sources, n=c.n, batch=c.batch)[0]
+        runs = [partial(ev, sig, check_horizon=False), partial(HAND[name], sig["x"], sig["y"]), old]
+        assert np.array_equal(runs[0](), runs[2]())
+        times = [[], [], []]
+        for _ in range(calls):
+            for run, out in zip(runs, times):
+                t0 = time.perf_counter()
+                run()
+                out.append(time.perf_counter() - t0)
+        (e, em), (h, hm), (o, om) = ((min(t) * 1e6, float(np.median(t)) * 1e6) for t in times)
+        print(f"| {name} | {e:.0f} / {em:.0f} µs | {h:.0f} / {hm:.0f} µs | {e - h:.0f} µs | {o:.0f} / {om:.0f} µs |",
+              flush=True)
+
+
 # --------------------------------------------------------------------------- online
 
 
@@ -338,6 +369,7 @@ def main(argv=None) -> int:
     parser.add_argument("--online-repeat", type=int, default=3)
     parser.add_argument("--limit", type=float, default=20.0, help="skip a peer above this projected time per run (s)")
     parser.add_argument("--skip-online", action="store_true")
+    parser.add_argument("--fixed-calls", type=int, default=3000, help="calls per formula of the fixed-cost table (0: none)")
     args = parser.parse_args(argv)
     versions = []
     for module in ("sentil", "mstlo_python", "tidystl", "rtamt"):
@@ -349,6 +381,8 @@ def main(argv=None) -> int:
     print(f"{machine_line()}; python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}; "
           f"peers: {', '.join(versions)}; dt = 1, mstlo's chirp")
     offline_table(args.sizes, args.repeat, args.limit)
+    if args.fixed_calls:
+        fixed_table(args.fixed_calls)
     if args.hand_sizes:
         hand_table(args.hand_sizes, max(3, args.repeat // 3))
     if not args.skip_online:

@@ -144,10 +144,6 @@ class LoweringBackend:
     def lower(self, compiled, signals, semantics, params, functions, **options):
         raise NotImplementedError(f"the {self.name} backend does not lower specs")
 
-    def robustness(self, doc, name: str, signals, dt: float, *, semantics=None, params=None, **options):
-        """:func:`robustness` through this backend (what ``Document.robustness(..., backend=NAME)`` calls)."""
-        return robustness(self, doc, name, signals, dt, semantics=semantics, params=params, **options)
-
 
 class NumpyBackend(LoweringBackend):
     """The reference monitor in core (:mod:`stlc.monitor`)."""

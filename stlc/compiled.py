@@ -74,6 +74,8 @@ class CompiledSpec:
 
         given, semantics = semantics, as_semantics(semantics)
         doc = self.document
+        if doc is None:
+            raise TypeError("this CompiledSpec was built without its Document: get one from doc.compiled(name, dt)")
         env = doc.param_env(params, numeric=True)
         functions = doc.extern_functions(self.name) if self.externs else {}
         key = semantics if plain else (semantics, None if params is None else tuple(env.items()),

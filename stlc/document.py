@@ -485,12 +485,10 @@ class Document:
         if type(signals) is not dict:   # a dict is the common case, kept cheap
             signals = _as_mapping(signals)
         if backend not in (None, "numpy"):
-            from .backend import check_semantics, get_backend
+            from . import backend as backends
 
-            chosen = get_backend(backend)
-            check_semantics(chosen, semantics)
-            return chosen.robustness(self, name, signals, dt, semantics=semantics,
-                                                   params=params, check_horizon=check_horizon, **options)
+            return backends.robustness(backend, self, name, signals, dt, semantics=semantics, params=params,
+                                       check_horizon=check_horizon, **options)
         if params is not None:
             self.param_env(params, numeric=True)   # E203/E214 before a spec's E304, as always
         # the compiled evaluator (stlc.evaluator), cached per spec, dt, semantics and params

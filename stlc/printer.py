@@ -92,7 +92,9 @@ class Printer:
 
     def print_Predicate(self, node):
         term = node.term
-        if isinstance(term, ir.BinOp) and term.op == "-":
+        # `a >= b` reads back as `a - b` unless a side is the constant 0 (passes._difference drops it),
+        # so a literal `x - 0` keeps the general form and the printed text elaborates to this very node.
+        if isinstance(term, ir.BinOp) and term.op == "-" and not (_is_zero(term.lhs) or _is_zero(term.rhs)):
             return f"{self.at(term.lhs, SUM)} >= {self.at(term.rhs, SUM)}", COMPARE
         if isinstance(term, ir.Neg):
             return f"{self.at(term.arg, SUM)} <= 0", COMPARE
@@ -246,3 +248,7 @@ def _comments(text: str) -> list[tuple[int, str]]:
                 out.append((number, line[j:].rstrip()))
                 break
     return out
+
+
+def _is_zero(term) -> bool:
+    return isinstance(term, ir.Const) and term.value == 0

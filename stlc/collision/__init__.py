@@ -6,6 +6,9 @@
 * :mod:`.model`: the small tanh MLP, evaluated in numpy, casadi and torch from one set of weights
   (shipped at ``stlc/data/leg_clearance.npz``), and ``register_leg_clearance(doc)`` for the specs;
 * :mod:`.train`: the asymmetric-loss training, calibration and the held-out report (vs the ellipse);
+* :mod:`.derivatives`: the network's closed-form gradient and 6 x 6 Hessian, as casadi Functions;
+* :mod:`.swing`: the clearance as STL-MPC constraints along the swing (checked points, the margin
+  argument, one soft-min row per knot interval, the NLP's derivatives assembled from the blocks);
 * :mod:`.cli`: ``stlc collision data`` / ``stlc collision train``.
 
 Input convention: see :mod:`stlc.collision.model` (left-stance frame, metres, mirror y for right stance).

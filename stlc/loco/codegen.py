@@ -8,10 +8,12 @@ from typing import Optional
 __all__ = ["compile_nlp"]
 
 
-def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
+def compile_nlp(solver, flags: tuple = ("-O1",), given_functions: bool = False) -> Optional[str]:
     """Generate C for the solver's NLP functions and compile it to a shared library, cached by the
     hash of the source under ``$STLC_CACHE_DIR`` (default ``~/.cache/stlc``). Returns the library's
     path, or None when no C compiler works (the caller then keeps the SX virtual machine).
+    ``given_functions``: the solver was given some of its functions as options (``jac_g``,
+    ``hess_lag``); they are generated too, under the names the solver loads them by.
 
     Why: the exact Hessian of the robustness dominates a tick in the SX VM (~0.7 ms per evaluation in
     a probe, ~0.03 ms compiled); compiling costs minutes on a cold cache, hence the cache.
@@ -19,8 +21,6 @@ def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
     took): without that a first ``stlc walk --controller stl-mpc`` is silent for minutes.
     """
     import hashlib
-
-    import casadi as ca
     import os
     import shutil
     import subprocess
@@ -34,14 +34,19 @@ def compile_nlp(solver, flags: tuple = ("-O1",)) -> Optional[str]:
         cwd = os.getcwd()
         try:
             os.chdir(tmp)  # the code generator writes into the working directory
-            # the oracle and every function the solver evaluates, by name: what generate_dependencies
-            # writes (byte for byte), and also the functions given as options (the learned
-            # clearance's custom nlp_jac_g / nlp_hess_l), which it leaves out
-            cg = ca.CodeGenerator("stl_mpc_nlp.c")
-            cg.add(solver.oracle())
-            for name in solver.get_function():
-                cg.add(solver.get_function(name))
-            cg.generate()
+            if given_functions:
+                # the oracle and every function the solver evaluates, by name: what
+                # generate_dependencies writes (byte for byte), and also the functions given as
+                # options (the learned clearance's nlp_jac_g / nlp_hess_l), which it leaves out
+                import casadi as ca
+
+                cg = ca.CodeGenerator("stl_mpc_nlp.c")
+                cg.add(solver.oracle())
+                for name in solver.get_function():
+                    cg.add(solver.get_function(name))
+                cg.generate()
+            else:
+                solver.generate_dependencies("stl_mpc_nlp.c")
         finally:
             os.chdir(cwd)
         src = os.path.join(tmp, "stl_mpc_nlp.c")

@@ -365,7 +365,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         opts = solver_options(name, c, nz, len(g_list))
         solver = ca.nlpsol("stl_mpc_" + name, name, nlp, {**opts, **custom})
         if c.codegen:
-            so = compile_nlp(solver)
+            so = compile_nlp(solver, given_functions=bool(custom))
             if so is not None:
                 # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
                 # (the library holds the custom nlp_jac_g / nlp_hess_l under their names)

@@ -82,7 +82,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 DEFAULT_WBC = "passivity"
 WBC_HELP = ("whole-body controller: passivity (closed-form passivity-based law every 0.5 ms, compiled; --qp-rate is "
             "then its reference rate) or qp (inverse-dynamics QP at --qp-rate under a 2 kHz damping layer). passivity "
-            "is the default (also SimConfig.wbc): in the same runs it is faster (1.5-1.7x the CPU-time speed of the QP at "
+            "is the default (also SimConfig.wbc): in the same runs it is faster (1.5-2.1x the CPU-time speed of the QP at "
             "500 Hz, ~5x the QP at 2 kHz), tracks CoM height and footholds better with both planners at 0-1.0 m/s, "
             "and walks 1.0 m/s with ALIP (ramped) where the QP falls; numbers in stlc/sim/README_sim.md")
 LATENCY_MAX = 1.0  # [s] largest fixed planner latency

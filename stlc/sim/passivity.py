@@ -172,7 +172,7 @@ class PbcGains:
 class PassivityController:
     """The passivity-based whole-body controller of the module docstring (closed form, 2 kHz).
 
-    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=4, **ignored)``: ``gains`` a
+    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=8, **ignored)``: ``gains`` a
     :class:`PbcGains` (anything else, e.g. a :class:`~stlc.sim.wbc.WbcGains` meant for the QP, is
     ignored and the defaults are used); ``qp_every`` is accepted for drop-in compatibility and sets
     the default command-refresh period ``cmd_every``.

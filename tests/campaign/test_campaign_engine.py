@@ -90,3 +90,16 @@ def test_a_trial_that_raises_ends_the_campaign_with_its_cell_named(tmp_path):
     with pytest.raises(TrialFailed, match=r"alip trial at 90 deg, phase 0.25, 600.000 N failed: ValueError"):
         run_campaign(view, CELLS[:1], tmp_path, workers=1, progress=False)
     assert not list((tmp_path / "records").glob("*.json"))
+
+
+@pytest.mark.slow
+def test_a_running_scheduler_is_used_by_address(tmp_path):
+    """--scheduler ADDRESS: the campaign connects to a cluster that it did not start (and leaves it up)."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
+        res = run_campaign(_view(iterations=1), CELLS[:1], tmp_path, scheduler=cluster.scheduler_address,
+                           progress=False)
+        assert res.simulated == res.limits[CELLS[0]].simulations >= 2
+        with Client(cluster.scheduler_address) as c:
+            assert len(c.scheduler_info()["workers"]) == 1   # still running
