@@ -201,7 +201,7 @@ def smooth_table(sizes, repeat, loop_repeat):
             assert np.allclose(fast[finite], slow[finite], rtol=1e-9, atol=1e-9), name
             print(f"| {name} | {n:.0e} | {fmt_time(fast_t[0])} | {fmt_time(fast_t[1])} | {fmt_time(slow_t[0])} "
                   f"| {fmt_time(slow_t[1])} | {slow_t[0] / fast_t[0]:.1f}x |", flush=True)
-    print(f"\nsmooth formulas: " + "; ".join(f"{k}: `{v}`" for k, v in SMOOTH.items()))
+    print("\nsmooth formulas: " + "; ".join(f"{k}: `{v}`" for k, v in SMOOTH.items()))
 
 
 def main(argv=None) -> int:

@@ -112,9 +112,20 @@ class CompiledSpec:
 def compile_spec(doc, name: str, dt: float) -> CompiledSpec:
     """Build the :class:`CompiledSpec` of spec ``name`` of ``doc`` at period ``dt`` (E304/E305 as
     :meth:`stlc.Document.discretised`). Prefer :meth:`stlc.Document.compiled`, which caches it."""
-    formula = doc.discretised(name, dt)
     info = doc.info(name)
+    return compile_formula(doc.discretised(name, dt), name, dt, signals=info.signals, params=info.params,
+                           externs=info.externs, span=doc.scope.specs[name].span, sources=doc.sources,
+                           document=doc)
+
+
+def compile_formula(formula: ir.Formula, name: str, dt: float, *, signals, params=(), externs=None,
+                    span: ir.Span = ir.NOSPAN, sources: Optional[Mapping[str, str]] = None, document=None) -> CompiledSpec:
+    """The :class:`CompiledSpec` of an already discretised core ``formula`` (a spec's, or a
+    sub-formula's, as the online violation watch compiles each clause): the per-node horizon and
+    history by the same linear passes. ``externs`` defaults to the calls found in ``formula``."""
     horizon_of = passes.fold_all(formula, passes.reach_rule(look_future=True))
     history_of = passes.fold_all(formula, passes.reach_rule(look_future=False))
-    return CompiledSpec(name, dt, formula, tuple(horizon_of), horizon_of, history_of, info.signals, info.params,
-                        info.externs, doc.scope.specs[name].span, doc.sources, doc)
+    if externs is None:
+        externs = tuple(sorted(passes.externs_of(formula)))
+    return CompiledSpec(name, float(dt), formula, tuple(horizon_of), horizon_of, history_of, tuple(signals),
+                        tuple(params), tuple(externs), span, {} if sources is None else sources, document)

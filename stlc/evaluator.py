@@ -251,9 +251,12 @@ class Evaluator:
             n = 1
         if n == 0 or (check_horizon and n < self._min_length):
             return None
-        for a in arrays.values():
-            if not math.isfinite(np.add.reduce(a, axis=None)):
-                return None
+        # one sum per signal finds a NaN or an infinity (which the full check then reports); its
+        # inf - inf or overflow is only a "take the slow path" answer, not a warning for the user
+        with np.errstate(invalid="ignore", over="ignore"):
+            for a in arrays.values():
+                if not math.isfinite(np.add.reduce(a, axis=None)):
+                    return None
         return arrays, n, () if batch is None else (batch,)
 
     def _raise_nan(self, arrays, n, batch) -> None:

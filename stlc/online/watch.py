@@ -141,16 +141,12 @@ class _SubDocument:
         """The sub-formula compiled as :func:`stlc.compiled.compile_spec` compiles a spec (the shared
         graph and its per-node horizon and history, by the same passes)."""
         from .. import passes
-        from ..compiled import CompiledSpec
+        from ..compiled import compile_formula
 
         formula = self.discretised(name, dt)
-        horizon_of = passes.fold_all(formula, passes.reach_rule(look_future=True))
-        history_of = passes.fold_all(formula, passes.reach_rule(look_future=False))
-        signals = passes.signals_of(formula)
-        return CompiledSpec(name=name, dt=float(dt), formula=formula, nodes=tuple(horizon_of), horizon_of=horizon_of,
-                            history_of=history_of, signals=tuple(s for s in self.scope.signals if s in signals),
-                            params=(), externs=tuple(sorted(passes.externs_of(formula))),
-                            span=self._formula.span, sources=self.sources)
+        used = passes.signals_of(formula)
+        return compile_formula(formula, name, dt, signals=[s for s in self.scope.signals if s in used],
+                               span=self._formula.span, sources=self.sources)
 
     def functions(self, backend):
         return self._doc.functions(backend)

@@ -1,5 +1,5 @@
 """The numpy monitor's cost does not grow with the window: bounded always/eventually use the O(n)
-van Herk / Gil-Werman sliding extremum, until/since an O(n log n) scan, whatever the bounds.
+van Herk / Gil-Werman sliding extremum (scipy's filters), until/since an O(n log min(n, w)) scan.
 
 Asserted on the algorithm's structure (the number of array operations and the size of the arrays
 they touch are the same for a window of 10 and of 10000 samples), plus one loose timing check."""
@@ -47,6 +47,39 @@ for _name in ["full", "shift", "add", "sub", "mul", "div", "neg", "abs", "minimu
     setattr(CountingOps, _name, _wrap(_name))
 
 
+class CountingNumpy:
+    """``numpy`` as :mod:`stlc.monitor` sees it, with every in-place ``np.minimum``/``np.maximum`` call
+    (the until/since doubling scan's) counted with the number of elements it writes."""
+
+    def __init__(self):
+        self.calls = 0
+        self.elements = 0
+
+    def __getattr__(self, name):
+        real = getattr(np, name)
+        if name not in ("minimum", "maximum"):
+            return real
+        box = self
+
+        class Counted:
+            def __call__(self, *args, **kwargs):
+                out = real(*args, **kwargs)
+                box.calls += 1
+                box.elements += int(np.size(out))
+                return out
+
+            def __getattr__(self, attr):   # .accumulate, .reduce
+                return getattr(real, attr)
+
+            def __hash__(self):
+                return hash(real)
+
+            def __eq__(self, other):
+                return other is real or other is self
+
+        return Counted()
+
+
 def profile(formula_text, window, monkeypatch):
     doc = stlc.loads(f"signal x, y\nspec phi = {formula_text.format(w=window * DT)}\n")
     formula = doc.discretised("phi", DT)
@@ -54,40 +87,56 @@ def profile(formula_text, window, monkeypatch):
     signals = {"x": rng.normal(size=N), "y": rng.normal(size=N)}
     ops_box = {}
     sliding_calls = Counter()
-    real_sliding = monitor.sliding_extremum
+    real_window = monitor.sliding_window
+    counting_np = CountingNumpy()
 
-    def counted_sliding(x, w, ufunc, identity):
-        sliding_calls[x.shape[0]] += 1
-        return real_sliding(x, w, ufunc, identity)
+    def counted_window(x, w, kind, future):
+        sliding_calls[x.shape[-1]] += 1
+        return real_window(x, w, kind, future)
 
     def make_ops(n):
         ops_box["ops"] = CountingOps(n)
         return ops_box["ops"]
 
     monkeypatch.setattr(monitor, "NumpyOps", make_ops)
-    monkeypatch.setattr(monitor, "sliding_extremum", counted_sliding)
+    monkeypatch.setattr(monitor, "sliding_window", counted_window)
+    monkeypatch.setattr(monitor, "np", counting_np)
     rho, _ = monitor.robustness_signal(formula, signals, DT)
     monkeypatch.undo()
     ops = ops_box["ops"]
-    return ops.calls, ops.elements, sliding_calls, rho
+    calls = ops.calls + Counter(scan_step=counting_np.calls)
+    return calls, ops.elements + counting_np.elements, sliding_calls, rho
 
 
-@pytest.mark.parametrize("text", [
+WINDOWS = [
     "always[0, {w}] (x > 0)",
     "eventually[0.05, {w}] (x > 0)",
     "historically[0, {w}] (x > 0)",
     "once[0.1, {w}] (x > 0)",
     "always[0, {w}] ((x > 0) implies eventually[0, {w}] (y < 1))",
-    "(x > 0) until[0.1, {w}] (y > 1)",
-    "(x > 0) since[0, {w}] (y > 1)",
-])
+]
+
+
+@pytest.mark.parametrize("text", WINDOWS)
 def test_operation_count_does_not_depend_on_the_window(text, monkeypatch):
     small = profile(text, 10, monkeypatch)
     large = profile(text, 10_000, monkeypatch)
     assert small[0] == large[0], (small[0], large[0])          # the same sequence of array operations
     assert large[1] <= small[1] * 1.01 + 10, (small[1], large[1])  # on arrays of the same total size
-    assert small[2] == large[2]                                 # sliding extremum calls, on length-N arrays
+    assert small[2] == large[2] and large[2]                    # van Herk filter calls, on length-N arrays
     assert all(n == N for n in large[2])
+
+
+@pytest.mark.parametrize("text", ["(x > 0) until[0.1, {w}] (y > 1)", "(x > 0) since[0, {w}] (y > 1)"])
+def test_bounded_until_costs_log_of_its_window(text, monkeypatch):
+    # the scan doubles its span until it covers the window: 3 element-wise passes per doubling, so a
+    # window of 10^4 samples costs ceil(log2(10^4)) = 14 doublings at most, never more than unbounded
+    small, large = profile(text, 10, monkeypatch), profile(text, 10_000, monkeypatch)
+    unbounded = profile(text.replace("[0.1, {w}]", "").replace("[0, {w}]", ""), 10, monkeypatch)
+    extra = large[0]["scan_step"] - small[0]["scan_step"]
+    assert 0 < extra <= 3 * 14, (small[0], large[0])
+    assert large[0]["scan_step"] <= unbounded[0]["scan_step"], (large[0], unbounded[0])
+    assert large[1] <= small[1] + 3 * 14 * N, (small[1], large[1])
 
 
 def test_until_scan_is_logarithmic_in_n(monkeypatch):
@@ -99,8 +148,8 @@ def test_until_scan_is_logarithmic_in_n(monkeypatch):
             calls[n_exp] = sum(profile("(x > 0) until (y > 1)", 10, monkeypatch)[0].values())
         finally:
             N = saved
-    # doubling: a fixed number of operations per step, log2(n) steps -> 4 more steps for 16x more samples
-    assert calls[14] - calls[10] <= 4 * 8, calls
+    # doubling: 3 passes per step, log2(n) steps -> 4 more steps for 16x more samples
+    assert 0 < calls[14] - calls[10] <= 4 * 3, calls
 
 
 def test_sliding_extremum_time_is_flat_in_the_window():
