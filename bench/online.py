@@ -8,7 +8,10 @@ Second table (issue 16): mstlo's published formulas f1-f4 and b at dt = 1 on a 2
 stlc's ``update``/``step``/``update_many`` (blocks of 100 and 1000 samples, per sample) against sentil
 0.3.1's ``OnlineMonitor.update(t, dict)`` (Rust, PyO3) when sentil is importable in the running venv
 (install it beside the project, never into the dev venv: ``pip install sentil==0.3.1``), skipped with a
-note otherwise. Values are compared first: sentil's resolved value of sample ``k`` with stlc's; for ``b``
+note otherwise. Like with like: both calls take the time and a dict of the formula's signals and return
+one result per sample (stlc a ``[(t_k, value)]`` list, sentil a ``Robustness`` object with value and
+bounds); the cheapest call of each is also timed (stlc's ``step(dict)`` -> float, sentil's
+``update_packed(t, [values])``). Values are compared first: sentil's resolved value of sample ``k`` with stlc's; for ``b``
 (an unbounded ``always``, rejected online by stlc with E601) stlc streams the body and sentil's upper
 bound is compared with the running minimum of stlc's final body values.
 
@@ -255,19 +258,45 @@ def time_block(doc, name, trace, n, block, repeats=3) -> float:
     return best
 
 
-def time_sentil(name, signals, trace, n, repeats=3) -> float:
-    """sentil fed exactly what stlc's update gets: a dict of the formula's signals per sample."""
-    import sentil
-
-    rows = [dict(zip(signals, vals)) for vals in zip(*(trace[s][:n].tolist() for s in signals))]
-    best = math.inf
+def interleaved(doc, name, trace, n, repeats=7) -> dict[str, float]:
+    """Per-sample CPU time of each monitor's loop, best of ``repeats`` rounds, the monitors taking turns
+    within each round (so a busy machine slows them alike): stlc ``update(t, dict)`` and ``step(dict)``;
+    sentil ``update(t, dict)`` (the same arguments as stlc's update; it returns a ``Robustness`` object)
+    and ``update_packed(t, [values in its symbol order])``, its cheapest call, when sentil is importable."""
+    signals = doc.online(name, 1.0).signals
+    cols = {s: trace[s][:n].tolist() for s in signals}
+    rows = [dict(zip(signals, vals)) for vals in zip(*(cols[s] for s in signals))]
+    times = [float(j) for j in range(n)]
+    loops = {"update": lambda: _loop2(doc.online(name, 1.0).update, times, rows),
+             "step": lambda: _loop1(doc.online(name, 1.0).step, rows)}
+    try:
+        import sentil
+    except ImportError:
+        sentil = None
+    if sentil is not None:
+        order = sorted(signals, key=sentil.OnlineMonitor(SENTIL[name]).symbol_index)
+        packed = [list(v) for v in zip(*(cols[s] for s in order))]
+        loops["sentil"] = lambda: _loop2(sentil.OnlineMonitor(SENTIL[name]).update, times, rows)
+        loops["sentil_packed"] = lambda: _loop2(sentil.OnlineMonitor(SENTIL[name]).update_packed, times, packed)
+    best = dict.fromkeys(loops, math.inf)
     for _ in range(repeats):
-        update = sentil.OnlineMonitor(SENTIL[name]).update
-        t0 = CLOCK()
-        for j, row in enumerate(rows):
-            update(float(j), row)
-        best = min(best, (CLOCK() - t0) / n)
+        for key, loop in loops.items():
+            best[key] = min(best[key], loop() / n)
     return best
+
+
+def _loop2(update, times, rows) -> float:
+    t0 = CLOCK()
+    for t, row in zip(times, rows):
+        update(t, row)
+    return CLOCK() - t0
+
+
+def _loop1(step, rows) -> float:
+    t0 = CLOCK()
+    for row in rows:
+        step(row)
+    return CLOCK() - t0
 
 
 def peers_table(n: int) -> None:
@@ -282,20 +311,24 @@ def peers_table(n: int) -> None:
     trace = chirp(n)
     global DT
     saved, DT = DT, 1.0
-    print(f"\nissue 16 formulas, dt = 1, {n}-sample chirp; us per sample (CPU time, best of 3); sentil "
+    print(f"\nissue 16 formulas, dt = 1, {n}-sample chirp; us per sample (CPU time; update, step and sentil: best "
+          f"of 7 interleaved rounds; update_many: best of 3; median/p95: per-update wall-clock timers); sentil "
           f"{sentil_version or 'not installed in this venv: its columns are n/a'}\n")
     print("| spec | latency | stlc update | median | p95 | step() | update_many/100 | update_many/1000 | "
-          "sentil update | sentil / stlc update | sentil / update_many/1000 | values |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+          "sentil update | sentil update_packed | sentil / stlc update | sentil packed / stlc step | "
+          "sentil / update_many/1000 | values |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name in SENTIL:
-        mean, med, p95, step, mon = time_stlc(doc, name, trace)
+        _, med, p95, _, mon = time_stlc(doc, name, trace, repeats=1)
+        best = interleaved(doc, name, trace, n)
+        mean, step = best["update"], best["step"]
         b100, b1000 = time_block(doc, name, trace, n, 100), time_block(doc, name, trace, n, 1000)
         if sentil_version:
-            peer = time_sentil(name, mon.signals, trace, n)
-            cells = (f"{peer * 1e6:.2f}", f"{peer / mean:.2f}x", f"{peer / b1000:.1f}x",
-                     check_sentil(doc, name, trace, min(n, 5000)))
+            peer, packed = best["sentil"], best["sentil_packed"]
+            cells = (f"{peer * 1e6:.2f}", f"{packed * 1e6:.2f}", f"{peer / mean:.2f}x", f"{packed / step:.2f}x",
+                     f"{peer / b1000:.1f}x", check_sentil(doc, name, trace, min(n, 5000)))
         else:
-            cells = ("n/a", "n/a", "n/a", "not checked")
+            cells = ("n/a",) * 5 + ("not checked",)
         print(f"| {name} | {mon.latency} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | {step * 1e6:.2f} | "
               f"{b100 * 1e6:.2f} | {b1000 * 1e6:.2f} | " + " | ".join(cells) + " |")
     DT = saved

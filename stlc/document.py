@@ -640,7 +640,8 @@ class Document:
     def online(self, name: str, dt: float, semantics: Semantics = Standard(), **options):
         """An incremental monitor of spec ``name`` (see :mod:`stlc.online`). ``options``: ``params``
         (a mapping of numbers, or ``None``), ``functions`` (a mapping of extern name to callable, or
-        ``None``), ``realtime`` (a bool)."""
+        ``None``), ``realtime`` (a bool), ``intervals`` (a bool: keep what
+        :meth:`~stlc.online.OnlineMonitor.pending` and ``verdicts`` need, standard semantics only)."""
         from .online import OnlineMonitor
 
         semantics = as_semantics(semantics)
@@ -656,6 +657,7 @@ class Document:
             for key, fn in functions.items():
                 if not callable(fn):
                     raise TypeError(f"functions['{key}'] must be callable, got {_describe(fn)}")
-        if "realtime" in options and not isinstance(options["realtime"], bool):
-            raise TypeError(f"realtime must be True or False, got {_describe(options['realtime'])}")
+        for flag in ("realtime", "intervals"):
+            if flag in options and not isinstance(options[flag], bool):
+                raise TypeError(f"{flag} must be True or False, got {_describe(options[flag])}")
         return OnlineMonitor(self, name, dt, semantics=semantics, **options)

@@ -121,6 +121,14 @@ class MpcConfig:
     mu_init: float = 0.1
     bound_push: float = 0.0
     max_iter: int = 60             # both solvers; a warm FATROP solve takes 10-40 iterations
+    # With the learned clearance (IPOPT, ~5 ms an iteration) a quiet tick's solve (no push observed,
+    # the previous tick solved with rho >= rho_min) first runs at most this many iterations; when it
+    # stops there with a feasible iterate (every constraint within ``tol``, rho >= rho_min included)
+    # that plan is used, counted in stats["capped"]: suboptimal but correct, improved by the next
+    # tick's warm start (the real-time iteration argument); otherwise the solve goes on uncapped
+    # from that iterate. Why: the hard quiet ticks (right after a touchdown, the first committed one)
+    # took 16-60 iterations, 100-300 ms; bench/README.md. 0: off.
+    mlp_max_iter: int = 8
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
 
@@ -167,7 +175,7 @@ class StlMpc:
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
         self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
-                      "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
+                      "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "capped": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
         self._lam_x = None
@@ -175,6 +183,7 @@ class StlMpc:
         self._last_side = None
         self._last_t = None
         self._last_obs = None
+        self._last_status = None
 
     def _params(self, state, push: Optional[np.ndarray] = None) -> np.ndarray:
         v_apex, d_apex = apex_of_gait(self.gait)
@@ -270,7 +279,7 @@ class StlMpc:
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
-        found = self._solve_nlp(P, z0, lbx, ubx, committed)
+        found = self._solve_nlp(P, z0, lbx, ubx, committed, capped=not pushed and self._last_status == "solved")
         if pushed:
             self.stats["disturbed"] += 1
         if pushed and left is not None and not committed and self.doc is not None and (
@@ -284,6 +293,7 @@ class StlMpc:
         # the time of the tick (both solves under a push)
         self.stats["solve_times"].append(time.perf_counter() - t0)
         self.stats["solve_cpu_times"].append(time.thread_time() - c0)
+        self._last_status = None if found is None else found[0].status
         if found is None:
             return None
         plan, lam_g, lam_x = found
@@ -293,8 +303,9 @@ class StlMpc:
         self._lam_g, self._lam_x = lam_g, lam_x
         return plan
 
-    def _solve_nlp(self, P, z0, lbx, ubx, committed: bool):
-        """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None."""
+    def _solve_nlp(self, P, z0, lbx, ubx, committed: bool, capped: bool = False):
+        """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None.
+        ``capped``: first the iteration-capped solver, where there is one (``mlp_max_iter``)."""
         c = self.cfg
         # never a fixed variable (lbx == ubx, e.g. T_1 at dt_min late in a stance): after a solve with
         # one, FATROP (1.1.8 through casadi) silently drops its options for every later solve (mu_init
@@ -308,30 +319,38 @@ class StlMpc:
             z0[0] = max(min(z0[0], ubx[0] - 1e-3), lbx[0])
         t0 = time.perf_counter()
         status, sol = None, None
-        attempts = [("solved", c.solver, c.rho_min)]
-        if c.backup_solver:
+        lam_g0, lam_x0 = self._lam_g, self._lam_x
+        before = 0    # iterations of the capped solve when the solve goes on from it
+        if capped and "capped" in self.solvers:
+            out, st = self._run(self.solvers["capped"], z0, P, lbx, ubx, c.rho_min, lam_g0, lam_x0)
+            if out is not None:
+                before = int(st.get("iter_count", 0))
+                zs = np.asarray(out["x"]).ravel()
+                if self._converged(st) or (st.get("return_status") == "Maximum_Iterations_Exceeded" and self._feasible(
+                        zs, np.asarray(out["g"]).ravel(), lbx, ubx, self._rho_lbg(c.rho_min))):
+                    self.stats["capped"] += int(not self._converged(st))
+                    status, sol, before = "solved", (zs, out, st), 0
+                elif np.all(np.isfinite(zs)):
+                    # go on from where it stopped (its iterate and multipliers)
+                    lam_g, lam_x = np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel()
+                    if np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x)):
+                        z0, lam_g0, lam_x0 = np.clip(zs, lbx, ubx), lam_g, lam_x
+        attempts = [] if sol is not None else [("solved", c.solver, c.rho_min)]
+        if c.backup_solver and sol is None:
             attempts.append(("solved_backup", c.backup_solver, c.rho_min))
-        attempts.append(("relaxed", c.backup_solver or c.solver, -np.inf))
+        if sol is None:
+            attempts.append(("relaxed", c.backup_solver or c.solver, -np.inf))
         tried = set()
         for attempt, name, rho_lo in attempts:
             solver = self.solvers[name]
             if (id(solver), rho_lo) in tried:   # one solver under two names (the learned clearance)
                 continue
             tried.add((id(solver), rho_lo))
-            lbg = self._lbg.copy()
-            lbg[self._rho_index] = rho_lo
-            args = dict(x0=z0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=self._ubg)
-            if self._lam_g is not None:
-                args["lam_g0"] = self._lam_g
-                args["lam_x0"] = self._lam_x
-            try:
-                with CountEvalWarnings(self.stats):
-                    out = solver(**args)
-            except RuntimeError:  # casadi raises on evaluation errors (e.g. NaN in a function)
+            out, st = self._run(solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0)
+            if out is None:
                 continue
-            st = solver.stats()
             zs = np.asarray(out["x"]).ravel()
-            ok = bool(st.get("success", False)) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
+            ok = self._converged(st)
             if ok and np.all(np.isfinite(zs)):
                 status, sol = attempt, (zs, out, st)
                 break
@@ -348,8 +367,36 @@ class StlMpc:
         N, S = self._N, self._S
         plan = MpcPlan(durations=zs[:S].copy(), footholds=np.asarray(feet), inputs=zs[S:].reshape(S, N, 2),
                        com=np.asarray(com), rho=float(rho), status=status, z=zs, solve_time=elapsed,
-                       iterations=int(st.get("iter_count", 0)), params=P)
+                       iterations=before + int(st.get("iter_count", 0)), params=P)
         return plan, lam_g, lam_x
+
+    def _rho_lbg(self, rho_lo: float) -> np.ndarray:
+        lbg = self._lbg.copy()
+        lbg[self._rho_index] = rho_lo
+        return lbg
+
+    def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0):
+        """One solver call with the spec constraint rho >= ``rho_lo``: (its output, its stats), or
+        (None, None) when casadi raises on an evaluation error (e.g. NaN in a function)."""
+        args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._rho_lbg(rho_lo), "ubg": self._ubg}
+        if lam_g0 is not None:
+            args["lam_g0"], args["lam_x0"] = lam_g0, lam_x0
+        try:
+            with CountEvalWarnings(self.stats):
+                out = solver(**args)
+        except RuntimeError:
+            return None, None
+        return out, solver.stats()
+
+    @staticmethod
+    def _converged(st: dict) -> bool:
+        return bool(st.get("success", False)) or st.get("return_status") in ("Solved_To_Acceptable_Level",)
+
+    def _feasible(self, z, g, lbx, ubx, lbg) -> bool:
+        """Whether a solver's iterate satisfies every constraint and bound within ``tol`` (finite)."""
+        tol = self.cfg.tol
+        return bool(np.all(np.isfinite(z)) and np.all(np.isfinite(g)) and np.all(g >= lbg - tol)
+                    and np.all(g <= self._ubg + tol) and np.all(z >= lbx - tol) and np.all(z <= ubx + tol))
 
     def _recovery_time(self, plan: MpcPlan, state) -> float:
         """Predicted time from now to the plan's first keyframe that satisfies ``phi_step``, by the

@@ -35,42 +35,8 @@ kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -
 step, which is exact because |p|^2 is convex in time along a LIPM orbit), and leg
 self-collision (below). With ``allow_cross=False`` q >= width_min at every knot instead.
 
-Leg self-collision (``MpcConfig.collision``; crossed-leg steps allowed, ``allow_cross``):
-
-* ``"mlp"`` (issue 13): the learned signed leg-leg clearance of :mod:`stlc.collision` (a tanh MLP,
-  smooth) is kept >= ``clearance_min`` (0.02 m, ``specs/loco/collision.stl``) along the whole swing.
-  Query, left-stance frame (a right stance mirrors y: side = -1):
-  x = (s_x, side s_y, dz, p_x, side p_y, H + pelvis_offset) with s = X[4:6] the swing foot and
-  p = X[0:2] the CoM (standing in for the pelvis horizontally), both relative to the stance foot
-  (side s_y = -q). The MPC plans the swing foot in the plane; its height is the full model's
-  swing profile dz = 16 h s^2 (1 - s)^2, h = ``swing_height`` (0.09 m), at the point's phase s in
-  its step (the current step: (t_step + elapsed) / (t_step + T_1), a function of the variable T_1;
-  later steps: (k + r) / N). Checked points: on every knot interval ``collision_points`` (4)
-  equally spaced interior points and the interval's end knot, 5 per interval, 15 intervals: 75
-  points, one constraint per interval, the soft-min of its points' clearances,
-  -1/kappa log sum_k exp(-kappa h_k) >= clearance_min (``collision_kappa`` 400 /m: the soft-min is
-  below the smallest h_k, by at most log(5)/kappa = 4 mm, so every point keeps the clearance; 15
-  rows instead of 75 keep IPOPT's system the size of the ellipse problem's). The swing foot moves with a constant velocity on an interval, so the points lie
-  exactly on its path; the CoM between knots is interpolated linearly (its arc over one knot is a
-  few cm, and the clearance depends weakly on it). Coverage between the points (a Lipschitz
-  margin argument) and its limits: :mod:`stlc.collision.swing`.
-  Derivatives: exact, and cheap because of their structure. Each point's clearance is h(x_i(z))
-  with a 6-input network h, so its Hessian is J_i^T H_i J_i + sum_m dh/dx_m d2x_{i,m}/dz2
-  (J_i = dx_i/dz); the network's gradient and 6 x 6 Hessian are closed forms
-  (:mod:`stlc.collision.derivatives`), and the NLP's constraint Jacobian and Hessian of the
-  Lagrangian are assembled from them (:func:`stlc.collision.swing.structured_derivatives`: casadi's
-  SX differentiation of everything but the network, plus the blocks) and given to IPOPT. casadi's
-  own differentiation of the NLP with the network inside pushed each of the ~33 Hessian seed
-  directions through all 75 networks (a compiled tick took ~1.4 s).
-  Outside the data's domain (dx in +-0.6, dy in [-0.6, 0.25], dz in
-  [0, 0.15], pelvis height [0.85, 1.10], pelvis within (0.25, 0.15) of the feet's midpoint) the
-  network extrapolates; the footholds' kinematic box keeps dx, dy of the footholds inside it, and
-  the swing points between lie on segments between them; a CoM farther than (0.25, 0.15) from the
-  feet's midpoint (a large push) is outside the data, where the tanh network saturates smoothly.
-* ``"ellipse"``: the conservative analytic stand-in used before the learned model: the swing foot
-  stays outside an ellipse around the stance foot, (s_x / a)^2 + (q / b)^2 >= 1, at every knot;
-  this keeps it at least min(a, b) from the stance foot, which is more than the simulator's contact
-  distance, and forces crossings to pass in front of or behind the stance foot.
+Leg self-collision (``MpcConfig.collision``: the learned leg clearance "mlp" along the whole
+swing, or the "ellipse" stand-in at the knots): one row per knot interval, :mod:`stlc.loco.leg_collision`.
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
       + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
@@ -86,36 +52,34 @@ read at each predicted keyframe) asks every keyframe of the horizon to be back i
 early as possible: ``eventually`` over three steps is content with a recovery at the third step,
 while the push protocol asks for two.
 
-Solver: FATROP (default) or IPOPT, both with the exact Hessian (with the learned clearance IPOPT
-only, given the structured derivatives as its ``jac_g`` / ``hess_lag``: FATROP through casadi takes
-none, and differentiates the NLP as a whole), warm-started from the shifted
-previous solution (IPOPT also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers
-start cold, ``mu_init`` 0.1, see MpcConfig); the NLP's functions are
-compiled to C (``codegen=True``, cached on disk). A solve that fails
-(the solver's status, or a non-finite value) is retried (see below), then the shifted previous plan
-is used, then the ALIP step.
-Every outcome is counted in ``stats``; a command is never NaN.
-
-NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
-prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
-``stats["nan_evals"]`` instead of printed (:class:`CountEvalWarnings`); other output passes through.
-
+Solvers (FATROP or IPOPT, exact Hessian, warm-started, compiled to C) and the counting of casadi's
+NaN-evaluation warnings: :mod:`stlc.loco.nlp_solvers`. A solve that fails (the solver's status, or a
+non-finite value) is retried, then the shifted previous plan is used, then the ALIP step
+(:mod:`stlc.loco.mpc`); every outcome is counted in ``stats``; a command is never NaN.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
-from ..collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, structured_derivatives, swing_height
-from .codegen import compile_nlp
+from .leg_collision import COLLISION_MODELS, SwingCollisionRows
 from .lipm import Gait, casadi_ops, flow, orbital_energy, reset
+from .nlp_solvers import CountEvalWarnings, build_solvers, solver_options
 from .spec import signal_names
 
-__all__ = ["ParamLayout", "PARAMS", "MpcPlan", "MpcNlp", "build_nlp", "solver_options", "CountEvalWarnings",
-           "COLLISION_MODELS", "interval_fractions", "swing_height", "clearance_inputs", "leg_clearance_function"]
+__all__ = [
+    "COLLISION_MODELS",
+    "PARAMS",
+    "CountEvalWarnings",
+    "MpcNlp",
+    "MpcPlan",
+    "ParamLayout",
+    "build_nlp",
+    "solver_options",
+]
 
 
 class ParamLayout:
@@ -199,6 +163,7 @@ class MpcNlp:
     rho_fn: object
     signals_fn: object
     signal_names: tuple
+    iteration_cap: int = 0    # the solvers' iteration cap of a tick (MpcConfig.mlp_max_iter), 0 if none
 
 
 def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable | None = None) -> MpcNlp:
@@ -221,9 +186,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
                          "(the model integrates the push over the current step and the next one's first knot)")
     T = [z[j] for j in range(S)]
     U = ca.reshape(z[S:], 2, S * N)  # column j*N+k is u_{j,k}
-    if c.collision not in COLLISION_MODELS:
-        raise ValueError(f"unknown collision model {c.collision!r}: use one of {', '.join(COLLISION_MODELS)}")
-    queries = []   # each clearance row's 6-vector queries (g_list holds None in its place)
+    collision = SwingCollisionRows(g, c, T, t_step0)   # g_list holds None for a learned-clearance row
 
     # the signals of specs/loco/signals.stl, in their declared order (sample() fills each)
     sig = {n: [] for n in signal_names()}
@@ -283,23 +246,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
             else:
                 X = flow(X, u, w, dtj, ops=ops)
             elapsed = elapsed + dtj
-            q = -side * X[5]      # lateral swing offset on the swing leg's own side
-            if not c.allow_cross:
-                con(q, g.width_min, ca.inf, (j, "nocross", k))
-            elif c.collision == "ellipse":
-                con((X[4] / c.keepout_a) ** 2 + (q / c.keepout_b) ** 2, 1.0, ca.inf, (j, "keepout", k))
-            else:
-                # the learned leg clearance along this knot interval: collision_points interior
-                # points and the knot at its end (see "Leg self-collision" in the module docstring)
-                group = []
-                for r in interval_fractions(c.collision_points):
-                    if j == 0:   # phase in the current step: t_step0 already spent, T_1 to go
-                        phase = (t_step0 + (k + r) * dtj) / (t_step0 + T[0])
-                    else:
-                        phase = (k + r) / N
-                    group.append(clearance_inputs(X_start, X, r, side, phase, g, c))
-                queries.append(group)      # one row: the soft-min of the interval's points
-                con(None, c.clearance_min, ca.inf, (j, "clear", k))
+            collision.add(con, X_start, X, side, j, k, dtj)
         con(X[0] ** 2 + X[1] ** 2, -ca.inf, c.reach_mpc ** 2, (j, "reachN", 0))
         # foothold: kinematic box
         q = -side * X[5]
@@ -346,122 +293,13 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
          + c.w_step * early - c.w_rho * rho)
 
-    custom = {}
-    if queries:
-        # the network in the clearance rows; the exact constraint Jacobian and Hessian assembled from
-        # its closed-form 6 x 6 blocks (stlc.collision.swing), handed to IPOPT
-        g_vec, jac_g, hess_lag = structured_derivatives(z, P, J, g_list, queries, c.collision_kappa)
-        custom = {"jac_g": jac_g, "hess_lag": hess_lag}
-    else:
-        g_vec = ca.vertcat(*g_list)
+    g_vec, custom = collision.finish(z, P, J, g_list)
     nlp = {"x": z, "p": P, "f": J, "g": g_vec}
-    solvers, codegen_paths = {}, {}
-    names = [c.solver] + ([c.backup_solver] if c.backup_solver else [])
-    if custom:
-        # FATROP (through casadi) takes no user derivatives: with the learned clearance the
-        # solver is IPOPT, once (a retry with the same solver would repeat the same iterations)
-        names = ["ipopt"]
-    for name in dict.fromkeys(names):
-        opts = solver_options(name, c, nz, len(g_list))
-        solver = ca.nlpsol("stl_mpc_" + name, name, nlp, {**opts, **custom})
-        if c.codegen:
-            so = compile_nlp(solver, given_functions=bool(custom))
-            if so is not None:
-                # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
-                # (the library holds the custom nlp_jac_g / nlp_hess_l under their names)
-                solver = ca.nlpsol("stl_mpc_" + name, name, so, opts)
-                codegen_paths[name] = so
-        solvers[name] = solver
-    for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
-        solvers.setdefault(name, solvers["ipopt"])
-        if "ipopt" in codegen_paths:
-            codegen_paths.setdefault(name, codegen_paths["ipopt"])
+    solvers, codegen_paths, cap = build_solvers(nlp, c, nz, len(g_list), custom)
     return MpcNlp(
         nlp=nlp, solvers=solvers, codegen_paths=codegen_paths, lbg=np.array(lbg, dtype=float),
         ubg=np.array(ubg, dtype=float), nz=nz, ng=len(g_list), N=N, S=S, rho_index=rho_index, shift_g=shift_g,
         plan_fn=ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho]),
         rho_fn=ca.Function("rho", [z, P], [rho]),
         signals_fn=ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])]),
-        signal_names=tuple(sig))
-
-
-#: the leg self-collision constraints of a crossing plan (``MpcConfig.collision``)
-COLLISION_MODELS = ("mlp", "ellipse")
-
-
-def solver_options(name: str, cfg, nz: int, ng: int) -> dict:
-    """The casadi ``nlpsol`` options of solver ``name`` for the NLP with nz variables and ng constraints."""
-    c = cfg
-    if name == "fatrop":
-        # FATROP on the NLP as one dense stage (no dynamics: single shooting): its Riccati
-        # recursion degenerates to one dense KKT solve with BLASFEO, much cheaper per iteration
-        # than IPOPT + MUMPS on a problem this small (0.3 vs 0.8 ms in a probe).
-        return {
-            "print_time": False,
-            "structure_detection": "manual", "N": 1, "nx": [0, 0], "nu": [nz, 0], "ng": [ng, 0],
-            "fatrop.print_level": 0,
-            "fatrop.mu_init": c.mu_init,
-            "fatrop.tol": c.tol,
-            "fatrop.tol_acceptable": 10 * c.tol,
-            "fatrop.max_iter": c.max_iter,
-            **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
-        }
-    if name == "ipopt":
-        return {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
-            "ipopt.tol": c.tol,
-            "ipopt.acceptable_tol": 10 * c.tol,
-            "ipopt.acceptable_iter": 2,
-            "ipopt.max_iter": c.max_iter,
-            "ipopt.hessian_approximation": "exact",
-        }
-    raise ValueError(f"unknown solver {name!r}: use 'fatrop' or 'ipopt'")
-
-
-class CountEvalWarnings:
-    """Route casadi's evaluation warnings ("nlp_g failed: NaN detected for output g ...") during a
-    solve into ``stats["nan_evals"]`` instead of stderr. IPOPT treats such an evaluation as a failed
-    trial point and backtracks, so they are not errors, but they cluttered ``stlc walk``'s output.
-    casadi writes its messages through Python's ``sys.stderr`` in pieces; they are collected into
-    lines, the NaN/Inf warnings counted and any other line passed on unchanged."""
-
-    def __init__(self, stats: dict):
-        self.stats = stats
-
-    def write(self, text: str) -> int:
-        self._buf += text
-        while "\n" in self._buf:
-            line, self._buf = self._buf.split("\n", 1)
-            self._line(line + "\n")
-        return len(text)
-
-    def _line(self, line: str) -> None:
-        if "NaN detected" in line or "Inf detected" in line:
-            self.stats["nan_evals"] = self.stats.get("nan_evals", 0) + 1
-        else:
-            self._stderr.write(line)
-
-    def flush(self) -> None:
-        pass
-
-    def __enter__(self):
-        import sys
-
-        self._stderr, self._buf = sys.stderr, ""
-        sys.stderr = self
-        return self
-
-    def __exit__(self, *exc):
-        import sys
-
-        sys.stderr = self._stderr
-        if self._buf:
-            self._line(self._buf)
-        return False
+        signal_names=tuple(sig), iteration_cap=cap)

@@ -6,6 +6,12 @@ One closure factory per monitor. Its locals are the state the hot path touches -
 lookup, and allocates nothing but the returned value. Delay lines are preallocated rings indexed by
 ``j mod d`` (the slot written ``d`` samples ago is the one read), shared by every consumer of the
 same child and delay.
+
+The fixed work of one ``update(t, vals)``: one flag test (``halt``: finished, or lists a numpy block
+left lazy), the grid check ``-tol <= t - tz - j dt <= tol`` as one chained comparison (``tz`` is
+``t_0`` once a stamp was seen, NaN before, so the first stamp also takes the cold path, ``_retime``),
+a dict read and a finiteness test per signal, and the returned ``[(t_k, value)]``. Measured with
+``sys.settrace`` opcode counts: f1 of bench/online.py 72 -> 66 bytecodes per update, f2 172 -> 166.
 """
 
 from __future__ import annotations
@@ -112,29 +118,34 @@ class Program:
         else:
             compute = [*steady, f"append((t0 + j * {self.dt}, {top}))"]
         return ["    def many(times, columns, out):",
-                f"        {'nonlocal ' + ', '.join(self.state_names())}, t0, t_prev",
-                "        if closed: _closed()",
-               "        if stale: _materialise()",
+                f"        {'nonlocal ' + ', '.join(self.state_names())}, t0, tz, t_prev",
+                "        if halt: _halt()",
                 "        append = out.append",
                 f"        for t, {''.join(v + ', ' for v in sv)} in zip(times, *columns):",
                 "            prev = t_prev",
                 "            if t is not None:",
-                "                if prev is not None:",
-                f"                    _e = t - t0 - j * {self.dt}",
-                f"                    if _e > {self.off} or _e < -{self.off}: _time_error(t, prev, j)",
-                "                else:",
-                f"                    t0 = t - j * {self.dt}",
-                "                t_prev = t",
+                *["                " + ln for ln in self.time_check()],
                 "            try:",
                 *["                " + ln for ln in [*check, *compute, "pass"]],
                 "            except TypeError:",
-                "                t_prev = prev",
+                *["                " + ln for ln in self.untime()],
                 f"                _bad_input({row}, j)",
                 "                raise",
                 "            except BaseException:",
-                "                t_prev = prev",
+                *["                " + ln for ln in self.untime()],
                 "                raise",
                 "            j += 1"]
+
+    def time_check(self) -> list[str]:
+        """Sample ``j``'s stamp ``t`` against the grid: ``|t - (t_0 + j dt)| <= tol`` as one chained
+        comparison. ``tz`` is ``t_0`` once a stamp has been seen and NaN before, so the first stamp
+        fails the comparison too and ``_retime`` (off the fast path) sets ``t_0`` from it or raises E602."""
+        return [f"if not -{self.off} <= t - tz - j * {self.dt} <= {self.off}: _retime(t)", "t_prev = t"]
+
+    @staticmethod
+    def untime() -> list[str]:
+        """A failed sample consumes nothing: its stamp is forgotten, and ``t_0`` if it was the first."""
+        return ["t_prev = prev", "if prev is None: t0, tz = 0.0, NAN"]
 
     # ---- the closures
     def source(self) -> str:
@@ -166,7 +177,9 @@ class Program:
             return [f"{ind}if j >= {lat}:", *block(steady, depth + 1), f"{ind}else:", *block(warm, depth + 1),
                     f"{ind}    j += 1", f"{ind}    return {warm_return}"]
 
-        init = ["    j = 0", "    t0 = 0.0", "    t_prev = None", "    closed = False", "    stale = False"]
+        # halt = closed or stale: one test on the fast path for both (E605, lists a block left lazy)
+        init = ["    j = 0", "    t0 = 0.0", "    tz = NAN", "    t_prev = None", "    closed = False",
+                "    stale = False", "    halt = False"]
         for n in self.windows:
             init += ["    " + ln for ln in n.op.init_lines(f"_w{n.index}", f"_W{n.index}")]
         sync = []
@@ -177,36 +190,29 @@ class Program:
             load += ["        " + ln for ln in n.op.load_lines(f"_w{n.index}", f"_W{n.index}")]
         out = ["def _factory():", *init,
                "    def update(t, vals):",
-               f"        {nonlocal_line}, t0, t_prev",
-               "        if closed: _closed()",
-               "        if stale: _materialise()",
+               f"        {nonlocal_line}, t0, tz, t_prev",
+               "        if halt: _halt()",
                "        prev = t_prev",
                "        if t is not None:",
-               "            if prev is not None:",
-               f"                _e = t - t0 - j * {self.dt}",
-               f"                if _e > {self.off} or _e < -{self.off}: _time_error(t, prev, j)",
-               "            else:",
-               f"                t0 = t - j * {self.dt}",
-               "            t_prev = t",
+               *["            " + ln for ln in self.time_check()],
                "        try:",
                *block(loads, 3),
                *guarded(3, "[]"),
                "        except KeyError as exc:",
-               "            t_prev = prev",
+               *["            " + ln for ln in self.untime()],
                "            _missing_signal(exc, vals, j)",
                "        except TypeError:",
-               "            t_prev = prev",
+               *["            " + ln for ln in self.untime()],
                "            _bad_input(vals, j)",
                "            raise",
                "        except BaseException:",
-               "            t_prev = prev",
+               *["            " + ln for ln in self.untime()],
                "            raise",
                "        j += 1",
                f"        return [(t0 + (j - {lat + 1}) * {self.dt}, {top})]",
                "    def step(vals):",
                f"        {nonlocal_line}",
-               "        if closed: _closed()",
-               "        if stale: _materialise()",
+               "        if halt: _halt()",
                "        try:",
                *block(loads, 3),
                *guarded(3, "None"),
@@ -232,19 +238,29 @@ class Program:
                "    def state():",
                "        return j, t0, t_prev, closed",
                "    def set_time(first, last):",
-               "        nonlocal t0, t_prev",
+               "        nonlocal t0, tz, t_prev",
                "        if first is not None:",
-               "            t0 = first",
+               "            t0 = tz = first",
                "        t_prev = last",
+               "    def _retime(t):",
+               "        nonlocal t0, tz",
+               "        if t_prev is None and t - t == 0.0:",
+               f"            t0 = tz = t - j * {self.dt}",
+               "        else:",
+               "            _time_error(t, t_prev, j)",
+               "    def _halt():",
+               "        if closed: _closed()",
+               "        _materialise()",
                "    def close():",
-               "        nonlocal closed",
-               "        closed = True",
+               "        nonlocal closed, halt",
+               "        closed = halt = True",
                "    def sync():",
                *sync, "        pass",
                "    def load(count, lazy):",
-               f"        {nonlocal_line}, stale",
+               f"        {nonlocal_line}, stale, halt",
                "        j = count",
                "        stale = lazy",
+               "        halt = closed or lazy",
                *load,
                "    return update, step, run, many, state, set_time, close, sync, load",
                ""]

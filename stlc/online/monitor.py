@@ -290,6 +290,9 @@ class OnlineMonitor:
                                              "no more samples can be fed", help="create a new monitor")])
 
     def _time_error(self, t, prev, j):
+        if not math.isfinite(t):
+            raise TraceError([Diagnostic("E602", f"time stamp of sample {j} is not finite: t = {t!r}",
+                                         help="feed finite time stamps that advance by dt, or t = None")])
         step = t - prev
         if step <= 0:
             what = "does not advance" if step == 0 else "goes backwards"

@@ -11,7 +11,7 @@ from stlc.collision import clearance_numpy, leg_clearance_numpy  # noqa: E402
 from stlc.collision.model import clearance_grad_numpy  # noqa: E402
 from stlc.loco.lipm import flow, periodic_touchdown_state  # noqa: E402
 from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
-from stlc.loco.nlp import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
+from stlc.collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
 from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, simulate  # noqa: E402
 
 CLEARANCE_MIN = 0.02

@@ -336,6 +336,34 @@ def test_time_must_advance_by_dt(times, bad):
         mon.update(t, {"x": 1.0, "y": 0.0, "z": 0.0})
 
 
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_non_finite_time_stamp_is_e602(bad):
+    mon = doc_of("eventually[0, 0.2] (x > 0)").online("phi", 0.1)
+    for j in (0, 1):   # the first stamp (no t_0 yet) and a later one
+        with pytest.raises(stlc.TraceError) as exc:
+            mon.update(bad, {"x": 1.0})
+        assert exc.value.codes == ["E602"] and f"sample {j}" in exc.value.diagnostics[0].message
+        mon.update(0.1 * j, {"x": 1.0})
+    assert mon.samples == 2 and mon.time_of(1) == 0.1
+
+
+def test_a_failed_first_sample_leaves_no_time_origin():
+    # The first stamp sets t_0 = t - j dt; if that sample then fails (E410), nothing is consumed, so a
+    # different first stamp is accepted and sets t_0 itself (by hand: 7.0, not 3.0).
+    mon = doc_of("x > 0").online("phi", 0.5)
+    with pytest.raises(stlc.TraceError):
+        mon.update(3.0, {"y": 1.0})
+    assert mon.update(7.0, {"x": 2.0}) == [(7.0, 2.0)]
+    assert mon.update(7.5, {"x": 1.0}) == [(7.5, 1.0)]
+    with pytest.raises(stlc.TraceError) as exc:
+        mon.update(8.5, {"x": 1.0})    # a gap after the origin 7.0
+    assert exc.value.codes == ["E602"] and "comes 1 s after" in exc.value.diagnostics[0].message
+    # samples without stamps first: the first stamp, at sample 2, puts t_0 two periods before it
+    mon = doc_of("x > 0").online("phi", 0.5)
+    mon.update(None, {"x": 1.0}), mon.update(None, {"x": 1.0})
+    assert mon.update(3.0, {"x": 4.0}) == [(3.0, 4.0)] and mon.time_of(0) == 2.0
+
+
 def test_time_stamps_from_a_simulator_clock_are_accepted():
     # A clock that accumulates dt in floating point (2 kHz for 100 s) drifts by far less than the tolerance.
     mon = doc_of("historically[0, 0.01] (x > 0)").online("phi", 0.0005)
