@@ -12,7 +12,9 @@ Wall and CPU (thread) times are both reported: on a shared machine the CPU time 
 time includes both; see "Pushes" in stlc/loco/mpc.py).
 Variants side by side: the leg self-collision constraint as the learned clearance (``collision="mlp"``,
 issue 13: IPOPT with the structured exact derivatives of stlc.collision.swing; FATROP takes no user
-derivatives) and as the ellipse stand-in (FATROP, IPOPT as backup), both compiled to C, in the same
+derivatives; a quiet tick's solve capped at ``mlp_max_iter`` iterations, "capped" counts the ticks
+that used the capped, feasible iterate), the same without the cap ("uncapped"; with ``--all`` also
+with 4 checked points per knot interval instead of 3), and as the ellipse stand-in (FATROP, IPOPT as backup), both compiled to C, in the same
 run and on the same pushed walk; optionally the ellipse with IPOPT only (the same solver as the MLP's)
 and the MLP in casadi's SX virtual machine (``--all``); the ALIP baseline's per-tick cost for scale. Targets: issue 4 median <= 5 ms, p95 <= 10 ms; issue 13 (MLP) median <= 4 ms,
 p95 <= 10 ms on a 2.0 GHz Xeon core.
@@ -99,11 +101,11 @@ class Timed:
         inner_solve, inner_nlp = ctrl.solve, ctrl._solve_nlp
         tick = {"n": 0}
 
-        def solve_nlp(*a):
+        def solve_nlp(*a, **kw):
             tick["n"] += 1
             t0 = time.perf_counter()
             try:
-                return inner_nlp(*a)
+                return inner_nlp(*a, **kw)
             finally:
                 self.solves += 1
                 if tick["n"] > 1:
@@ -118,9 +120,10 @@ class Timed:
     def report(self, stats):
         total = float(np.sum(stats["solve_times"])) * 1e3
         it = np.asarray(stats["iterations"])
-        lines = [f"    time: {total:.0f} ms over {stats['ticks']} ticks, {self.solves} solves; second (kept "
-                 f"touchdown) solves {self.kept_time * 1e3:.0f} ms ({100 * self.kept_time * 1e3 / max(total, 1e-9):.1f} %); "
-                 f"iterations per tick median {np.median(it):.0f}, p95 {np.percentile(it, 95):.0f}, max {it.max()}"]
+        kept = 100 * self.kept_time * 1e3 / max(total, 1e-9)
+        lines = [(f"    time: {total:.0f} ms over {stats['ticks']} ticks, {self.solves} solves, {stats.get('capped', 0)} "
+                  f"capped; second (kept touchdown) solves {self.kept_time * 1e3:.0f} ms ({kept:.1f} %); "
+                  f"iterations per tick median {np.median(it):.0f}, p95 {np.percentile(it, 95):.0f}, max {it.max()}")]
         for name, (sums, calls) in self.timers.items():
             if not sums:
                 continue
@@ -158,8 +161,11 @@ def main(argv=None):
     gait = Gait()
     doc = load_loco_spec(gait)
     variants = [("mlp, ipopt, C", dict(codegen=True, collision="mlp")),
+                ("mlp, uncapped, C", dict(codegen=True, collision="mlp", mlp_max_iter=0)),
                 ("ellipse, fatrop+ipopt, C", dict(codegen=True, collision="ellipse"))]
     if a.all:
+        variants.append(("mlp, 4 pts, uncapped, C", dict(codegen=True, collision="mlp", mlp_max_iter=0,
+                                                         collision_points=4)))
         variants.append(("ellipse, ipopt only, C", dict(codegen=True, collision="ellipse", solver="ipopt",
                                                         backup_solver=None)))
         if not a.no_vm:

@@ -246,21 +246,10 @@ def check_sentil(doc, name, trace, n) -> str:
     return f"equal ({len(common)} values)" if common and diff <= 1e-12 else f"differ by {diff:.3g} ({len(common)})"
 
 
-def time_block(doc, name, trace, n, block, repeats=3) -> float:
-    best = math.inf
-    times = np.arange(n, dtype=float)
-    for _ in range(repeats):
-        mon = doc.online(name, 1.0)
-        t0 = CLOCK()
-        for i in range(0, n, block):
-            mon.update_many(times[i:i + block], {"x": trace["x"][i:i + block], "y": trace["y"][i:i + block]})
-        best = min(best, (CLOCK() - t0) / n)
-    return best
-
-
 def interleaved(doc, name, trace, n, repeats=7) -> dict[str, float]:
-    """Per-sample CPU time of each monitor's loop, best of ``repeats`` rounds, the monitors taking turns
-    within each round (so a busy machine slows them alike): stlc ``update(t, dict)`` and ``step(dict)``;
+    """Per-sample CPU time of each monitor's loop, best of ``repeats`` rounds, the loops taking turns
+    within each round (so a busy machine slows them alike): stlc ``update(t, dict)``, ``step(dict)`` and
+    ``update_many`` on blocks of 100 and 1000 samples;
     sentil ``update(t, dict)`` (the same arguments as stlc's update; it returns a ``Robustness`` object)
     and ``update_packed(t, [values in its symbol order])``, its cheapest call, when sentil is importable."""
     signals = doc.online(name, 1.0).signals
@@ -268,7 +257,9 @@ def interleaved(doc, name, trace, n, repeats=7) -> dict[str, float]:
     rows = [dict(zip(signals, vals)) for vals in zip(*(cols[s] for s in signals))]
     times = [float(j) for j in range(n)]
     loops = {"update": lambda: _loop2(doc.online(name, 1.0).update, times, rows),
-             "step": lambda: _loop1(doc.online(name, 1.0).step, rows)}
+             "step": lambda: _loop1(doc.online(name, 1.0).step, rows),
+             "many100": lambda: _blocks(doc.online(name, 1.0), trace, n, 100),
+             "many1000": lambda: _blocks(doc.online(name, 1.0), trace, n, 1000)}
     try:
         import sentil
     except ImportError:
@@ -292,6 +283,14 @@ def _loop2(update, times, rows) -> float:
     return CLOCK() - t0
 
 
+def _blocks(mon, trace, n, block) -> float:
+    times = np.arange(n, dtype=float)
+    t0 = CLOCK()
+    for i in range(0, n, block):
+        mon.update_many(times[i:i + block], {s: trace[s][i:i + block] for s in mon.signals})
+    return CLOCK() - t0
+
+
 def _loop1(step, rows) -> float:
     t0 = CLOCK()
     for row in rows:
@@ -312,7 +311,7 @@ def peers_table(n: int) -> None:
     global DT
     saved, DT = DT, 1.0
     print(f"\nissue 16 formulas, dt = 1, {n}-sample chirp; us per sample (CPU time; update, step and sentil: best "
-          f"of 7 interleaved rounds; update_many: best of 3; median/p95: per-update wall-clock timers); sentil "
+          f"of 7 rounds, each monitor and call in turn; median/p95: per-update wall-clock timers); sentil "
           f"{sentil_version or 'not installed in this venv: its columns are n/a'}\n")
     print("| spec | latency | stlc update | median | p95 | step() | update_many/100 | update_many/1000 | "
           "sentil update | sentil update_packed | sentil / stlc update | sentil packed / stlc step | "
@@ -322,7 +321,7 @@ def peers_table(n: int) -> None:
         _, med, p95, _, mon = time_stlc(doc, name, trace, repeats=1)
         best = interleaved(doc, name, trace, n)
         mean, step = best["update"], best["step"]
-        b100, b1000 = time_block(doc, name, trace, n, 100), time_block(doc, name, trace, n, 1000)
+        b100, b1000 = best["many100"], best["many1000"]
         if sentil_version:
             peer, packed = best["sentil"], best["sentil_packed"]
             cells = (f"{peer * 1e6:.2f}", f"{packed * 1e6:.2f}", f"{peer / mean:.2f}x", f"{packed / step:.2f}x",

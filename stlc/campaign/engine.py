@@ -192,7 +192,12 @@ def limit_row(cell: Cell, lim: LimitResult, view: dict) -> dict:
     """One CSV row of a cell (the columns of :data:`stlc.campaign.report.FIELDS`)."""
     dur = view["protocol"]["push_duration"]
     return {"controller": cell.series, "direction_deg": cell.direction, "phase": cell.phase,
-            "confirmed_N": lim.confirmed, "confirmed_Ns": lim.confirmed * dur,
-            "first_failure_N": lim.first_failure, "first_failure_Ns": lim.first_failure * dur,
+            "confirmed_N": lim.confirmed, "confirmed_Ns": _impulse(lim.confirmed, dur),
+            "first_failure_N": lim.first_failure, "first_failure_Ns": _impulse(lim.first_failure, dur),
             "bisection_N": lim.bisection, "capped": lim.capped, "simulations": lim.simulations,
             "reason_first_failure": lim.reason}
+
+
+def _impulse(force, duration):
+    """The push's impulse in N s, rounded to the bisection's resolution (no 22.031200000000002)."""
+    return force if force is None else round(force * duration, 6)

@@ -12,10 +12,11 @@ neighbouring checked points a distance d apart with clearances >= c_min bound ev
 them, at t from the first: c >= max(c_a - L t, c_b - L (d - t)) >= c_min - L d / 2. So the true
 clearance of the whole path stays > 0 when d <= 2 c_min / L. With c_min = 0.02 m and L ~ 1.04 that is
 d <= 3.8 cm. The checked points of an interval are 1/(points + 1) of it apart, so the default
-``points`` = 4 covers intervals of up to 5 x 3.8 = 19 cm of travel (the nominal gait's swing moves
-~12 cm per interval). It is not a bound on every plan: the speed limit allows up to u_max T_max / N =
-25 cm per axis on an interval, and such a fast interval is covered only near its checked points; the
-tests check the executed swing densely.
+``points`` = 3 (``MpcConfig.collision_points``) covers intervals of up to 4 x 3.8 = 15 cm of travel
+(4 would cover 19 cm; the nominal gait's swing moves ~12 cm per interval; 3 points made a tick ~30 %
+cheaper, bench/README.md). It is not a bound on every plan: the speed limit allows up to
+u_max T_max / N = 25 cm per axis on an interval, and such a fast interval is covered only near its
+checked points; the tests check the executed swing densely.
 """
 from __future__ import annotations
 

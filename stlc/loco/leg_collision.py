@@ -9,12 +9,12 @@
   (side s_y = -q). The MPC plans the swing foot in the plane; its height is the full model's
   swing profile dz = 16 h s^2 (1 - s)^2, h = ``swing_height`` (0.09 m), at the point's phase s in
   its step (the current step: (t_step + elapsed) / (t_step + T_1), a function of the variable T_1;
-  later steps: (k + r) / N). Checked points: on every knot interval ``collision_points`` (4)
-  equally spaced interior points and the interval's end knot, 5 per interval, 15 intervals: 75
+  later steps: (k + r) / N). Checked points: on every knot interval ``collision_points`` (3)
+  equally spaced interior points and the interval's end knot, 4 per interval, 15 intervals: 60
   points, one constraint per interval, the soft-min of its points' clearances,
   -1/kappa log sum_k exp(-kappa h_k) >= clearance_min (``collision_kappa`` 400 /m: the soft-min is
-  below the smallest h_k, by at most log(5)/kappa = 4 mm, so every point keeps the clearance; 15
-  rows instead of 75 keep IPOPT's system the size of the ellipse problem's). The swing foot moves
+  below the smallest h_k, by at most log(4)/kappa = 3.5 mm, so every point keeps the clearance; 15
+  rows instead of 60 keep IPOPT's system the size of the ellipse problem's). The swing foot moves
   with a constant velocity on an interval, so the points lie exactly on its path; the CoM between
   knots is interpolated linearly (its arc over one knot is a few cm, and the clearance depends
   weakly on it). Coverage between the points (a Lipschitz margin argument) and its limits:
@@ -26,7 +26,7 @@
   Lagrangian are assembled from them (:func:`stlc.collision.swing.structured_derivatives`: casadi's
   SX differentiation of everything but the network, plus the blocks) and given to IPOPT. casadi's
   own differentiation of the NLP with the network inside pushed each of the ~33 Hessian seed
-  directions through all 75 networks (a compiled tick took ~1.4 s).
+  directions through all the networks (75 points then: a compiled tick took ~1.4 s).
   Outside the data's domain (dx in +-0.6, dy in [-0.6, 0.25], dz in [0, 0.15], pelvis height
   [0.85, 1.10], pelvis within (0.25, 0.15) of the feet's midpoint) the network extrapolates; the
   footholds' kinematic box keeps dx, dy of the footholds inside it, and the swing points between lie

@@ -32,7 +32,9 @@ The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with 
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
 IPOPT with the robustness constraint released ("relaxed": the spec is infeasible from this state
 within the horizon, e.g. right after a large push; the plan still maximises rho), the shifted previous
-plan ("fallback_shift"), the ALIP step ("fallback_alip").
+plan ("fallback_shift"), the ALIP step ("fallback_alip"). With the learned clearance (IPOPT only) a
+quiet tick's first attempt is the iteration-capped solve (``mlp_max_iter``, see MpcConfig): its
+iterate is taken when feasible, otherwise the solve goes on from it.
 """
 
 from __future__ import annotations
@@ -79,14 +81,18 @@ class MpcConfig:
     # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
     # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
     # With "mlp" the solver is IPOPT with the structured exact derivatives of stlc.collision.swing
-    # (FATROP takes no user derivatives). The default stays "ellipse": the MLP's tick is now ~4x the
-    # ellipse's (it was ~150x before the structured Hessian; bench/README.md) and, with the legs'
-    # real clearance, it does not recover the 300 N inward push the ellipse recovers (issue 13).
+    # (FATROP takes no user derivatives). The default stays "ellipse": the MLP's compiled tick is
+    # now within the 33 ms budget (CPU p95 27-31 ms, iteration cap mlp_max_iter) but still ~1.8x
+    # the ellipse's at the median (bench/README.md), and its reduced-model push limits are lower where
+    # the ellipse's recoveries are leg collisions by the learned clearance (the 90 deg inward push
+    # at phase 0.25: 150 vs 275 N; bench/README.md, issue 13).
     collision: str = "ellipse"
     clearance_min: float = 0.02    # [m], specs/loco/collision.stl
-    collision_points: int = 4      # interior points per knot interval (plus its end knot)
+    # interior points per knot interval (plus its end knot); 3 cover 15 cm of swing travel per
+    # interval by the margin argument of stlc.collision.swing (4: 19 cm, and a ~30 % dearer tick)
+    collision_points: int = 3
     # one constraint per knot interval: the soft-min of its points' clearances, sharpness [1/m]
-    # (conservative by at most log(collision_points + 1) / collision_kappa: 4 mm)
+    # (conservative by at most log(collision_points + 1) / collision_kappa: 3.5 mm)
     collision_kappa: float = 400.0
     swing_height: float = 0.09     # swing apex of the profile [m] (the full-model swing's)
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
@@ -128,7 +134,7 @@ class MpcConfig:
     # tick's warm start (the real-time iteration argument); otherwise the solve goes on uncapped
     # from that iterate. Why: the hard quiet ticks (right after a touchdown, the first committed one)
     # took 16-60 iterations, 100-300 ms; bench/README.md. 0: off.
-    mlp_max_iter: int = 8
+    mlp_max_iter: int = 5
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
 

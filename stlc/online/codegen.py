@@ -8,8 +8,8 @@ lookup, and allocates nothing but the returned value. Delay lines are preallocat
 same child and delay.
 
 The fixed work of one ``update(t, vals)``: one flag test (``halt``: finished, or lists a numpy block
-left lazy), the grid check ``-tol <= t - tz - j dt <= tol`` as one chained comparison (``tz`` is
-``t_0`` once a stamp was seen, NaN before, so the first stamp also takes the cold path, ``_retime``),
+left lazy), the output stamp ``t_0 + (j - latency) dt`` and the grid check against it as one chained comparison
+(``t_0`` is NaN until a stamp was seen, so the first stamp also takes the cold path, ``_retime``),
 a dict read and a finiteness test per signal, and the returned ``[(t_k, value)]``. Measured with
 ``sys.settrace`` opcode counts: f1 of bench/online.py 72 -> 66 bytecodes per update, f2 172 -> 166.
 """
@@ -113,18 +113,17 @@ class Program:
         else:
             check = []
         if lat:
-            compute = [f"if j >= {lat}:", *block(steady, 1), f"    append((t0 + (j - {lat}) * {self.dt}, {top}))",
+            compute = [f"if j >= {lat}:", *block(steady, 1), f"    append((_tk, {top}))",
                        "else:", *block(warm, 1)]
         else:
-            compute = [*steady, f"append((t0 + j * {self.dt}, {top}))"]
+            compute = [*steady, f"append((_tk, {top}))"]
         return ["    def many(times, columns, out):",
-                f"        {'nonlocal ' + ', '.join(self.state_names())}, t0, tz, t_prev",
+                f"        {'nonlocal ' + ', '.join(self.state_names())}, t0, t_prev",
                 "        if halt: _halt()",
                 "        append = out.append",
                 f"        for t, {''.join(v + ', ' for v in sv)} in zip(times, *columns):",
                 "            prev = t_prev",
-                "            if t is not None:",
-                *["                " + ln for ln in self.time_check()],
+                *["            " + ln for ln in self.time_check()],
                 "            try:",
                 *["                " + ln for ln in [*check, *compute, "pass"]],
                 "            except TypeError:",
@@ -137,15 +136,24 @@ class Program:
                 "            j += 1"]
 
     def time_check(self) -> list[str]:
-        """Sample ``j``'s stamp ``t`` against the grid: ``|t - (t_0 + j dt)| <= tol`` as one chained
-        comparison. ``tz`` is ``t_0`` once a stamp has been seen and NaN before, so the first stamp
-        fails the comparison too and ``_retime`` (off the fast path) sets ``t_0`` from it or raises E602."""
-        return [f"if not -{self.off} <= t - tz - j * {self.dt} <= {self.off}: _retime(t)", "t_prev = t"]
+        """``_tk = t_0 + (j - latency) dt``, the stamp of the value sample ``j`` makes final, and sample
+        ``j``'s own stamp ``t`` against the grid, ``|t - (_tk + latency dt)| <= tol``, one chained
+        comparison (the grid point by way of ``_tk``: the same up to rounding, and one float operation
+        less). ``t_0`` is NaN until a stamp is seen, so the first stamp fails the comparison too and
+        ``_retime`` (off the fast path) sets ``t_0`` from it or raises E602; without stamps ``t_0 = 0``."""
+        lat = self.comp.top.latency
+        grid = f"t - _tk - {lat * float(self.dt)!r}" if lat else "t - _tk"
+        k = f"(j - {lat})" if lat else "j"
+        return [f"_tk = t0 + {k} * {self.dt}",
+                "if t is not None:",
+                f"    if not -{self.off} <= {grid} <= {self.off}: _tk = _retime(t)",
+                "    t_prev = t",
+                f"elif _tk != _tk: _tk = {k} * {self.dt}"]
 
     @staticmethod
     def untime() -> list[str]:
         """A failed sample consumes nothing: its stamp is forgotten, and ``t_0`` if it was the first."""
-        return ["t_prev = prev", "if prev is None: t0, tz = 0.0, NAN"]
+        return ["t_prev = prev", "if prev is None: t0 = NAN"]
 
     # ---- the closures
     def source(self) -> str:
@@ -178,7 +186,7 @@ class Program:
                     f"{ind}    j += 1", f"{ind}    return {warm_return}"]
 
         # halt = closed or stale: one test on the fast path for both (E605, lists a block left lazy)
-        init = ["    j = 0", "    t0 = 0.0", "    tz = NAN", "    t_prev = None", "    closed = False",
+        init = ["    j = 0", "    t0 = NAN", "    t_prev = None", "    closed = False",
                 "    stale = False", "    halt = False"]
         for n in self.windows:
             init += ["    " + ln for ln in n.op.init_lines(f"_w{n.index}", f"_W{n.index}")]
@@ -190,11 +198,10 @@ class Program:
             load += ["        " + ln for ln in n.op.load_lines(f"_w{n.index}", f"_W{n.index}")]
         out = ["def _factory():", *init,
                "    def update(t, vals):",
-               f"        {nonlocal_line}, t0, tz, t_prev",
+               f"        {nonlocal_line}, t0, t_prev",
                "        if halt: _halt()",
                "        prev = t_prev",
-               "        if t is not None:",
-               *["            " + ln for ln in self.time_check()],
+               *["        " + ln for ln in self.time_check()],
                "        try:",
                *block(loads, 3),
                *guarded(3, "[]"),
@@ -209,7 +216,7 @@ class Program:
                *["            " + ln for ln in self.untime()],
                "            raise",
                "        j += 1",
-               f"        return [(t0 + (j - {lat + 1}) * {self.dt}, {top})]",
+               f"        return [(_tk, {top})]",
                "    def step(vals):",
                f"        {nonlocal_line}",
                "        if halt: _halt()",
@@ -236,16 +243,17 @@ class Program:
                "            j += 1",
                *self.many(steady, warm, block),
                "    def state():",
-               "        return j, t0, t_prev, closed",
+               "        return j, (t0 if t0 == t0 else 0.0), t_prev, closed",
                "    def set_time(first, last):",
-               "        nonlocal t0, tz, t_prev",
+               "        nonlocal t0, t_prev",
                "        if first is not None:",
-               "            t0 = tz = first",
+               "            t0 = first",
                "        t_prev = last",
                "    def _retime(t):",
-               "        nonlocal t0, tz",
+               "        nonlocal t0",
                "        if t_prev is None and t - t == 0.0:",
-               f"            t0 = tz = t - j * {self.dt}",
+               f"            t0 = t - j * {self.dt}",
+               f"            return t0 + {'(j - ' + str(lat) + ')' if lat else 'j'} * {self.dt}",
                "        else:",
                "            _time_error(t, t_prev, j)",
                "    def _halt():",

@@ -1,13 +1,8 @@
 """The closed loop: Cassie + whole-body controller (2 kHz) + a planner (30 Hz), pushes, falls, traces.
 
 Timeline of a run (simulated time), one method of :class:`ClosedLoop` per phase (the double-support
-start, ``settle`` / ``weight_shift`` / ``launch``, is :class:`stlc.sim.startup.StartupPhases`):
-  [0, settle)            ``settle``: double support; the home keyframe has unloaded springs, so the
-                         robot sinks (pelvis 1.006 m -> ~0.92 m) while the WBC holds the CoM over the feet.
-  [settle, settle+shift) ``weight_shift``: a rest-to-rest quintic leans the CoM ~2 cm toward the right foot.
-  launch (<= 0.6 s)      ``launch``: the CoM falls toward the midline as a LIP about a centre of pressure
-                         on the right foot; the lean was chosen by orbital energy so that it reaches the
-                         midline with the periodic orbit's lateral velocity v1 = (W/2) l tanh(l T/2).
+start, ``settle`` / ``weight_shift`` / ``launch``, is :class:`stlc.sim.startup.StartupPhases`, whose
+docstring gives its timeline):
   walking (``duration``) ``walk_tick``: the right foot lifts first; ``replan`` calls the planner at
                          ``rate_hz`` (a plan takes effect after ``cfg.planner_latency``); the swing foot
                          follows a min-jerk path to ``plan.footholds[0]`` with a clearance bump;

@@ -9,9 +9,9 @@ ca = pytest.importorskip("casadi")
 
 from stlc.collision import clearance_numpy, leg_clearance_numpy  # noqa: E402
 from stlc.collision.model import clearance_grad_numpy  # noqa: E402
+from stlc.collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
 from stlc.loco.lipm import flow, periodic_touchdown_state  # noqa: E402
 from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
-from stlc.collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
 from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, simulate  # noqa: E402
 
 CLEARANCE_MIN = 0.02
@@ -194,3 +194,28 @@ def test_inward_push_recovered_with_a_crossed_step_and_clear_legs(collision, gai
         assert worst >= CLEARANCE_MIN - 1e-4
         c, _ = trace_clearance(res, gait)
         assert np.min(c) >= CLEARANCE_MIN - 2e-3, np.min(c)
+
+
+@pytest.mark.slow
+def test_an_iteration_capped_solve_is_used_only_when_its_iterate_is_feasible(gait, doc):
+    """``mlp_max_iter``: a stopped solve's iterate is taken only when every constraint holds (checked
+    here with the NLP's own g, independently of IPOPT's verdict); from an infeasible start (the
+    swing foot into the legs' contact region) one iteration is not enough, and the solve goes on
+    uncapped from that iterate to a converged, feasible plan."""
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=1), doc=doc)
+    assert "capped" in mpc.solvers
+    assert "capped" not in StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=0), doc=doc).solvers
+    st = _nominal_state(gait)
+    P = mpc._params(st)
+    lbx, ubx = mpc._bounds(st.t_step)
+    N, S = mpc._N, mpc._S
+    z = mpc.cold_guess(st)
+    g_fn = _g(mpc)
+    assert mpc._feasible(z, np.asarray(g_fn(z, P)).ravel(), lbx, ubx, mpc._lbg)
+    z_bad = z.copy()
+    z_bad[S:S + 2 * N] = np.tile((np.array([0.05, -0.05]) - st.s) / z[0], N)
+    assert not mpc._feasible(z_bad, np.asarray(g_fn(z_bad, P)).ravel(), lbx, ubx, mpc._lbg)
+    plan, _, _ = mpc._solve_nlp(P, np.clip(z_bad, lbx, ubx), lbx, ubx, False, capped=True)
+    assert plan.status == "solved" and mpc.stats["capped"] == 0 and plan.iterations > 1
+    g = np.asarray(g_fn(plan.z, P)).ravel()
+    assert np.all(g >= mpc._lbg - 1e-4) and np.all(g <= mpc._ubg + 1e-4)
