@@ -1,0 +1,91 @@
+"""The STL-MPC's configuration, :class:`MpcConfig` (what each field does and why its default: the
+comments; the controller itself is :class:`stlc.loco.mpc.StlMpc`, its NLP :mod:`stlc.loco.nlp`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from ..semantics import LogSumExp, Semantics
+
+__all__ = ["MpcConfig"]
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    knots: int = 5                 # knots per step
+    steps: int = 3                 # walking steps in the horizon [P]
+    w_u: float = 0.02              # swing effort weight
+    # duration regulariser weight [1/s^2]. 5 keeps the unpushed steps at the gait's T (0.352 s for
+    # T = 0.35: the same cadence as ALIP, "the same gait"); with 1 the robustness term stretched
+    # them to 0.37 s, which also moved every sweep phase against the touchdowns.
+    w_T: float = 5.0
+    w_rho: float = 1.0             # robustness weight
+    w_ref: float = 2.0             # keyframe velocity / lateral orbital energy to the nominal gait's
+    # soft penalty on each predicted keyframe outside phi_step (early recovery). Off by default: with
+    # w_step = 1 a probe fell on 230-250 N sagittal pushes that the default recovers.
+    w_step: float = 0.0
+    softplus_k: float = 20.0       # sharpness of that penalty [s/m]
+    step_spec_name: str = "phi_step"
+    allow_cross: bool = True
+    # leg self-collision of a crossing plan: "mlp", the learned leg clearance of stlc.collision >=
+    # clearance_min along the swing (collision_points interior points per knot interval and the knots,
+    # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
+    # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
+    # With "mlp" the solver is IPOPT with the structured exact derivatives of stlc.collision.swing
+    # (FATROP takes no user derivatives). The default stays "ellipse": the MLP's compiled tick is
+    # now within the 33 ms budget (CPU p95 27-31 ms, iteration cap mlp_max_iter) but still ~1.8x
+    # the ellipse's at the median (bench/README.md), and its reduced-model push limits are lower where
+    # the ellipse's recoveries are leg collisions by the learned clearance (the 90 deg inward push
+    # at phase 0.25: 150 vs 275 N; bench/README.md, issue 13).
+    collision: str = "ellipse"
+    clearance_min: float = 0.02    # [m], specs/loco/collision.stl
+    # interior points per knot interval (plus its end knot); 3 cover 15 cm of swing travel per
+    # interval by the margin argument of stlc.collision.swing (4: 19 cm, and a ~30 % dearer tick)
+    collision_points: int = 3
+    # one constraint per knot interval: the soft-min of its points' clearances, sharpness [1/m]
+    # (conservative by at most log(collision_points + 1) / collision_kappa: 3.5 mm)
+    collision_kappa: float = 400.0
+    swing_height: float = 0.09     # swing apex of the profile [m] (the full-model swing's)
+    keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
+    keepout_b: float = 0.12        # lateral semi-axis [m]
+    reach_mpc: float = 0.5         # CoM reach kept by the plan (the plant falls at gait.reach_max)
+    dt_min: float = 0.01           # shortest remaining step the plan may choose [s]
+    rho_min: float = 0.0           # the spec constraint: rho >= rho_min
+    # touchdown commitment: once the previous plan's touchdown is less than this far away [s], the
+    # new plan may keep or advance it but not postpone it (the swing leg is in its final descent).
+    # 0 disables. See the module docstring ("Touchdown commitment").
+    commit_window: float = 0.05
+    # a push: the observed CoM deviates from the model by more than this external acceleration
+    # [m/s^2] (2 m/s^2 is 67 N on Cassie); 0 disables. See "Pushes" in the module docstring.
+    disturbance_accel: float = 2.0
+    push_persist: float = 0.05     # how much longer an observed push is assumed to act [s]
+    # no push estimate in the first this-many seconds of a stance: a real robot's touchdown transient
+    # (impact, weight transfer) is no push (Cassie: residuals up to 8 m/s^2 in the first 30 ms, below
+    # 1.8 m/s^2 after 40 ms); the reduced plant's touchdown is instantaneous, hence 0 by default
+    disturbance_settle: float = 0.0
+    # The NLP needs a smooth robustness: with the exact min/max (Standard) IPOPT stalls at the kinks
+    # (max_iter on most ticks in a probe); LogSumExp(k) converges in a few iterations. Its value is
+    # within log(n)/k of the exact one; the tests re-check the plans with the exact numpy monitor.
+    semantics: Semantics = LogSumExp(50.0)   # or Standard()
+    codegen: bool = True           # compile the NLP's functions to C (cached), else the SX VM
+    solver: str = "fatrop"         # or "ipopt" (both ship with casadi)
+    backup_solver: Optional[str] = "ipopt"   # retried when the first fails (IPOPT warm-starts multipliers)
+    # FATROP's initial barrier parameter and bound push (0: its default). A warm-start-sized barrier
+    # (3e-4, bound push 1e-4) halves the solve time (bench/mpc.py: median 2.1 vs 3.8 ms) but keeps
+    # each plan in the previous plan's basin: the push sweep with it lost 3 of 48 cells to ALIP, and
+    # in 8 hard cells its limits were lower in 7 (by 12-47 %) than with FATROP's own 0.1, which
+    # re-centres the iterate and lets a new step timing or a crossed step win (48 of 48 cells).
+    mu_init: float = 0.1
+    bound_push: float = 0.0
+    max_iter: int = 60             # both solvers; a warm FATROP solve takes 10-40 iterations
+    # With the learned clearance (IPOPT, ~5 ms an iteration) a quiet tick's solve (no push observed,
+    # the previous tick solved with rho >= rho_min) first runs at most this many iterations; when it
+    # stops there with a feasible iterate (every constraint within ``tol``, rho >= rho_min included)
+    # that plan is used, counted in stats["capped"]: suboptimal but correct, improved by the next
+    # tick's warm start (the real-time iteration argument); otherwise the solve goes on uncapped
+    # from that iterate. Why: the hard quiet ticks (right after a touchdown, the first committed one)
+    # took 16-60 iterations, 100-300 ms; bench/README.md. 0: off.
+    mlp_max_iter: int = 5
+    tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
+    spec_name: str = "phi_loco"
