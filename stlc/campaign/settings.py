@@ -105,8 +105,24 @@ def settings_hash(view: dict) -> str:
 
 
 def series_hash(view: dict, series: str) -> str:
-    """:func:`settings_hash` of ``view`` with only ``series`` in its series table."""
-    return settings_hash({**view, "series": {series: view["series"][series]}})
+    """:func:`settings_hash` of ``view`` with only ``series`` in its series table, and the text of the
+    verdict spec and every file it imports: editing ``recovery.stl`` or ``params.stl`` invalidates the
+    records judged by the old text, as editing the settings does."""
+    return settings_hash({**view, "series": {series: view["series"][series]},
+                          "spec_sources": spec_sources_digest(view["protocol"]["spec"])})
+
+
+def spec_sources_digest(spec_file: str) -> str:
+    """SHA-256 (12 hex digits) of the sources of ``spec_file`` and its imports, keyed by file name
+    (not by absolute path, so that two checkouts of the same files give the same records)."""
+    import os
+
+    import stlc
+    from stlc.loco.spec import resolve_spec_path
+
+    doc = stlc.load(resolve_spec_path(spec_file))
+    text = json.dumps({os.path.basename(k): v for k, v in sorted(doc.sources.items())}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def make_gait(view: dict):

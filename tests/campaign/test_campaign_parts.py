@@ -188,3 +188,22 @@ def test_region_fitted_to_the_reduced_alip_gait_is_the_spec_region():
     assert run["step_time_s"] == pytest.approx(0.35, abs=1e-6) and len(run["sigma_x"]) >= 5
     r = fit_region([run], make_gait(view).w)
     assert r == pytest.approx({"v_lo": 0.2, "v_hi": 0.8, "d_lo": 0.05, "d_hi": 0.2}, abs=2e-4)
+
+
+def test_the_series_hash_covers_the_verdict_specs_text(tmp_path):
+    # a record judged by an older recovery spec (or a file it imports) must not be reused
+    import shutil
+
+    from stlc.campaign.settings import series_hash, spec_sources_digest
+    from stlc.loco.spec import SPEC_DIR
+
+    for f in SPEC_DIR.glob("*.stl"):
+        shutil.copy(f, tmp_path / f.name)
+    copy = str(tmp_path / "recovery.stl")
+    assert spec_sources_digest(copy) == spec_sources_digest("specs/loco/recovery.stl")  # same text, same key
+    view = model_settings(load_settings(), "reduced")
+    moved = {**view, "protocol": {**view["protocol"], "spec": copy}}
+    before = series_hash(moved, "alip")
+    upright = tmp_path / "upright.stl"     # imported by recovery.stl
+    upright.write_text(upright.read_text() + "\n# edited\n")
+    assert series_hash(moved, "alip") != before
