@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .trials import _cached, estimator, loco_doc, mpc_options
+from .trials import cached, estimator, loco_doc, mpc_options
 
 __all__ = ["cassie_trial", "cassie_unpushed", "estimating_alip_class"]
 
@@ -58,7 +58,8 @@ def estimating_alip_class():
     return EstimatingALIP
 
 
-def _planner(view: dict, series_name: str, digest: str):
+def cassie_planner(view: dict, series_name: str, digest: str):
+    """The series' ``stlc.sim`` planner on this worker (built once per settings hash) and its gait."""
     from stlc.loco.lipm import Gait
 
     from .settings import make_gait
@@ -84,7 +85,7 @@ def _planner(view: dict, series_name: str, digest: str):
             pl.estimator = estimator(view, gait.w)
         return pl
 
-    return _cached(("cassie", digest, series_name), build), gait
+    return cached(("cassie", digest, series_name), build), gait
 
 
 def _config(view: dict, series_name: str, gait, push, tilt_log: list, duration: float):
@@ -111,7 +112,7 @@ def _with_tilt(r, tilt_log):
 def _model():
     from stlc.sim.scene import build_model
 
-    return _cached(("cassie-model",), build_model)
+    return cached(("cassie-model",), build_model)
 
 
 def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
@@ -122,7 +123,7 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     from stlc.sim.plant import SimulationUnstable
     from stlc.sim.run import simulate
 
-    planner, gait = _planner(view, series_name, digest)
+    planner, gait = cassie_planner(view, series_name, digest)
     ms, proto = view["model_settings"], view["protocol"]
     dur = float(proto["push_duration"])
     push = Push(force, direction, phase, dur, after=float(ms["after"]))
@@ -141,7 +142,7 @@ def cassie_unpushed(view: dict, digest: str, series_name: str):
     """(trace, touchdown times) of an unpushed Cassie walk of ``after + walk_after`` seconds."""
     from stlc.sim.run import simulate
 
-    planner, gait = _planner(view, series_name, digest)
+    planner, gait = cassie_planner(view, series_name, digest)
     ms = view["model_settings"]
     log: list = []
     r = _with_tilt(simulate(_config(view, series_name, gait, None, log, float(ms["after"]) + float(ms["walk_after"])),

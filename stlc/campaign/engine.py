@@ -79,9 +79,9 @@ def _warm(view: dict, digests: dict, cells) -> None:
 
             reduced_controller(view, name, digests[name])
         else:
-            from .cassie import _planner
+            from .cassie import cassie_planner
 
-            _planner(view, name, digests[name])
+            cassie_planner(view, name, digests[name])
 
 
 def run_campaign(view: dict, cells, out, *, client=None, scheduler: str | None = None, workers: int = 2,

@@ -21,7 +21,8 @@ __all__ = ["loco_doc", "reduced_controller", "run_trial", "unpushed_run"]
 _CACHE: dict = {}
 
 
-def _cached(key, build):
+def cached(key, build):
+    """``build()`` once per worker process and ``key`` (the controllers a worker reuses across tasks)."""
     if key not in _CACHE:
         _CACHE[key] = build()
     return _CACHE[key]
@@ -32,7 +33,7 @@ def loco_doc(view: dict, w: float, params: dict | None = None):
     from stlc.loco.spec import load_loco_spec
 
     key = ("doc", view["protocol"]["spec"], round(w, 9), tuple(sorted((params or {}).items())))
-    return _cached(key, lambda: load_loco_spec(path=view["protocol"]["spec"], params=params, w=w))
+    return cached(key, lambda: load_loco_spec(path=view["protocol"]["spec"], params=params, w=w))
 
 
 def mpc_options(view: dict, series: dict) -> dict:
@@ -66,7 +67,7 @@ def reduced_controller(view: dict, series_name: str, digest: str):
 
         return StlMpc(gait, MpcConfig(**mpc_options(view, series)))
 
-    return _cached(("reduced", digest, series_name), build), gait
+    return cached(("reduced", digest, series_name), build), gait
 
 
 def _reduced(view, series_name, direction, phase, force, digest):
