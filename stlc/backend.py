@@ -30,6 +30,7 @@ either lowered by each backend or listed in its ``unsupported`` mapping with a r
 
 from __future__ import annotations
 
+import abc
 import importlib
 import importlib.util
 from dataclasses import dataclass, field
@@ -100,7 +101,7 @@ class Backend(Protocol):
         values with the overrides), ``functions`` the backend's implementations of the externs."""
 
 
-class LoweringBackend:
+class LoweringBackend(abc.ABC):
     """Defaults of the :class:`Backend` protocol, for a backend to subclass.
 
     ``batch``: numeric signals may be ``(B, N)`` batches of traces. ``symbols``: param values may be
@@ -141,8 +142,10 @@ class LoweringBackend:
         except (SignalProblem, TypeError, ValueError, IndexError):
             return None
 
+    @abc.abstractmethod
     def lower(self, compiled, signals, semantics, params, functions, **options):
-        raise NotImplementedError(f"the {self.name} backend does not lower specs")
+        """:meth:`Backend.lower`: what every backend writes itself (a subclass without it cannot be
+        instantiated)."""
 
 
 class NumpyBackend(LoweringBackend):
