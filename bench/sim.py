@@ -27,8 +27,10 @@ from machine import cpu_model
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-#: (label, SimConfig.wbc, qp_every): the controllers of the table
-CONTROLLERS = {"passivity": ("passivity", 4), "qp500": ("qp", 4), "qp2000": ("qp", 1)}
+#: label -> (SimConfig.wbc, qp_every, planner_process): the controllers of the table; "passivity-proc" is
+#: passivity with the planner solving in its own process (stlc.sim.planner_process: the same plans)
+CONTROLLERS = {"passivity": ("passivity", 4, False), "passivity-proc": ("passivity", 4, True),
+               "qp500": ("qp", 4, False), "qp2000": ("qp", 1, False)}
 
 
 def _pct(a, q):
@@ -75,12 +77,13 @@ def _controller_row(model, planner: str, speed: float, label: str, args, latency
     times, falls and tracking (medians over the runs)."""
     from stlc.sim.run import SimConfig, simulate
 
-    wbc, qp_every = CONTROLLERS[label]
+    wbc, qp_every, process = CONTROLLERS[label]
     ramp = abs(speed) / args.speed_ramp if args.speed_ramp > 0 else 0.0
     rtf, rtf_cpu, ctrl, pl, falls, fall_t, over, hs, tds, vs = [], [], [], [], 0, [], 0, [], [], []
     for _ in range(args.runs):
         cfg = SimConfig(planner=planner, speed=speed, duration=args.duration, qp_every=qp_every, wbc=wbc,
-                        record_timing=True, check_spec=False, planner_latency=latency, speed_ramp=ramp)
+                        record_timing=True, check_spec=False, planner_latency=latency, speed_ramp=ramp,
+                        planner_process=process)
         try:
             r = simulate(cfg, model=model)
         except RuntimeError as exc:
@@ -118,7 +121,7 @@ def push_limit_table(model, speed: float, controllers: list, iterations: int, la
     dirs = tuple(range(0, 360, 30))
     table = {}
     for label in controllers:
-        wbc, qp_every = CONTROLLERS[label]
+        wbc, qp_every, _ = CONTROLLERS[label]
         t0 = time.perf_counter()
         res = push_sweep(directions=dirs, phases=(0.25,), planners=("alip",), speed=speed, iterations=iterations,
                          model=model, criterion="physical", wbc=wbc, qp_every=qp_every, planner_latency=latency,

@@ -69,6 +69,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="when a plan takes effect: 0 at once (a free planner), SECONDS after the state it was "
                         "planned from (the default, 0.033, is the 30 Hz planner's whole budget), or 'measured': after the planner's measured "
                         "solve time; solves over the 1/30 s budget are counted (planner_overruns)")
+    p.add_argument("--planner-process", choices=("auto", "on", "off"), default="auto",
+                   help="with a fixed --planner-latency: solve in a child process while the loop simulates the "
+                        "latency, as the robot's MPC runs on its own computer (the same plans, less wall time on a "
+                        "machine with a free core); auto: on for stl-mpc, off for alip (whose solves cost less "
+                        "than the hand-over)")
     p.add_argument("--monitor", choices=("offline", "online"), default="offline",
                    help="online: also watch the spec sample by sample while running and stop at the first "
                         "sure violation (stlc.online); the offline check of the whole trace always runs")
@@ -192,6 +197,8 @@ def run(args) -> int:
                     record_frames=recorder, progress=not args.quiet,
                     monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after,
                     wbc=args.wbc, planner_latency=args.planner_latency_value,
+                    planner_process=args.planner_process == "on" or (args.planner_process == "auto"
+                                                                     and args.planner == "stl-mpc"),
                     speed_ramp=abs(args.speed) / args.speed_ramp if args.speed_ramp > 0 else 0.0)
     if args.planner == "stl-mpc" and not args.quiet:
         print("stlc: building the STL-MPC planner (casadi; a first run also compiles it to C)", file=sys.stderr,

@@ -54,6 +54,9 @@ class SimConfig:
     # when a plan takes effect: 0 at once (the planner is free), a number of seconds after the state it
     # was planned from, or "measured": after the planner's measured wall time for that call
     planner_latency: Union[str, float] = 0.0
+    # with a fixed planner_latency > 0: solve in a child process while the loop simulates the latency
+    # (stlc.sim.planner_process; the same plans, less wall time where a core is free); ignored otherwise
+    planner_process: bool = False
     # > 0: the speed command rises from 0 to `speed` at this rate [m/s^2] from the start of walking (for
     # planners with a (vx, vy) `speed` attribute, i.e. ALIP); 0: the full command at once
     speed_ramp: float = 0.0

@@ -29,6 +29,7 @@ from stlc.loco.spec import signal_names
 from .components import make_planner, make_wbc, planner_delay
 from .config import RunResult, SimConfig, tracking_summary
 from .planner import GRAVITY
+from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
 from .swing import SwingRef
@@ -55,6 +56,10 @@ class ClosedLoop(StartupPhases):
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.speed, cfg)
         if hasattr(self.planner, "reset"):
             self.planner.reset()
+        # the planner in its own process (stlc.sim.planner_process): same plans, solved while the loop runs
+        lat = cfg.planner_latency
+        self.remote = PlannerProcess(self.planner) if cfg.planner_process and not isinstance(lat, str) and lat > 0 \
+            and can_fork() else None
         self.dt = dt = self.m.opt.timestep
         self.H = cfg.com_height
         self.w = math.sqrt(GRAVITY / self.H)
@@ -79,7 +84,7 @@ class ClosedLoop(StartupPhases):
         self.t_td = 0.0
         self.swing_ref = None
         self.plan: Optional[Plan] = None
-        self.pending = deque()  # (apply_time, plan) not yet in effect (planner_latency)
+        self.pending = deque()  # (apply_time, stance sign, plan or remote request id) not yet in effect
         self.replan_due = True  # right after a touchdown: plan at once
         self.stance_foot = plant.foot_pivot(LEFT)  # until walking starts: the first stance foot
         self.keyframe_pending = False
@@ -120,30 +125,40 @@ class ClosedLoop(StartupPhases):
     def replan(self, t):
         """Call the planner; its plan takes effect now or after ``cfg.planner_latency``."""
         state = self.plant.reduced_state(t, self.stance, self.stance_foot, self.t_td)
-        ramp = self.cfg.speed_ramp
+        ramp, speed = self.cfg.speed_ramp, None
         if ramp > 0 and isinstance(getattr(self.planner, "speed", None), tuple) and self.walk_start is not None:
             # accelerate the speed command from rest at `ramp` m/s^2 (ALIP: 1.0 m/s from a standstill
             # at once vaults over the stance leg within 3 s; with 0.5 m/s^2 it walks)
             v = self.cfg.speed
             vc = math.copysign(min(abs(v), ramp * max(t - self.walk_start, 0.0)), v)
-            self.planner.speed = (vc, self.planner.speed[1])
+            self.planner.speed = speed = (vc, self.planner.speed[1])
+        self.replan_due = False
+        side = side_sign(self.stance)
+        if self.remote is not None:
+            rid = self.remote.submit(state, t, speed)
+            if self.plan is None:  # nothing to hold meanwhile (the first plan of the walk): wait for it
+                self.plan = self.remote.result(rid)[0]
+            else:
+                self.pending.append((t + self.cfg.planner_latency, side, rid))
+            return
         tp = _time.perf_counter()
         plan = self.planner.plan(state, t)
         took = _time.perf_counter() - tp
         self.plan_times.append(took)
         if took > self.plan_budget:
             self.plan_overruns += 1
-        self.replan_due = False
         delay = planner_delay(self.cfg.planner_latency, took)
         if delay <= 0 or self.plan is None:
             # nothing to hold meanwhile (the first plan of the walk, or a one-step plan): use it now
             self.plan = plan
         else:
-            self.pending.append((t + delay, plan))
+            self.pending.append((t + delay, side, plan))
 
     def _apply_pending(self, t):
         while self.pending and self.pending[0][0] <= t + 1e-12:
-            _, plan = self.pending.popleft()
+            _, _, plan = self.pending.popleft()
+            if isinstance(plan, int):  # a request to the planner process: its plan is due now
+                plan = self.remote.result(plan)[0]
             if plan.stance_side == side_sign(self.stance):  # planned for this stance, else stale
                 self.plan = plan
 
@@ -216,7 +231,13 @@ class ClosedLoop(StartupPhases):
         # the plan belonged to the finished step: replan now; until a delayed plan arrives, hold this
         # plan's next step (with no delay the new plan is in effect at once)
         self.plan = plan.next_step() if cfg.planner_latency != 0 else None
-        self.pending = deque(p for p in self.pending if p[1].stance_side == side_sign(self.stance))
+        keep, side = deque(), side_sign(self.stance)
+        for p in self.pending:  # plans made for the finished stance are stale
+            if p[1] == side:
+                keep.append(p)
+            elif isinstance(p[2], int):
+                self.remote.discard(p[2])
+        self.pending = keep
         self.replan_due = True
         if cfg.steps_after and self.push_time is not None and d.time >= self.push_end \
                 and sum(1 for s_ in self.steps if s_["time"] >= self.push_end) >= cfg.steps_after:
@@ -322,16 +343,27 @@ class ClosedLoop(StartupPhases):
             except ImportError:
                 pbar = None
         wall0, cpu0 = _time.perf_counter(), _time.process_time()
-        for k in range(self.n_total):
-            if not self.tick(k):
-                break
-            if pbar is not None and k % 2000 == 0 and k:
-                pbar.update(1.0)
-        wall = _time.perf_counter() - wall0 - self.render_time
-        cpu = _time.process_time() - cpu0 - self.render_time
-        if pbar is not None:
-            pbar.close()
-        return self.finish(wall, cpu)
+        try:
+            for k in range(self.n_total):
+                if not self.tick(k):
+                    break
+                if pbar is not None and k % 2000 == 0 and k:
+                    pbar.update(1.0)
+            wall = _time.perf_counter() - wall0 - self.render_time
+            cpu = _time.process_time() - cpu0 - self.render_time
+            if self.remote is not None:  # the child's solve times and stats, and its CPU time
+                self.remote.drain()
+                self.plan_times = list(self.remote.times)
+                self.plan_overruns = sum(1 for x in self.plan_times if x > self.plan_budget)
+                cpu += self.remote.cpu_time
+        finally:
+            if pbar is not None:
+                pbar.close()
+        try:
+            return self.finish(wall, cpu)
+        finally:
+            if self.remote is not None:
+                self.remote.close()
 
     def finish(self, wall: float, cpu: float) -> RunResult:
         sim_time = self.d.time
@@ -343,7 +375,7 @@ class ClosedLoop(StartupPhases):
                         push_time=self.push_time, leg_contacts=self.leg_contacts,
                         qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg,
                         planner_overruns=self.plan_overruns, planner_budget_s=self.plan_budget)
-        pst = getattr(self.planner, "stats", None)
+        pst = self.remote.stats() if self.remote is not None else getattr(self.planner, "stats", None)
         if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
             res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}
         res.timing = {"planner_s": np.asarray(self.plan_times), "qp_s": np.asarray(getattr(self.wbc, "solve_times", None) or []),
