@@ -9,9 +9,8 @@ simulator offers no way to pass another, so a settings file with another box is 
 "ALIP + estimate" is ``EstimatingALIP`` (:func:`estimating_alip_class`): ALIPPlanner planning from the state that the shared push
 estimate predicts (:class:`stlc.loco.observer.PushEstimator`).
 
-The trace gets ``pelvis_tilt`` (for ``phi_upright``): the simulator records no attitude, so a
-``record_frames`` hook samples the floating base's tilt, arccos(1 - 2 (q_x^2 + q_y^2)) from its
-quaternion, every trace step and it is interpolated onto the trace's times.
+The simulator's trace carries ``pelvis_tilt`` (for ``phi_upright``) and ``swing_z`` (for the learned leg
+clearance) beside signals.stl's (:data:`stlc.sim.trace.EXTRA_SIGNALS`).
 """
 
 from __future__ import annotations
@@ -88,25 +87,12 @@ def cassie_planner(view: dict, series_name: str, digest: str):
     return cached(("cassie", digest, series_name), build), gait
 
 
-def _config(view: dict, series_name: str, gait, push, tilt_log: list, duration: float):
+def _config(view: dict, series_name: str, gait, push, duration: float):
     from stlc.sim.config import SimConfig
 
     ms = view["model_settings"]
-
-    def tilt(model, data):
-        q = data.qpos[3:7]   # the floating base (the pelvis): w, x, y, z
-        tilt_log.append((float(data.time), math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))))))
-
-    base = SimConfig()
     return SimConfig(planner=view["series"][series_name]["controller"], speed=gait.v_des, duration=duration, push=push, com_height=gait.H,
-                     period=gait.T, width=gait.width, wbc=str(ms["wbc"]), check_spec=False,
-                     record_frames=tilt, frame_dt=base.trace_dt)
-
-
-def _with_tilt(r, tilt_log):
-    t, a = np.asarray(tilt_log).T if tilt_log else (np.zeros(1), np.zeros(1))
-    r.trace["pelvis_tilt"] = np.interp(r.trace["time"], t, a)
-    return r
+                     period=gait.T, width=gait.width, wbc=str(ms["wbc"]), check_spec=False)
 
 
 def _model():
@@ -127,10 +113,9 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     ms, proto = view["model_settings"], view["protocol"]
     dur = float(proto["push_duration"])
     push = Push(force, direction, phase, dur, after=float(ms["after"]))
-    log: list = []
-    cfg = _config(view, series_name, gait, push, log, float(ms["after"]) + float(ms["walk_after"]))
+    cfg = _config(view, series_name, gait, push, float(ms["after"]) + float(ms["walk_after"]))
     try:
-        r = _with_tilt(simulate(cfg, planner=planner, model=_model()), log)
+        r = simulate(cfg, planner=planner, model=_model())
     except SimulationUnstable as exc:
         return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
     doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
@@ -144,8 +129,7 @@ def cassie_unpushed(view: dict, digest: str, series_name: str):
 
     planner, gait = cassie_planner(view, series_name, digest)
     ms = view["model_settings"]
-    log: list = []
-    r = _with_tilt(simulate(_config(view, series_name, gait, None, log, float(ms["after"]) + float(ms["walk_after"])),
-                            planner=planner, model=_model()), log)
+    r = simulate(_config(view, series_name, gait, None, float(ms["after"]) + float(ms["walk_after"])),
+                 planner=planner, model=_model())
     td = np.asarray([s.get("t_touchdown", s.get("time", math.nan)) for s in r.steps], float)
     return r.trace, td

@@ -109,7 +109,35 @@ def series_hash(view: dict, series: str) -> str:
     verdict spec and every file it imports: editing ``recovery.stl`` or ``params.stl`` invalidates the
     records judged by the old text, as editing the settings does."""
     return settings_hash({**view, "series": {series: view["series"][series]},
-                          "spec_sources": spec_sources_digest(view["protocol"]["spec"])})
+                          "spec_sources": spec_sources_digest(view["protocol"]["spec"]), "code": code_digest()})
+
+
+#: The packages whose code decides a trial's outcome (the planners, the plants, the learned model, the
+#: judge, the monitor that evaluates the verdict spec): a change in any of them invalidates the records.
+_TRIAL_CODE = ("loco", "sim", "collision", "campaign", "online")
+
+
+def code_digest() -> str:
+    """SHA-256 (12 hex digits) of the source of the stlc code a trial runs (:data:`_TRIAL_CODE`, the
+    language core's top-level modules, the shipped weights), keyed by relative path: a record made by
+    other code is not reused. Docstring edits count too -- conservative: the hash cannot tell them from
+    a change of behaviour."""
+    import os
+
+    import stlc
+
+    root = os.path.dirname(os.path.abspath(stlc.__file__))
+    files = sorted(f for f in os.listdir(root) if f.endswith((".py", ".lark")))
+    for pkg in _TRIAL_CODE + ("data",):
+        for base, _, names in os.walk(os.path.join(root, pkg)):
+            files += sorted(os.path.relpath(os.path.join(base, n), root) for n in names
+                            if n.endswith((".py", ".npz", ".json", ".stl", ".lark")))
+    h = hashlib.sha256()
+    for rel in files:
+        h.update(rel.encode() + b"\0")
+        with open(os.path.join(root, rel), "rb") as fh:
+            h.update(hashlib.sha256(fh.read()).digest())
+    return h.hexdigest()[:12]
 
 
 def spec_sources_digest(spec_file: str) -> str:

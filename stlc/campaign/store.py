@@ -2,9 +2,10 @@
 
 ``OUT/records/<model>__<series>__d<direction>__p<phase>__f<force>__<hash>.json`` holds one pushed
 walk's verdict (success, reason, the spec robustness values, wall time). The key is the file name:
-model, series, cell, force (1e-3 N) and the settings hash (:func:`stlc.campaign.settings.settings_hash`),
+model, series, cell, force (1e-3 N) and the series hash (:func:`stlc.campaign.settings.series_hash`: the
+settings, the verdict spec's text and the trial code's source, :func:`~stlc.campaign.settings.code_digest`),
 so a rerun finds what is done and simulates only what is missing, an interrupted run loses at most
-the simulations in flight, and records made under other settings are never reused. A record is
+the simulations in flight, and records made under other settings or by other code are never reused. A record is
 written to a temporary name and renamed (atomic on POSIX): a killed run leaves no half record.
 """
 

@@ -52,6 +52,10 @@ def judge_run(r: RunResult, doc, push_duration: float) -> Recovery:
     reason = r.fall_reason if r.fell else (f"{r.leg_contacts} leg-leg contacts" if r.leg_contacts else "")
     if r.push_time is None:
         return Recovery(False, "the push was never applied", math.nan, math.nan, [])
+    missing = [k for k in doc.signals if k not in tr]
+    if missing:  # a spec that reads what this simulator does not record: say so, not a KeyError
+        raise ValueError(f"the judged spec reads {', '.join(missing)}, which the Cassie trace does not record "
+                         f"(it has {', '.join(sorted(tr))})")
     signals = {k: tr[k] for k in doc.signals}
     dt = r.config.trace_dt if r.config is not None else float(tr["time"][1] - tr["time"][0])
     return judge_recovery(tr["time"], signals, dt, doc, r.push_time + push_duration, failed=failed, reason=reason)

@@ -280,6 +280,7 @@ class ClosedLoop(StartupPhases):
             "pelvis_z": d.qpos[2], "contact_left": float(self.plant.foot_normal_force(LEFT) > 1.0),
             "contact_right": float(self.plant.foot_normal_force(RIGHT) > 1.0), "target_x": tg[0], "target_y": tg[1],
             "push_fx": float(d.xfrc_applied[idx.pelvis, 0]), "push_fy": float(d.xfrc_applied[idx.pelvis, 1]),
+            "pelvis_tilt": self.plant.tilt(), "swing_z": sw[2] - sf[2],
         }
         for name, column in tr.items():
             column.append(row[name])

@@ -19,8 +19,12 @@ from stlc.loco.spec import resolve_spec_path, signal_names
 __all__ = ["TRACE_SIGNALS", "EXTRA_SIGNALS", "DEFAULT_SPEC_FILE", "DEFAULT_SPEC_NAME", "write_trace_csv",
            "check_trace", "online_watch", "spec_file_and_name"]
 
-#: Additional diagnostics written to the CSV.
-EXTRA_SIGNALS = ("com_z", "contact_left", "contact_right", "target_x", "target_y", "push_fx", "push_fy")
+#: Additional signals written to the CSV: diagnostics, and the two that the campaign's judge reads beside
+#: signals.stl's -- ``pelvis_tilt`` (rad, the pelvis z axis against the vertical: ``phi_upright`` of
+#: specs/loco/upright.stl) and ``swing_z`` (m, the swing foot's ankle pivot above the stance foot's: the
+#: ``dz`` of specs/loco/collision.stl's learned leg clearance).
+EXTRA_SIGNALS = ("com_z", "contact_left", "contact_right", "target_x", "target_y", "push_fx", "push_fy",
+                 "pelvis_tilt", "swing_z")
 
 DEFAULT_SPEC_FILE = os.path.join("specs", "loco", "loco.stl")
 DEFAULT_SPEC_NAME = "phi_loco"
