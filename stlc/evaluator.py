@@ -24,12 +24,26 @@ What is planned once:
   signal, a NaN) goes through :meth:`~stlc.Document.check_signals` itself, so the diagnostics are
   its own, word for word.
 
+Under the standard semantics the common steps skip the rule chain (rule -> semantics -> array op):
+``a + b``, ``a - b``, ``a * b``, ``-a`` and ``not`` are the operator itself, ``and``/``or`` one
+``np.minimum``/``np.maximum`` per operand, and a window ``[lo, hi]`` over ``x`` is evaluated on the
+part of ``x`` it reads, straight into the result: for ``always``/``eventually``
+
+.. math:: y_k = \min_{j \in [k+lo,\, k+hi] \cap [0, N)} x_j = (\text{window } [0, hi-lo] \text{ of } x_{lo:})_k
+          \quad (k < N - lo), \qquad y_k = \text{identity} \quad (k \ge N - lo),
+
+(``historically``/``once`` mirrored in time) -- the chain's values (a min or max is one of its
+operands) without its shifted copy. The window is an ``accumulate`` (suffix or prefix min/max) where
+it reaches the trace's end from every sample (``hi - lo + 1 >= N - lo``, or unbounded), scipy's filter
+(:func:`stlc.monitor.sliding_window`) otherwise.
+
 A call returns a fresh array (``-0.0`` read as ``0.0``), of shape ``(N,)`` or ``(B, N)``.
 """
 
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -38,11 +52,13 @@ import numpy as np
 from . import ir
 from .diagnostics import Diagnostic, TraceError
 from .lowering import Lowering, operands
-from .monitor import LEAF_TERMS, NumpyOps, robustness_signal
+from .monitor import LEAF_TERMS, NumpyOps, robustness_signal, sliding_window
 from .semantics import Semantics, Standard
 
 _F64 = np.dtype(np.float64)
 _PROPAGATING_CALLS = ("abs", "min", "max")   # NaN in iff NaN in an argument; sqrt and externs are not
+_OPERATORS = {"+": operator.add, "-": operator.sub, "*": operator.mul}   # ArrayOps' add, sub, mul
+_WINDOWS = {ir.Always: "min", ir.Historically: "min", ir.Eventually: "max", ir.Once: "max"}
 
 
 class _Planned(Lowering):
@@ -156,6 +172,7 @@ class Evaluator:
                 self._constants.append((i, self.params[node.name]))
             else:
                 self._steps.append((i, _rule(node), node, tuple(slot[c] for c in operands(node))))
+        standard = type(semantics) is Standard
         maybe = may_be_nan(spec.nodes)
         self._root = slot[spec.formula]
         # after step s: the values no later step reads (dropped, so that large intermediate arrays
@@ -163,9 +180,14 @@ class Evaluator:
         # be checked for NaN
         last_use = {k: s for s, (_, _, _, kids) in enumerate(self._steps) for k in kids}
         keep = {i for i, _ in self._signal_slots} | {i for i, _ in self._constants} | {self._root}
-        self._steps = [(i, apply, node, kids, node in maybe,
+        kernels = [standard and standard_kernel(node, apply) for _, apply, node, _ in self._steps]
+        # the root's value is a fresh float64 array if its kernel is a ufunc or a window (no alias of
+        # a signal to copy away): only its shape is checked
+        self._fresh_root = any(i == self._root and kernel and isinstance(node, (ir.And, ir.Or, *_WINDOWS))
+                               for (i, _, node, _), kernel in zip(self._steps, kernels))
+        self._steps = [(i, kernel or _chain(apply, node), kids, node in maybe,
                         tuple(k for k in set(kids) if last_use[k] == s and k not in keep))
-                       for s, (i, apply, node, kids) in enumerate(self._steps)]
+                       for s, ((i, apply, node, kids), kernel) in enumerate(zip(self._steps, kernels))]
         self._check_output = type(semantics) is not Standard   # Standard: no NaN but from a term
         self._normalise_zero = self._check_output or spec.formula in may_be_negative_zero(spec.nodes, self.params)
         self._min_length = spec.horizon + 1 if math.isfinite(spec.horizon) else 0   # E403 below it
@@ -187,13 +209,13 @@ class Evaluator:
                 values[i] = value
             for i, name in self._signal_slots:
                 values[i] = arrays[name]
-            for i, apply, node, kids, check, done in self._steps:
+            for i, run, kids, check, done in self._steps:
                 if len(kids) == 1:
-                    value = apply(lowering, node, values[kids[0]])
+                    value = run(lowering, values[kids[0]])
                 elif len(kids) == 2:
-                    value = apply(lowering, node, values[kids[0]], values[kids[1]])
+                    value = run(lowering, values[kids[0]], values[kids[1]])
                 else:
-                    value = apply(lowering, node, *[values[k] for k in kids])
+                    value = run(lowering, *[values[k] for k in kids])
                 if check and _nan_sum(value) and np.isnan(value).any():
                     self._raise_nan(arrays, n, batch)
                 values[i] = value
@@ -253,10 +275,10 @@ class Evaluator:
             return None
         # one sum per signal finds a NaN or an infinity (which the full check then reports); its
         # inf - inf or overflow is only a "take the slow path" answer, not a warning for the user
-        with np.errstate(invalid="ignore", over="ignore"):
-            for a in arrays.values():
-                if not math.isfinite(np.add.reduce(a, axis=None)):
-                    return None
+        # (robustness() holds the errstate that silences it)
+        for a in arrays.values():
+            if not math.isfinite(np.add.reduce(a, axis=None)):
+                return None
         return arrays, n, () if batch is None else (batch,)
 
     def _raise_nan(self, arrays, n, batch) -> None:
@@ -271,7 +293,7 @@ class Evaluator:
         """A fresh float array of ``shape`` with ``+0.0`` for ``-0.0`` (``not`` of a zero), as the
         numpy monitor returns; E404 if NaN is left (a safety net: terms are checked above)."""
         if type(rho) is not np.ndarray or rho.shape != shape or rho.dtype != _F64 or \
-                any(np.may_share_memory(rho, a) for a in arrays.values()):
+                (not self._fresh_root and any(np.may_share_memory(rho, a) for a in arrays.values())):
             rho = np.broadcast_to(np.asarray(rho, dtype=float), shape) + 0.0
         elif self._normalise_zero:   # else no -0.0 can occur (planned): x + 0.0 would be x
             np.add(rho, 0.0, out=rho)
@@ -287,6 +309,68 @@ def _nan_sum(value) -> bool:
     """True if ``value`` may hold a NaN: its sum is NaN (also for ``+inf`` beside ``-inf``)."""
     total = np.add.reduce(value, axis=None) if type(value) is np.ndarray else value
     return bool(np.isnan(total))
+
+
+def _chain(apply: Callable, node: ir.Node) -> Callable:
+    """The step ``(lowering, *operands) -> value`` that runs ``node``'s rule."""
+    return lambda lowering, *args: apply(lowering, node, *args)
+
+
+def standard_kernel(node: ir.Node, apply: Callable):
+    """``node``'s step ``(lowering, *operands) -> value`` under the standard semantics without the
+    rule chain, equal to ``apply(lowering, node, *operands)`` (see the module docstring), or ``None``
+    where the chain runs (division, powers, calls, ``iff``, predicates, until, since)."""
+    if isinstance(node, ir.BinOp) and node.op in _OPERATORS:
+        op = _OPERATORS[node.op]
+        return lambda lowering, a, b: op(a, b)
+    if isinstance(node, (ir.Neg, ir.Not)):
+        return lambda lowering, a: -a
+    if isinstance(node, (ir.And, ir.Or)) and len(node.args) >= 2:   # one operand: the chain returns it
+        ufunc = np.minimum if isinstance(node, ir.And) else np.maximum
+        if len(node.args) == 2:
+            return lambda lowering, a, b: ufunc(a, b)
+        return lambda lowering, *args: _fold(ufunc, args)
+    kind = _WINDOWS.get(type(node))
+    if kind is not None:
+        return _window_kernel(node, apply, kind)
+    return None
+
+
+def _fold(ufunc, args):
+    out = args[0]
+    for a in args[1:]:
+        out = ufunc(out, a)
+    return out
+
+
+def _window_kernel(node: ir.Temporal, apply: Callable, kind: str) -> Callable:
+    """The min/max window of ``node`` (see the module docstring); anything but a float64 array goes
+    through the chain."""
+    lo, hi, future = node.interval.lo, node.interval.hi, node.future
+    ufunc, identity = (np.minimum, math.inf) if kind == "min" else (np.maximum, -math.inf)
+    length = math.inf if hi is None else hi - lo + 1
+
+    def run(lowering, x):
+        if type(x) is not np.ndarray or x.dtype != _F64 or not x.ndim:
+            return apply(lowering, node, x)
+        n = x.shape[-1]
+        if lo >= n:
+            return np.full(x.shape, identity)
+        out = np.empty(x.shape)
+        if future:   # y[k] reads x[k+lo:]; the last lo samples read nothing
+            src, dst, rest = x[..., lo:], out[..., :n - lo], out[..., n - lo:]
+        else:        # y[k] reads x[:k-lo+1]; the first lo samples read nothing
+            src, dst, rest = x[..., :n - lo], out[..., lo:], out[..., :lo]
+        if length >= n - lo:   # every window reaches the end (start) of the trace
+            if future:
+                ufunc.accumulate(src[..., ::-1], axis=-1, out=dst[..., ::-1])
+            else:
+                ufunc.accumulate(src, axis=-1, out=dst)
+        else:
+            sliding_window(src, length, kind, future, out=dst)
+        rest.fill(identity)
+        return out
+    return run
 
 
 def _rule(node: ir.Node) -> Callable:

@@ -172,18 +172,24 @@ class NumpyOps(ArrayOps):
         return out
 
 
-def sliding_window(x: np.ndarray, w: int, kind: str, future: bool) -> np.ndarray:
+def sliding_window(x: np.ndarray, w: int, kind: str, future: bool, out=None) -> np.ndarray:
     """Min or max (``kind``) over ``[k, k+w-1]`` (``future``) or ``[k-w+1, k]``, clipped to the trace,
     on the last axis. scipy's ``minimum_filter1d``/``maximum_filter1d`` (van Herk / Gil-Werman in C,
     about twice as fast as :func:`sliding_extremum`) where scipy is installed: a min or max is one of
     its operands, so both give the same values; the window is placed by ``origin`` (scipy centres a
-    size-``w`` filter at ``w // 2``) and the clipped part reads the identity ``cval``."""
+    size-``w`` filter at ``w // 2``) and the clipped part reads the identity ``cval``. ``out``: a
+    float64 array of ``x``'s shape (a view is fine) to write into, returned."""
     ufunc, identity = (np.minimum, INF) if kind == "min" else (np.maximum, -INF)
     if _ndimage is None:
-        return sliding_extremum(x, w, ufunc, identity) if future else \
+        y = sliding_extremum(x, w, ufunc, identity) if future else \
             sliding_extremum(x[..., ::-1], w, ufunc, identity)[..., ::-1]
+        if out is None:
+            return y
+        out[...] = y
+        return out
     filter1d = _ndimage.minimum_filter1d if kind == "min" else _ndimage.maximum_filter1d
-    return filter1d(x, w, axis=-1, mode="constant", cval=identity, origin=-(w // 2) if future else (w - 1) // 2)
+    return filter1d(x, w, axis=-1, output=out, mode="constant", cval=identity,
+                    origin=-(w // 2) if future else (w - 1) // 2)
 
 
 def sliding_extremum(x: np.ndarray, w: int, ufunc, identity: float) -> np.ndarray:

@@ -4,8 +4,8 @@ Both models build their controllers from the same settings view (:mod:`stlc.camp
 one :class:`stlc.loco.lipm.Gait` (step time, width, speed, step box) for both controllers, and the
 push estimate of ``[estimate.<model>]`` for the STL-MPC (its ``MpcConfig.disturbance_*`` and
 ``push_persist``) and for "ALIP + estimate" (:class:`stlc.loco.observer.PushEstimator`). The verdict
-is :func:`stlc.loco.limits.judge_recovery` with the protocol's spec file (``recovery.stl``: phi_loco
-and staying upright). Controllers, specs and the Cassie model are built once per worker process and
+is :func:`stlc.loco.limits.judge_recovery` with the protocol's spec file (``recovery.stl``: phi_loco,
+staying upright and no leg contact by the learned leg clearance). Controllers, specs and the Cassie model are built once per worker process and
 settings hash (the STL-MPC's compiled NLP is cached on disk).
 
 A simulation that blows up numerically under a huge push counts as not recovered (its reason says
@@ -37,9 +37,13 @@ def loco_doc(view: dict, w: float, params: dict | None = None):
 
 
 def mpc_options(view: dict, series: dict) -> dict:
-    """The STL-MPC's MpcConfig fields that the settings fix (the estimate is the shared one)."""
+    """The STL-MPC's MpcConfig fields that the settings fix (the estimate is the shared one; a series
+    without ``collision`` gets MpcConfig's default)."""
+    from stlc.loco.mpc_config import MpcConfig
+
     est = view["estimate"]
-    return {"allow_cross": bool(series.get("allow_cross", True)), "collision": str(series.get("collision", "ellipse")),
+    return {"allow_cross": bool(series.get("allow_cross", True)),
+            "collision": str(series.get("collision", MpcConfig.collision)),
             "disturbance_accel": float(est["threshold"]), "disturbance_settle": float(est["settle"]),
             "push_persist": float(est["persist"])}
 
@@ -98,7 +102,8 @@ def run_trial(view: dict, digest: str, series_name: str, direction: float, phase
         "direction_deg": float(direction), "phase": float(phase), "force_N": float(force),
         "impulse_Ns": float(force) * view["protocol"]["push_duration"], "settings_hash": digest,
         "success": bool(verdict.success), "reason": verdict.reason, "rho_loco_after_push": verdict.rho_loco_after_push,
-        "rho_foot": verdict.rho_foot, "rho_upright": verdict.rho_upright, "phi_step_at_keyframes": verdict.riem_at_keyframes,
+        "rho_foot": verdict.rho_foot, "rho_upright": verdict.rho_upright,
+        "rho_legs": verdict.rho_legs, "phi_step_at_keyframes": verdict.riem_at_keyframes,
         "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
         "worker": f"{socket.gethostname()}:{os.getpid()}", **extra,
     }

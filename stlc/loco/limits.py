@@ -4,10 +4,15 @@ Success (:func:`judge_recovery`, the reduced sweep's protocol, applied to the re
 Cassie alike): no fall, no leg-leg contact, every foothold on the treadmill (``always phi_foot``),
 one of the first ``recovery_steps`` (2) keyframes after the push a proper apex keyframe inside the
 Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last ``walk_on_keyframes`` (2)
-keyframes of the trace too (walking on), and -- when the compiled specs have it, as
+keyframes of the trace too (walking on), and -- when the compiled specs have them, as
 ``specs/loco/recovery.stl`` does -- staying upright throughout (``phi_upright``: pelvis height band and
-tilt bound, ``specs/loco/upright.stl``). It reads only the recorded signals (``specs/loco/signals.stl``,
-and ``pelvis_tilt`` for the upright clause), so any simulator whose trace has them can be judged.
+tilt bound, ``specs/loco/upright.stl``) and no leg-leg contact by the learned leg clearance
+(``no_leg_contact`` of ``specs/loco/collision.stl``: the signed distance between the legs' collision
+capsules that :mod:`stlc.collision` learned from Cassie's geometry stays >= ``clearance_min`` at
+every sample). The latter is the leg contact of a model that has no legs (the reduced plant checks
+only the feet's distance), and the same for every controller. It reads only the recorded signals
+(``specs/loco/signals.stl``, ``pelvis_tilt`` for the upright clause and ``swing_z``, the swing foot's
+height, for the leg clearance), so any simulator whose trace has them can be judged.
 
 Limit (:func:`push_limit`): the largest force F (fixed duration) such that a trial succeeds, by
 bisection on [0, f_max], assuming success is monotone in F. ``f_max`` itself is tried first, so a
@@ -25,9 +30,11 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit", "UPRIGHT_SPEC"]
+__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit", "UPRIGHT_SPEC", "LEG_CONTACT_SPEC"]
 
-UPRIGHT_SPEC = "phi_upright"   # specs/loco/upright.stl
+UPRIGHT_SPEC = "phi_upright"        # specs/loco/upright.stl
+LEG_CONTACT_SPEC = "no_leg_contact"  # specs/loco/collision.stl
+LEG_CLEARANCE_EXTERN = "leg_clearance"
 
 
 @dataclass
@@ -40,6 +47,16 @@ class Recovery:
     rho_foot: float
     riem_at_keyframes: list
     rho_upright: float = math.nan    # robustness of phi_upright over the whole trace (nan: not judged)
+    rho_legs: float = math.nan       # robustness of no_leg_contact over the whole trace [m] (nan: not judged)
+
+
+def _always_robustness(doc, name: str, signals: dict, dt: float, time) -> tuple:
+    """(rho, t): the robustness of ``always phi`` spec ``name`` at the first sample, and the time of
+    its worst sample. rho_k = min_{j >= k} r_j is non-decreasing in k, so the worst sample is the
+    last k with rho_k = rho_0."""
+    rho = np.asarray(doc.robustness(name, signals, dt), dtype=float)
+    k = int(np.flatnonzero(rho <= rho[0])[-1])
+    return float(rho[0]), float(time[k])
 
 
 def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, failed: bool = False,
@@ -49,8 +66,11 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
 
     ``phi_step`` is evaluated at every sample and read at the keyframe samples (first sample after
     each touchdown) from ``push_end`` on; ``phi_loco`` is reported at the end of the push (its
-    ``eventually`` then ranges over the rest of the trace). ``failed``/``reason``: the simulator's own
-    verdict (a fall or a leg contact), which fails the walk whatever the trace says.
+    ``eventually`` then ranges over the rest of the trace); ``phi_upright`` and ``no_leg_contact``
+    (when ``doc`` has them) over the whole trace, at its first sample. ``failed``/``reason``: the
+    simulator's own verdict (a fall or a leg contact), which fails the walk whatever the trace says.
+    ``leg_clearance`` is given the shipped learned model
+    (:func:`stlc.collision.register_leg_clearance`) unless ``doc`` already has a numpy implementation.
     """
     time = np.asarray(time, dtype=float)
     riem = np.asarray(doc.robustness("phi_step", signals, dt), dtype=float)
@@ -62,17 +82,26 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
     kf = [k for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5) if time[k] >= t1 - 1e-9]
     riem_kf = [float(riem[k]) for k in kf]
     rho_loco = float(loco[max(k1, 0)])
-    rho_up = math.nan
+    rho_up = rho_legs = t_legs = math.nan
     if UPRIGHT_SPEC in doc.all_specs:
         rho_up = float(np.asarray(doc.robustness(UPRIGHT_SPEC, signals, dt), dtype=float)[0])
+    if LEG_CONTACT_SPEC in doc.all_specs:
+        if LEG_CLEARANCE_EXTERN not in doc.functions("numpy"):
+            from ..collision import register_leg_clearance
+
+            register_leg_clearance(doc)
+        rho_legs, t_legs = _always_robustness(doc, LEG_CONTACT_SPEC, signals, dt, time)
 
     def verdict(ok: bool, why: str) -> Recovery:
-        return Recovery(ok, why, rho_loco, rho_foot, riem_kf, rho_up)
+        return Recovery(ok, why, rho_loco, rho_foot, riem_kf, rho_up, rho_legs)
 
     if failed:
         return verdict(False, reason)
     if rho_up < 0:
         return verdict(False, f"did not stay upright (phi_upright robustness {rho_up:.3f})")
+    if rho_legs < 0:
+        return verdict(False, f"leg contact (learned clearance): no_leg_contact robustness {rho_legs:.3f} m "
+                       f"at t={t_legs:.3f} s")
     if rho_foot < 0:
         return verdict(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})")
     if len(riem_kf) < recovery_steps + walk_on_keyframes:

@@ -14,10 +14,16 @@ Failure modes the plant itself detects (independently of the controllers' own mo
 - leg-leg contact: the feet come closer than ``collision_distance`` while one swings, or a
   foothold is crossed deeper than ``gait.cross_max`` past the stance foot.
 
-The recorded trace has the signal names of ``specs/loco/signals.stl`` at a uniform dt, and
-:func:`evaluate_recovery` checks it with the numpy reference monitor against the locomotion specs
-(``specs/loco/loco.stl``, or ``recovery.stl`` with the upright clause of ``upright.stl``, whose
-``pelvis_tilt`` -- ``POINT_MASS_SIGNALS`` -- is 0 for a point mass, which has no attitude).
+The recorded trace has the signal names of ``specs/loco/signals.stl`` at a uniform dt, plus
+``swing_z`` (``TRACE_EXTRA``: the swing foot's height, which ``no_leg_contact`` of
+``specs/loco/collision.stl`` needs): the point mass plans its swing foot in the plane, so its height is
+the swing profile the STL-MPC's collision model assumes, z = 16 h s^2 (1 - s)^2
+(:func:`stlc.collision.swing.swing_height`, h = ``MpcConfig.swing_height``) at the step's progress
+s = t_step / (t_step + t_remaining), t_remaining the time to the touchdown the held command asks for;
+the same for every controller. :func:`evaluate_recovery` checks the trace with the numpy reference
+monitor against the locomotion specs (``specs/loco/loco.stl``, or ``recovery.stl`` with the upright
+clause of ``upright.stl``, whose ``pelvis_tilt`` -- ``POINT_MASS_SIGNALS`` -- is 0 for a point mass,
+which has no attitude, and the learned leg clearance of ``collision.stl``).
 """
 
 from __future__ import annotations
@@ -30,17 +36,24 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..collision.swing import swing_height
 from .limits import Recovery, judge_recovery
 from .lipm import NUMPY, Gait, flow, orbital_energy, periodic_touchdown_state, reset
+from .mpc_config import MpcConfig
 from .push import Push
 from .spec import default_spec_path, load_loco_spec, signal_names, spec_params
 from .state import ReducedState
 
 #: signals of the specs beyond signals.stl that the point mass has as constants (specs/loco/upright.stl)
 POINT_MASS_SIGNALS = {"pelvis_tilt": 0.0}
+#: signals recorded beyond signals.stl: the swing foot's height (specs/loco/collision.stl)
+TRACE_EXTRA = ("swing_z",)
+#: the swing apex of the recorded swing height [m]: the one the STL-MPC's swing model assumes
+SWING_HEIGHT = MpcConfig.swing_height
 
 __all__ = [
-    "SIGNALS", "POINT_MASS_SIGNALS", "Push", "ReducedState", "Trace", "SimResult", "simulate", "default_spec_path",
+    "SIGNALS", "POINT_MASS_SIGNALS", "TRACE_EXTRA", "SWING_HEIGHT", "recorded_signals", "Push", "ReducedState",
+    "Trace", "SimResult", "simulate", "default_spec_path",
     "load_loco_spec", "spec_params", "evaluate_recovery", "Recovery",
 ]
 
@@ -50,6 +63,11 @@ def __getattr__(name):
     if name == "SIGNALS":
         return signal_names()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def recorded_signals() -> tuple:
+    """The trace's columns: the signals of specs/loco/signals.stl, then ``TRACE_EXTRA``."""
+    return signal_names() + TRACE_EXTRA
 
 
 @dataclass
@@ -67,7 +85,7 @@ class Trace:
         return np.flatnonzero(self.signals["keyframe"] > 0.5)
 
     def write_csv(self, path: str | os.PathLike) -> None:
-        names = signal_names()
+        names = recorded_signals()
         cols = ["time", *names]
         with open(path, "w", newline="") as fh:
             wr = csv.writer(fh)
@@ -90,15 +108,19 @@ class SimResult:
     commands: list = field(default_factory=list)   # (t, FootCommand) per controller call, if kept
 
 
-def _record(rec: dict, st: ReducedState, gait: Gait, keyframe: bool) -> None:
+def _record(rec: dict, st: ReducedState, gait: Gait, keyframe: bool, t_remaining: float) -> None:
     w = gait.w
     com = st.foot + st.p
     sw = st.foot + st.s
+    # the step's progress s = t_step / (t_step + t_remaining), as in the MPC's swing model
+    d = st.t_step + max(t_remaining, 0.0)
+    s = st.t_step / d if d > 0 else 0.0
     vals = {
         "com_x": com[0], "com_y": com[1], "com_vx": st.v[0], "com_vy": st.v[1], "foot_x": st.foot[0],
         "foot_y": st.foot[1], "stance": float(st.side), "swing_x": sw[0], "swing_y": sw[1], "t_step": st.t_step,
         "keyframe": 1.0 if keyframe else 0.0, "sigma_x": orbital_energy(st.p[0], st.v[0], w),
         "sigma_y": orbital_energy(st.p[1], st.v[1], w), "pelvis_z": gait.H + gait.pelvis_offset,
+        "swing_z": swing_height(min(s, 1.0), SWING_HEIGHT),
     }
     for name in rec:
         rec[name].append(float(vals[name]))
@@ -132,9 +154,9 @@ def simulate(
     # centred on the treadmill: the feet at +-W/2
     st = ReducedState(p=x0[0:2].copy(), v=x0[2:4].copy(), s=x0[4:6].copy(), side=initial_side, t_step=0.0,
                       foot=np.array([0.0, initial_side * 0.5 * gait.width]), t=0.0)
-    rec = {n: [] for n in signal_names()}
+    rec = {n: [] for n in recorded_signals()}
     times = []
-    _record(rec, st, gait, keyframe=True)
+    _record(rec, st, gait, True, 0.0)
     times.append(0.0)
     if hasattr(controller, "reset"):
         controller.reset()
@@ -161,6 +183,12 @@ def simulate(
 
     def x6():
         return np.concatenate([st.p, st.v, st.s])
+
+    def t_remaining():
+        # to the touchdown the held command asks for; right after a touchdown, before the new step's
+        # first command (the controller is called right after this sample), the nominal step time
+        # stands in (t_step < dt there: the height is below 1 mm either way)
+        return t_cmd + cmd.t_remaining - st.t if cmd is not None else gait.T - st.t_step
 
     n_ticks = int(round(max_time / dt))
     for tick in range(1, n_ticks + 1):
@@ -214,10 +242,10 @@ def simulate(
                     push_t0 = st.t + push.phase * gait.T
                     push_t1 = push_t0 + push.duration
         if fallen or collided:
-            _record(rec, st, gait, keyframe=keyframe_pending)
+            _record(rec, st, gait, keyframe_pending, t_remaining())
             times.append(st.t)
             break
-        _record(rec, st, gait, keyframe=keyframe_pending)
+        _record(rec, st, gait, keyframe_pending, t_remaining())
         times.append(t_end)
         keyframe_pending = False
         st.t = t_end

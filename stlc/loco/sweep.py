@@ -2,9 +2,10 @@
 
 For each controller, direction and phase of a left-leg stance, the largest force F (fixed duration,
 default 0.1 s) such that the walk recovers is found by :func:`stlc.loco.limits.push_limit` (bisection
-on [0, f_max]) with the criterion of :func:`stlc.loco.limits.judge_recovery` (no fall, no leg contact,
-footholds on the treadmill, a keyframe back in the Riemannian region within two steps, and walking
-on); the Cassie protocol (:mod:`stlc.sim.limits`) uses the same search and criterion.
+on [0, f_max]) with the criterion of :func:`stlc.loco.limits.judge_recovery` and the protocol's spec
+``specs/loco/recovery.stl`` (no fall, no leg contact -- the plant's feet and the learned leg
+clearance --, staying upright, footholds on the treadmill, a keyframe back in the Riemannian region
+within two steps, and walking on); the Cassie protocol (:mod:`stlc.sim.limits`) uses the same search and criterion.
 
 The stance phase is measured in units of the nominal step duration from the touchdown that starts
 the third stance (a left stance), for both controllers, even though the STL-MPC may shorten or
@@ -22,10 +23,13 @@ import csv
 from dataclasses import asdict, dataclass
 from typing import Iterable
 
+from .mpc_config import MpcConfig
+
 __all__ = ["SweepConfig", "SweepRow", "max_recoverable_force", "rows_from_campaign", "write_csv", "read_csv",
            "plot_spider", "spider_figure", "summarise"]
 
 CONTROLLERS = ("stl-mpc", "alip")
+RECOVERY_SPEC_FILE = "recovery.stl"     # in specs/loco/: the verdict's spec (= campaign.toml's protocol.spec)
 
 
 @dataclass(frozen=True)
@@ -38,7 +42,7 @@ class SweepConfig:
     controllers: tuple = CONTROLLERS
     workers: int = 2
     allow_cross: bool = True                      # STL-MPC may cross its legs
-    collision: str = "ellipse"                    # STL-MPC leg self-collision constraint (MpcConfig.collision)
+    collision: str = MpcConfig.collision          # STL-MPC leg self-collision constraint (its default)
 
     @classmethod
     def quick(cls, **kw) -> "SweepConfig":
@@ -66,7 +70,7 @@ class SweepRow:
 _CACHE: dict = {}
 
 
-def make_controller(name: str, gait=None, allow_cross: bool = True, collision: str = "ellipse"):
+def make_controller(name: str, gait=None, allow_cross: bool = True, collision: str = MpcConfig.collision):
     """Build (once per process) the named controller with the shared gait."""
     from .alip import AlipFootPlacement
     from .lipm import Gait
@@ -77,7 +81,7 @@ def make_controller(name: str, gait=None, allow_cross: bool = True, collision: s
         if name == "alip":
             _CACHE[key] = AlipFootPlacement(gait)
         elif name == "stl-mpc":
-            from .mpc import MpcConfig, StlMpc
+            from .mpc import StlMpc
 
             _CACHE[key] = StlMpc(gait, MpcConfig(allow_cross=allow_cross, collision=collision))
         else:
@@ -86,16 +90,18 @@ def make_controller(name: str, gait=None, allow_cross: bool = True, collision: s
 
 
 def _spec(gait):
+    """The protocol's verdict spec (``specs/loco/recovery.stl``, as ``stlc campaign``'s settings name it:
+    phi_loco, staying upright, no leg contact by the learned clearance) with the gait's w."""
     key = ("spec", gait)
     if key not in _CACHE:
-        from .reduced_sim import load_loco_spec
+        from .spec import SPEC_DIR, load_loco_spec
 
-        _CACHE[key] = load_loco_spec(gait)
+        _CACHE[key] = load_loco_spec(gait, SPEC_DIR / RECOVERY_SPEC_FILE)
     return _CACHE[key]
 
 
 def trial(controller_name: str, force: float, direction: float, phase: float, duration: float = 0.1,
-          gait=None, allow_cross: bool = True, collision: str = "ellipse"):
+          gait=None, allow_cross: bool = True, collision: str = MpcConfig.collision):
     """One pushed walk; returns the :class:`Recovery` verdict."""
     from .lipm import Gait
     from .reduced_sim import Push, evaluate_recovery, simulate

@@ -10,6 +10,7 @@ ca = pytest.importorskip("casadi")
 from stlc.collision import clearance_numpy, leg_clearance_numpy  # noqa: E402
 from stlc.collision.model import clearance_grad_numpy  # noqa: E402
 from stlc.collision.swing import clearance_inputs, interval_fractions, leg_clearance_function, swing_height  # noqa: E402
+from stlc.loco.alip import AlipFootPlacement  # noqa: E402
 from stlc.loco.lipm import flow, periodic_touchdown_state  # noqa: E402
 from stlc.loco.mpc import MpcConfig, StlMpc  # noqa: E402
 from stlc.loco.reduced_sim import Push, ReducedState, evaluate_recovery, simulate  # noqa: E402
@@ -161,39 +162,62 @@ def test_mlp_mpc_solves_the_nominal_state_within_the_clearance(mlp_problem, gait
     assert np.all(np.asarray(_g(mpc)(plan.z, plan.params)).ravel()[clear] >= CLEARANCE_MIN - 1e-4)
 
 
-# Only the ellipse here: with the learned clearance the 300 N inward push at phase 0.5 is not recovered
-# (57 of 121 ticks relaxed, a foothold leaves the treadmill; the crossed step comes late): the legs'
-# real clearance forbids the crossing the ellipse allows (the ellipse's recovery has a learned
-# clearance of -0.077 m on its executed swing, i.e. leg contact). A compiled MLP tick is now ~2-4x the
-# ellipse's, not ~150x (bench/README.md), but the failing case is still ~2 min of CI (issue 13).
+def _crossed_steps(res):
+    """the steps whose foothold lands across the stance foot (the right foot left of the left foot)"""
+    tr = res.trace.signals
+    kf = res.trace.keyframe_indices()
+    return sum(-tr["stance"][a] * (tr["foot_y"][b] - tr["foot_y"][a]) < 0 for a, b in zip(kf[:-1], kf[1:]))
+
+
+# 300 N x 0.1 s at 60 deg, phase 0.25 (session 7, judged by recovery.stl): mlp recovers it with one
+# crossed step, learned clearance >= 0.021 m on the executed swing; the ellipse crosses too but its
+# legs interpenetrate (-0.024 m: leg contact); ALIP falls. (At 90 deg, phase 0.5 -- this test's push
+# before the judge counted leg contact -- the mlp MPC is not recovered: a foothold leaves the
+# treadmill; the ellipse's "recovery" there is the leg contact of the next test.)
 @pytest.mark.slow
-@pytest.mark.parametrize("collision", ["ellipse"])
-def test_inward_push_recovered_with_a_crossed_step_and_clear_legs(collision, gait, doc):
-    """``stlc walk --controller stl-mpc --push 300,90,0.5,0.1``: recovered with a crossed step (the
-    right foot lands left of the left foot); with the MLP every executed plan point keeps the learned
-    clearance >= clearance_min, and the executed swing, checked densely on the trace, too."""
-    mpc = StlMpc(gait, MpcConfig(collision=collision), doc=doc)
+def test_inward_push_recovered_with_a_crossed_step_and_clear_legs(gait, doc, verdict_doc):
+    """``stlc walk --controller stl-mpc --collision mlp --push 300,60,0.25,0.1``: recovered with a
+    crossed step (the right foot lands left of the left foot), which ALIP, never crossing, cannot
+    take; every executed plan point keeps the learned clearance >= clearance_min, and the executed
+    swing, checked densely on the trace with the executed steps' durations, too."""
+    push = Push(300.0, 60.0, 0.25, 0.1)
+    mpc = StlMpc(gait, MpcConfig(collision="mlp"), doc=doc)
     checked = []
 
     def on_tick(state, cmd):
-        if cmd.plan is not None and cmd.status.startswith("solved") and collision == "mlp":
+        if cmd.plan is not None and cmd.status.startswith("solved"):
             checked.append((cmd.plan.z, cmd.plan.params))
 
-    res = simulate(mpc, gait, Push(300.0, 90.0, 0.5, 0.1), on_tick=on_tick)
-    v = evaluate_recovery(res, doc)
+    res = simulate(mpc, gait, push, on_tick=on_tick)
+    v = evaluate_recovery(res, verdict_doc)
     assert v.success, v.reason
-    assert not res.collided
-    tr = res.trace.signals
-    kf = res.trace.keyframe_indices()
-    crossed = [-tr["stance"][a] * (tr["foot_y"][b] - tr["foot_y"][a]) < 0 for a, b in zip(kf[:-1], kf[1:])]
-    assert any(crossed)
-    if collision == "mlp":
-        g = _g(mpc)
-        clear = np.isclose(mpc._lbg, CLEARANCE_MIN)
-        worst = min(float(np.min(np.asarray(g(z, P)).ravel()[clear])) for z, P in checked)
-        assert worst >= CLEARANCE_MIN - 1e-4
-        c, _ = trace_clearance(res, gait)
-        assert np.min(c) >= CLEARANCE_MIN - 2e-3, np.min(c)
+    assert not res.collided and _crossed_steps(res) >= 1
+    assert v.rho_legs >= -1e-3
+    g = _g(mpc)
+    clear = np.isclose(mpc._lbg, CLEARANCE_MIN)
+    worst = min(float(np.min(np.asarray(g(z, P)).ravel()[clear])) for z, P in checked)
+    assert worst >= CLEARANCE_MIN - 1e-4
+    c, _ = trace_clearance(res, gait)
+    assert np.min(c) >= CLEARANCE_MIN - 2e-3, np.min(c)
+    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), verdict_doc).success
+
+
+@pytest.mark.slow
+def test_the_ellipse_crossed_step_is_judged_a_leg_contact(gait, verdict_doc, doc):
+    """``--collision ellipse --push 300,90,0.5,0.1``: the ellipse keeps the feet apart and "recovers"
+    with a crossed step by the old judge (loco.stl: feet only), but its legs pass through each other:
+    the learned clearance on the executed swing (computed here from the executed steps' durations,
+    independently of the trace's swing_z) is -0.077 m, so the verdict (recovery.stl) is leg contact,
+    with robustness that clearance minus clearance_min (the worst point is a crossed double support,
+    swing height ~0 both ways)."""
+    res = simulate(StlMpc(gait, MpcConfig(collision="ellipse"), doc=doc), gait, Push(300.0, 90.0, 0.5, 0.1))
+    assert not res.collided and _crossed_steps(res) >= 1
+    assert evaluate_recovery(res, doc).success
+    c, _ = trace_clearance(res, gait)
+    assert np.min(c) < -0.05
+    v = evaluate_recovery(res, verdict_doc)
+    assert not v.success and v.reason.startswith("leg contact (learned clearance)")
+    assert v.rho_legs == pytest.approx(np.min(c) - CLEARANCE_MIN, abs=5e-3)
 
 
 @pytest.mark.slow

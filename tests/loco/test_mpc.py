@@ -259,21 +259,23 @@ def test_fatrop_keeps_its_options_after_a_pinned_touchdown(gait, doc):
         assert fatrop.stats()["iter_count"] <= 4, t_step
 
 
-def test_closed_loop_nominal_walk(mpc, gait, doc):
+def test_closed_loop_nominal_walk(mpc, gait, verdict_doc):
     r = simulate(mpc, gait, None, steps_after_push=4)
-    v = evaluate_recovery(r, doc)
+    v = evaluate_recovery(r, verdict_doc)
     assert not r.fallen and v.success
     s = mpc.stats
     assert s["ticks"] > 50 and s["fallback_alip"] == 0
     assert (s["solved"] + s["solved_backup"] + s["relaxed"]) / s["ticks"] >= 0.98
 
 
-def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, doc):
+def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, verdict_doc):
+    # judged with leg contact by the learned clearance: the ellipse's 150 N step keeps it >= 0.070 m
     push = Push(150.0, 90.0, 0.25)
-    alip = evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), doc)
-    ours = evaluate_recovery(simulate(mpc, gait, push), doc)
+    alip = evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), verdict_doc)
+    ours = evaluate_recovery(simulate(mpc, gait, push), verdict_doc)
     assert not alip.success
     assert ours.success, ours.reason
+    assert ours.rho_legs > 0.02
 
 
 @pytest.mark.slow
@@ -309,20 +311,20 @@ def test_inward_recovery_uses_a_crossed_leg_step(gait, doc):
 
 
 @pytest.mark.slow
-def test_late_backward_push_recovered_with_the_push_predicted(gait, doc):
+def test_late_backward_push_recovered_with_the_push_predicted(gait, doc, verdict_doc):
     """440 N x 0.1 s backwards at phase 0.75 of a left stance (above ALIP's 427 N limit in the sweep):
     the push is detected and predicted, and the walk recovers within two steps; with push handling
     off (disturbance_accel = 0) the same MPC chases the CoM with two 0.5 s steps and does not."""
     push = Push(440.0, 180.0, 0.75)
     mpc = StlMpc(gait, MpcConfig(), doc=doc)
     res = simulate(mpc, gait, push)
-    assert evaluate_recovery(res, doc).success
+    assert evaluate_recovery(res, verdict_doc).success
     assert mpc.stats["disturbed"] >= 3
-    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), doc).success
+    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, push), verdict_doc).success
     blind = StlMpc(gait, MpcConfig(disturbance_accel=0.0), doc=doc)
     res_blind = simulate(blind, gait, push)
     assert blind.stats["disturbed"] == 0
-    assert not evaluate_recovery(res_blind, doc).success
+    assert not evaluate_recovery(res_blind, verdict_doc).success
 
 
 def test_parameter_layout_covers_the_vector_and_round_trips(mpc):

@@ -12,7 +12,7 @@ from stlc.loco.reduced_sim import SIGNALS, Push, evaluate_recovery, simulate
 def test_trace_has_every_signal_on_a_uniform_grid(gait):
     r = simulate(AlipFootPlacement(gait), gait, None, steps_after_push=4)
     tr = r.trace
-    assert set(tr.signals) == set(SIGNALS)
+    assert set(tr.signals) == set(SIGNALS) | {"swing_z"}
     assert np.allclose(np.diff(tr.time), tr.dt)
     assert all(len(v) == len(tr) for v in tr.signals.values())
     # keyframe = 1 exactly at the first sample after each touchdown (and at t = 0)
@@ -26,6 +26,25 @@ def test_trace_has_every_signal_on_a_uniform_grid(gait):
         assert np.ptp(tr.signals["sigma_y"][a:b]) < 1e-9
     # the nominal ALIP gait stays on its orbit: 0.35 s steps
     np.testing.assert_allclose(np.diff(r.touchdown_times), gait.T, atol=1e-9)
+
+
+def test_swing_height_is_the_mpc_swing_profile_at_the_steps_progress(gait):
+    """swing_z = 16 h s^2 (1 - s)^2, h = MpcConfig.swing_height, s = t_step / (t_step + t_remaining):
+    the unpushed ALIP gait steps every T = 0.35 s exactly, so s = t_step / T; by hand, at s = 0.2
+    (t_step = 0.07 s) 16 * 0.09 * 0.04 * 0.64 = 0.036864 m, at mid-step (0.175 s) the apex 0.09 m, and
+    0 at every keyframe (the sample right after a touchdown)."""
+    from stlc.loco.mpc_config import MpcConfig
+    from stlc.loco.reduced_sim import SWING_HEIGHT
+
+    assert SWING_HEIGHT == MpcConfig().swing_height == 0.09
+    r = simulate(AlipFootPlacement(gait), gait, None, steps_after_push=4)
+    tr = r.trace.signals
+    z, ts = tr["swing_z"], tr["t_step"]
+    for t_step, expect in ((0.07, 0.036864), (0.175, 0.09), (0.28, 0.036864)):
+        at = np.isclose(ts, t_step, atol=1e-9)
+        assert at.sum() >= 4 and np.allclose(z[at], expect, atol=1e-12), t_step
+    assert np.all(z[r.trace.keyframe_indices()] == 0.0)
+    assert 0.0 <= z.min() and z.max() == pytest.approx(0.09)
 
 
 def test_push_changes_the_velocity_by_the_pendulum_response(gait):

@@ -32,9 +32,13 @@ def test_the_cassie_trace_columns_are_the_same_list():
     assert not set(trace.EXTRA_SIGNALS) & set(signal_names())
 
 
-def test_the_reduced_trace_records_exactly_the_spec_signals(gait):
+def test_the_reduced_trace_records_exactly_the_spec_signals(gait, verdict_doc):
+    from stlc.loco.reduced_sim import POINT_MASS_SIGNALS, TRACE_EXTRA
+
     r = simulate(AlipFootPlacement(gait), gait, None, steps_after_push=1)
-    assert tuple(r.trace.signals) == signal_names()
+    assert tuple(r.trace.signals) == signal_names() + TRACE_EXTRA == ("com_x",) + signal_names()[1:] + ("swing_z",)
+    # with the point mass' constants, every signal the verdict (recovery.stl) reads, and nothing else
+    assert set(r.trace.signals) | set(POINT_MASS_SIGNALS) == set(verdict_doc.signals)
 
 
 def _fake(threshold):
