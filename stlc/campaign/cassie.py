@@ -22,7 +22,7 @@ import numpy as np
 
 from .trials import cached, estimator, loco_doc, mpc_options
 
-__all__ = ["cassie_trial", "cassie_unpushed", "estimating_alip_class"]
+__all__ = ["cassie_run", "cassie_trial", "cassie_unpushed", "estimating_alip_class"]
 
 
 def estimating_alip_class():
@@ -92,7 +92,8 @@ def _config(view: dict, series_name: str, gait, push, duration: float):
 
     ms = view["model_settings"]
     return SimConfig(planner=view["series"][series_name]["controller"], speed=gait.v_des, duration=duration, push=push, com_height=gait.H,
-                     period=gait.T, width=gait.width, wbc=str(ms["wbc"]), check_spec=False)
+                     period=gait.T, width=gait.width, wbc=str(ms["wbc"]), check_spec=False,
+                     planner_latency=float(ms.get("planner_latency", 0.0)))
 
 
 def _model():
@@ -101,25 +102,37 @@ def _model():
     return cached(("cassie-model",), build_model)
 
 
-def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
-    """(verdict, extra) of one pushed walk on Cassie."""
-    from stlc.loco.limits import Recovery
+def cassie_run(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float,
+               record_frames=None, frame_dt: float | None = None):
+    """(:class:`stlc.sim.config.RunResult`, gait) of one pushed walk on Cassie (``record_frames``, called
+    every ``frame_dt``: a :class:`stlc.sim.render.FrameRecorder` for a video; rendering does not change
+    the run)."""
     from stlc.loco.push import Push
-    from stlc.sim.limits import judge_run
-    from stlc.sim.plant import SimulationUnstable
     from stlc.sim.run import simulate
 
     planner, gait = cassie_planner(view, series_name, digest)
     ms, proto = view["model_settings"], view["protocol"]
-    dur = float(proto["push_duration"])
-    push = Push(force, direction, phase, dur, after=float(ms["after"]))
+    push = Push(force, direction, phase, float(proto["push_duration"]), after=float(ms["after"]))
     cfg = _config(view, series_name, gait, push, float(ms["after"]) + float(ms["walk_after"]))
+    cfg.record_frames = record_frames
+    if frame_dt is not None:
+        cfg.frame_dt = frame_dt
+    return simulate(cfg, planner=planner, model=_model()), gait
+
+
+def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
+    """(verdict, extra) of one pushed walk on Cassie."""
+    from stlc.loco.limits import Recovery
+    from stlc.sim.limits import judge_run
+    from stlc.sim.plant import SimulationUnstable
+
     try:
-        r = simulate(cfg, planner=planner, model=_model())
+        r, gait = cassie_run(view, digest, series_name, direction, phase, force)
     except SimulationUnstable as exc:
         return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
+    ms = view["model_settings"]
     doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
-    verdict = judge_run(r, doc, dur)
+    verdict = judge_run(r, doc, float(view["protocol"]["push_duration"]))
     return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf)}
 
 

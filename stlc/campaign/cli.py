@@ -61,6 +61,9 @@ def add_parser(subparsers, formatter_class=argparse.ArgumentDefaultsHelpFormatte
                    help="walk each series unpushed: measured speed and step time (Cassie: the fitted region)")
     p.add_argument("--from-records", action="store_true",
                    help="simulate nothing: report the cells whose search the records in OUT complete")
+    p.add_argument("--no-videos", action="store_true",
+                   help="skip the video of each series' hardest recovered push (OUT/hardest_<series>.mp4: the cell "
+                        "with the largest confirmed limit, simulated again with the push drawn as an arrow)")
     p.add_argument("--out", default="campaign_out", metavar="DIR", help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run_campaign_cmd)
@@ -77,10 +80,10 @@ def _floats(option: str, text: str, lo: float, hi: float) -> tuple:
 class CampaignOptions:
     """The checked options of one campaign: the model's settings view, the cells, where to run."""
 
-    def __init__(self, view, cells, out, scheduler, workers, progress, unpushed=False, simulate=True):
+    def __init__(self, view, cells, out, scheduler, workers, progress, unpushed=False, simulate=True, videos=False):
         self.view, self.cells, self.out = view, cells, out
         self.scheduler, self.workers, self.progress, self.unpushed = scheduler, workers, progress, unpushed
-        self.simulate = simulate
+        self.simulate, self.videos = simulate, videos
 
 
 def parse_options(args, series_overrides=None) -> CampaignOptions:
@@ -129,8 +132,9 @@ def parse_options(args, series_overrides=None) -> CampaignOptions:
             raise option_error("E706", f"the Cassie model is not available: {exc}",
                                "set MENAGERIE_ROOT to a mujoco_menagerie checkout") from None
     cells = [Cell(s, float(d), float(p)) for s in series for p in phases for d in dirs]
+    simulate = not getattr(args, "from_records", False)
     return CampaignOptions(view, cells, args.out, scheduler, workers, not args.no_progress, bool(args.unpushed),
-                           not getattr(args, "from_records", False))
+                           simulate, videos=simulate and not getattr(args, "no_videos", True))
 
 
 def execute(opts: CampaignOptions):
@@ -163,6 +167,16 @@ def execute(opts: CampaignOptions):
     except OSError as exc:
         raise write_failed("the results to", opts.out, exc) from None
     print(text)
+    if opts.videos and rows:
+        from stlc.sim.render import VideoError
+
+        from .video import write_hardest_videos
+
+        try:
+            for path in write_hardest_videos(opts.view, rows, opts.out):
+                print(f"video of the hardest recovered push: {path}")
+        except (VideoError, OSError) as exc:   # the results above are written: say why there is no video
+            print(f"stlc: no video ({exc})", file=sys.stderr)
     return rows, res
 
 

@@ -100,7 +100,7 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
     if rho_up < 0:
         return verdict(False, f"did not stay upright (phi_upright robustness {rho_up:.3f})")
     if rho_legs < 0:
-        return verdict(False, f"leg contact (learned clearance): no_leg_contact robustness {rho_legs:.3f} m "
+        return verdict(False, f"leg contact (learned clearance): no_leg_contact robustness {rho_legs:.4f} m "
                        f"at t={t_legs:.3f} s")
     if rho_foot < 0:
         return verdict(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})")

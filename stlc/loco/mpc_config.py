@@ -33,11 +33,16 @@ class MpcConfig:
     # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
     # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
     # With "mlp" the solver is IPOPT with the structured exact derivatives of stlc.collision.swing
-    # (FATROP takes no user derivatives). The default stays "ellipse": the MLP's compiled tick is
-    # now within the 33 ms budget (CPU p95 27-31 ms, iteration cap mlp_max_iter) but still ~1.8x
-    # the ellipse's at the median (bench/README.md), and its reduced-model push limits are lower where
-    # the ellipse's recoveries are leg collisions by the learned clearance (the 90 deg inward push
-    # at phase 0.25: 150 vs 275 N; bench/README.md, issue 13).
+    # (FATROP takes no user derivatives). The default stays "ellipse": with leg contact judged by the
+    # learned clearance (stlc.loco.limits.judge_recovery, recovery.stl; session 7, protocol settings,
+    # phase 0.25) the MLP's inward limits are higher at 60 and 90 deg (323 / 188 N against the
+    # ellipse's 145 / 159 N, ALIP 145 / 127 N) but lower at 120 deg (122 against 169 N, ALIP 145 N):
+    # it fails 135 and 183 N (recovering 142-192 N) by 2 and 6 mm under clearance_min, so the
+    # confirmation scan falls back, while the ellipse's failures are interpenetration (-0.04 to
+    # -0.12 m). Those dips sit at the first sample after a touchdown: the double support is checked by
+    # the plan as its step's end knot with the old stance (learned clearance 0.027 m), but the trace
+    # labels it with the new stance, where the same posture gives 0.012-0.018 m; the plan does not
+    # check that labelling. Its compiled tick is also ~1.8x the ellipse's at the median.
     collision: str = "ellipse"
     clearance_min: float = 0.02    # [m], specs/loco/collision.stl
     # interior points per knot interval (plus its end knot); 3 cover 15 cm of swing travel per

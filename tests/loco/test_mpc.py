@@ -2,6 +2,7 @@
 fall-back chain, and closed-loop recovery against the ALIP baseline."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -285,29 +286,38 @@ def test_stl_mpc_recovers_an_inward_push_that_alip_does_not(mpc, gait, verdict_d
                                              (0, 0.75), (30, 0.75), (90, 0.75), (180, 0.75), (210, 0.75),
                                              (330, 0.75)])
 def test_stl_mpc_withstands_at_least_the_alip_push(direction, phase, gait):
+    """The default STL-MPC (the ellipse) against ALIP, both judged by recovery.stl (leg contact by the
+    learned clearance included). Where the ellipse's stronger recoveries are crossings through the
+    other leg (LEG_CONTACT_CELLS, session 7: 90 deg 175 vs ALIP 212.5 N, first failure -0.052 m;
+    210 deg 262.5 vs 375 N, -0.112 m; by the feet-only judge they were >= ALIP's) it stays below ALIP,
+    failing by leg contact; the MPC with the learned constraint is not: at 210 deg it survives f_max
+    (at 90 deg, 250 N >= 212.5 N by the same bisection, 76 s: not run here)."""
     from stlc.loco.sweep import SweepConfig, max_recoverable_force
 
-    cfg = SweepConfig(directions=(direction,), phases=(phase,), iterations=5, f_max=400.0, workers=1)
+    cfg = SweepConfig(directions=(direction,), phases=(phase,), iterations=5, f_max=400.0, workers=1,
+                      collision="ellipse")
     ours = max_recoverable_force("stl-mpc", direction, phase, cfg, gait)
     base = max_recoverable_force("alip", direction, phase, cfg, gait)
-    assert ours.max_force >= base.max_force - cfg.f_max / 2 ** cfg.iterations
+    step = cfg.f_max / 2 ** cfg.iterations
+    if (direction, phase) in LEG_CONTACT_CELLS and ours.max_force < base.max_force - step:
+        assert ours.reason_above.startswith("leg contact (learned clearance)"), ours.reason_above
+        if (direction, phase) == (210, 0.75):
+            mlp = max_recoverable_force("stl-mpc", direction, phase, replace(cfg, collision="mlp"), gait)
+            assert mlp.max_force >= base.max_force - step, mlp
+        return
+    assert ours.max_force >= base.max_force - step
     if (direction, phase) == (90, 0.25):   # inward lateral: clearly larger
         assert ours.max_force >= 1.2 * base.max_force
 
 
-@pytest.mark.slow
-def test_inward_recovery_uses_a_crossed_leg_step(gait, doc):
-    """300 N x 0.1 s to the left at mid left stance: the STL-MPC recovers with a crossed step (the
-    right foot lands left of the left foot), which ALIP, never crossing, cannot take."""
-    mpc = StlMpc(gait, MpcConfig(), doc=doc)
-    res = simulate(mpc, gait, Push(300.0, 90.0, 0.5))
-    assert evaluate_recovery(res, doc).success
-    tr = res.trace.signals
-    kf = res.trace.keyframe_indices()
-    crossed = [-tr["stance"][a] * (tr["foot_y"][b] - tr["foot_y"][a]) < 0 for a, b in zip(kf[:-1], kf[1:])]
-    assert any(crossed)
-    assert not res.collided
-    assert not evaluate_recovery(simulate(AlipFootPlacement(gait), gait, Push(300.0, 90.0, 0.5)), doc).success
+#: cells where the ellipse's crossings beyond ALIP's limit are leg contacts by the learned clearance
+LEG_CONTACT_CELLS = {(90, 0.75), (210, 0.75)}
+
+
+# The crossed-leg step: tests/loco/test_collision_mpc.py (300 N at 60 deg, phase 0.25: recovered with a
+# crossed step and clear legs by the learned clearance, not by ALIP; the ellipse's crossed step at
+# 300 N, 90 deg, phase 0.5 -- this file's test before the verdict counted leg contact -- is a leg
+# contact by the learned clearance, -0.077 m).
 
 
 @pytest.mark.slow

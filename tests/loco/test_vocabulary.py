@@ -123,3 +123,24 @@ def test_one_push_for_both_simulators():
     from stlc.loco.reduced_sim import Push as ReducedPush
 
     assert ReducedPush is Push
+
+
+def test_the_sweep_and_the_campaign_judge_with_the_same_spec(gait):
+    """The reduced sweep's verdict spec is the campaign's protocol.spec (recovery.stl), which counts
+    leg contact by the learned clearance and staying upright; a series without a collision model
+    gets MpcConfig's default in both."""
+    from pathlib import Path
+
+    from stlc.campaign.settings import load_settings, model_settings
+    from stlc.campaign.trials import mpc_options
+    from stlc.loco import sweep
+    from stlc.loco.mpc_config import MpcConfig
+    from stlc.loco.spec import SPEC_DIR, resolve_spec_path
+
+    settings = load_settings()
+    assert Path(resolve_spec_path(settings["protocol"]["spec"])).resolve() == \
+        (SPEC_DIR / sweep.RECOVERY_SPEC_FILE).resolve()
+    assert {"no_leg_contact", "phi_upright", "phi_loco"} <= set(sweep._spec(gait).all_specs)
+    view = model_settings(settings, "reduced")
+    assert mpc_options(view, {"controller": "stl-mpc"})["collision"] == MpcConfig().collision
+    assert sweep.SweepConfig().collision == MpcConfig().collision
