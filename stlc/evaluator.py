@@ -27,7 +27,7 @@ What is planned once:
 Under the standard semantics the common steps skip the rule chain (rule -> semantics -> array op):
 ``a + b``, ``a - b``, ``a * b``, ``-a`` and ``not`` are the operator itself, ``and``/``or`` one
 ``np.minimum``/``np.maximum`` per operand, and a window ``[lo, hi]`` over ``x`` is evaluated on the
-part of ``x`` it reads, straight into the result: for ``always``/``eventually``
+part of ``x`` it reads, straight into the result: for ``always`` (``eventually``: max)
 
 .. math:: y_k = \min_{j \in [k+lo,\, k+hi] \cap [0, N)} x_j = (\text{window } [0, hi-lo] \text{ of } x_{lo:})_k
           \quad (k < N - lo), \qquad y_k = \text{identity} \quad (k \ge N - lo),
@@ -58,11 +58,7 @@ from .semantics import Semantics, Standard
 _F64 = np.dtype(np.float64)
 _PROPAGATING_CALLS = ("abs", "min", "max")   # NaN in iff NaN in an argument; sqrt and externs are not
 _OPERATORS = {"+": operator.add, "-": operator.sub, "*": operator.mul}   # ArrayOps' add, sub, mul
-_WINDOWS = {ir.Always: "min", ir.Historically: "min", ir.Eventually: "max", ir.Once: "max"}
-
-
-class _Planned(Lowering):
-    """The lowering whose rules the evaluator calls with the operands' values (``apply_X``)."""
+WINDOWS = {ir.Always: "min", ir.Historically: "min", ir.Eventually: "max", ir.Once: "max"}
 
 
 def may_be_nan(nodes) -> set:
@@ -171,7 +167,7 @@ class Evaluator:
             elif isinstance(node, ir.ParamRef):
                 self._constants.append((i, self.params[node.name]))
             else:
-                self._steps.append((i, _rule(node), node, tuple(slot[c] for c in operands(node))))
+                self._steps.append((i, rule_of(node), node, tuple(slot[c] for c in operands(node))))
         standard = type(semantics) is Standard
         maybe = may_be_nan(spec.nodes)
         self._root = slot[spec.formula]
@@ -183,7 +179,7 @@ class Evaluator:
         kernels = [standard and standard_kernel(node, apply) for _, apply, node, _ in self._steps]
         # the root's value is a fresh float64 array if its kernel is a ufunc or a window (no alias of
         # a signal to copy away): only its shape is checked
-        self._fresh_root = any(i == self._root and kernel and isinstance(node, (ir.And, ir.Or, *_WINDOWS))
+        self._fresh_root = any(i == self._root and kernel and isinstance(node, (ir.And, ir.Or, *WINDOWS))
                                for (i, _, node, _), kernel in zip(self._steps, kernels))
         self._steps = [(i, kernel or _chain(apply, node), kids, node in maybe,
                         tuple(k for k in set(kids) if last_use[k] == s and k not in keep))
@@ -192,7 +188,7 @@ class Evaluator:
         self._normalise_zero = self._check_output or spec.formula in may_be_negative_zero(spec.nodes, self.params)
         self._min_length = spec.horizon + 1 if math.isfinite(spec.horizon) else 0   # E403 below it
         self._names = spec.signals
-        self._lowering = _Planned(NumpyOps(0), semantics, (), self.params, self.functions)
+        self._lowering = Lowering(NumpyOps(0), semantics, (), self.params, self.functions)
 
     def __repr__(self) -> str:
         return f"<Evaluator of spec '{self.spec.name}' at dt = {self.spec.dt:g} s, {self.semantics}>"
@@ -203,7 +199,7 @@ class Evaluator:
             arrays, n, batch = self._read(signals, check_horizon)
             lowering = self._lowering
             if lowering.ops.n != n:   # the rules keep no state but the length: one per length in a row
-                lowering = self._lowering = _Planned(NumpyOps(n), self.semantics, (), self.params, self.functions)
+                lowering = self._lowering = Lowering(NumpyOps(n), self.semantics, (), self.params, self.functions)
             values: list[Any] = [None] * len(self._nodes)
             for i, value in self._constants:
                 values[i] = value
@@ -330,7 +326,7 @@ def standard_kernel(node: ir.Node, apply: Callable):
         if len(node.args) == 2:
             return lambda lowering, a, b: ufunc(a, b)
         return lambda lowering, *args: _fold(ufunc, args)
-    kind = _WINDOWS.get(type(node))
+    kind = WINDOWS.get(type(node))
     if kind is not None:
         return _window_kernel(node, apply, kind)
     return None
@@ -373,10 +369,11 @@ def _window_kernel(node: ir.Temporal, apply: Callable, kind: str) -> Callable:
     return run
 
 
-def _rule(node: ir.Node) -> Callable:
-    """The ``apply_X`` rule of ``node``'s class, found through the MRO as ``Lowering.lower`` does."""
+def rule_of(node: ir.Node) -> Callable:
+    """The ``apply_X`` rule of :class:`stlc.lowering.Lowering` for ``node``'s class, found through the
+    MRO as ``Lowering.lower`` finds ``lower_X``: ``rule(lowering, node, *operand_values)``."""
     for cls in type(node).__mro__:
-        rule = getattr(_Planned, "apply_" + cls.__name__, None)
+        rule = getattr(Lowering, "apply_" + cls.__name__, None)
         if rule is not None:
             return rule
     raise TypeError(f"no lowering rule for {type(node).__name__}")  # pragma: no cover - tests cover every class

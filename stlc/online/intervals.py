@@ -22,9 +22,11 @@ else ``[-inf, +inf]`` (data no longer held: sound, only wider). ``W = latency + 
 leaves keeps every pending interval as tight as the whole trace would; an unbounded past window above
 a delayed node is capped at ``W = 2 latency + 64`` samples.
 
-Cost: one interval lowering over ``W`` samples per call (``O(W)`` numpy work per window, a few ms
-for ``W ~ 1000`` on a busy 2-core machine), on demand: the per-sample update only appends one tuple of
-the leaves' values. (A per-sample incremental RoSI, as mstlo's, would be cheaper to call every sample.)
+:func:`pending_intervals` is the definition, written for clarity (the generic padded scans, the
+memoised walk, the record converted whole on each call). The monitor asks
+:class:`stlc.online.pending.PendingIntervals`, which returns the same list at a fraction of the cost
+(the new rows only, a planned walk, the numpy monitor's window and until kernels); the tests compare
+the two after every sample. The per-sample update only appends one tuple of the leaves' values.
 """
 
 from __future__ import annotations

@@ -18,7 +18,8 @@ from ..trace import (
 from .blocks import BlockKernel, numpy_block, vectorisable
 from .codegen import Program
 from .compiler import Compiler
-from .intervals import leaves_of, pending_intervals, record_length
+from .intervals import leaves_of, record_length
+from .pending import PendingIntervals
 from .windows import InlineWindow, suffix_extremum
 
 INF = math.inf
@@ -95,6 +96,7 @@ class OnlineMonitor:
         self.intervals = bool(intervals)
         self._leaves = leaves_of(comp.top) if intervals else []
         self._record: deque = deque(maxlen=record_length(comp.top) if intervals else 1)
+        self._rosi = PendingIntervals(self.formula, self._leaves, self._record.maxlen) if intervals else None
         self._decided: set = set()
         ns["_rec"] = self._record.append
         ns["_materialise"] = self._materialise
@@ -245,7 +247,7 @@ class OnlineMonitor:
         samples): the final value of sample ``k`` lies in ``[lo, hi]`` whatever the trace does next
         (any values, any length; :mod:`stlc.online.intervals`). Needs ``intervals=True``; standard
         semantics. ``[]`` after :meth:`finish`."""
-        return [(self.time_of(k), lo, hi) for k, lo, hi in self._pending()]
+        return self._pending(self._state()[1])
 
     def verdicts(self) -> list[tuple[float, bool, float, float]]:
         """Eager verdicts that became known since the last call: ``(t_k, satisfied, lo, hi)`` for each
@@ -262,12 +264,13 @@ class OnlineMonitor:
         self._decided = {k for k in decided if k >= oldest}
         return out
 
-    def _pending(self) -> list[tuple[int, float, float]]:
+    def _pending(self, t0: float | None = None) -> list[tuple[float, float, float]]:
+        """``(k, lo, hi)`` per pending sample ``k``; with ``t0``, ``(time_of(k), lo, hi)``."""
         if not self.intervals:
             raise ValueError("build the monitor with intervals=True to get the intervals of pending samples")
         if self._finished:
             return []
-        return pending_intervals(self.formula, self._leaves, self._record, self.samples, self.latency)
+        return self._rosi(self._record, self.samples, self.latency, t0, self.dt)
 
     # ---- memory
     def buffer_sizes(self) -> list[tuple[str, list[int], int]]:
