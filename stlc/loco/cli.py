@@ -19,6 +19,7 @@ import math
 import os
 import sys
 
+from .mpc_config import MpcConfig
 from .options import choice, guarded, integer, number, option_error, report, writable_dir, write_failed
 
 COLLISION_MODELS = ("mlp", "ellipse")   # = stlc.loco.nlp.COLLISION_MODELS (kept import-cheap here)
@@ -50,20 +51,22 @@ def add_walk_parser(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser("walk", help="walk the reduced-order LIPM model under a push (STL-MPC or ALIP)",
                               description="Simulate point-mass LIPM walking with a push and check the trace "
-                                          "against specs/loco/loco.stl.", formatter_class=_Help)
+                                          "against the push-recovery verdict, specs/loco/recovery.stl.", formatter_class=_Help)
     p.add_argument("--controller", choices=("stl-mpc", "alip"), default="stl-mpc",
                    help="foot-placement controller (stl-mpc: a first run compiles its NLP to C, ~1 min)")
     p.add_argument("--push", metavar=PUSH_METAVAR, default=None,
                    help=PUSH_HELP + "; on the CoM, in the third stance (the same form as stlc sim --push)")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC: forbid crossed-leg steps")
-    p.add_argument("--collision", default="ellipse", metavar="MODEL", help=COLLISION_HELP)
+    p.add_argument("--collision", default=MpcConfig.collision, metavar="MODEL", help=COLLISION_HELP)
     p.add_argument("--steps-after", type=int, default=5, metavar="N",
                    help="stop N touchdowns after the push ends (without a push: N touchdowns after the "
                         "third stance); the same option as stlc sim --steps-after")
     p.add_argument("--duration", type=float, default=6.0, metavar="T",
                    help=f"longest walking time [s], in (0, {WALK_DURATION_MAX:g}]; the same option as "
                         "stlc sim --duration")
-    p.add_argument("--spec", default=None, metavar="FILE", help="spec file (default specs/loco/loco.stl)")
+    p.add_argument("--spec", default=None, metavar="FILE",
+                   help="verdict spec file (default specs/loco/recovery.stl, the campaign's: phi_loco, staying "
+                        "upright, no leg contact by the learned clearance; specs/loco/loco.stl judges phi_loco alone)")
     p.add_argument("--param", action="append", default=[], metavar="K=V", help="override a spec param (repeatable)")
     p.add_argument("--out", default="walk_out", metavar="DIR", help="output directory (trace.csv, walk.png)")
     p.add_argument("--no-plots", action="store_true", help="skip walk.png")
@@ -92,7 +95,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--controllers", default="stl-mpc,alip",
                    help="comma-separated series: stl-mpc, alip, alip-estimate (ALIP with the MPC's push estimate)")
     p.add_argument("--no-cross", action="store_true", help="STL-MPC without crossed-leg steps")
-    p.add_argument("--collision", default="ellipse", metavar="MODEL", help=COLLISION_HELP)
+    p.add_argument("--collision", default=MpcConfig.collision, metavar="MODEL", help=COLLISION_HELP)
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="worker processes of the local Dask cluster")
     p.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (sweep.csv, spider.png)")
@@ -143,7 +146,11 @@ def run_walk(args) -> int:
                     "E703", f"the push would not fit in the walk: it starts at about t = {start:.2f} s (phase "
                     f"{push.phase:g} of the third stance) and lasts {push.duration:g} s, but --duration is "
                     f"{duration:g} s", f"use --duration {math.ceil(start + push.duration + 2.0):g} or more")
-        doc = load_loco_spec(gait, args.spec, params)   # SpecError: rendered by the main CLI, exit 2
+        from .spec import SPEC_DIR
+        from .sweep import RECOVERY_SPEC_FILE
+
+        # SpecError: rendered by the main CLI, exit 2
+        doc = load_loco_spec(gait, args.spec or SPEC_DIR / RECOVERY_SPEC_FILE, params)
         _mpc_note(args.controller)
         ctrl = make_controller(args.controller, gait, allow_cross=not args.no_cross, collision=collision)
     except ImportError as exc:
@@ -169,6 +176,8 @@ def run_walk(args) -> int:
     report_ = {
         "controller": args.controller, "push": args.push, "recovered": verdict.success, "reason": verdict.reason,
         "phi_loco_after_push": verdict.rho_loco_after_push, "phi_foot": verdict.rho_foot,
+        "phi_upright": None if math.isnan(verdict.rho_upright) else verdict.rho_upright,
+        "no_leg_contact": None if math.isnan(verdict.rho_legs) else verdict.rho_legs,
         "phi_step_at_keyframes": verdict.riem_at_keyframes, "steps": len(res.touchdown_times),
         "trace": trace_path, "plot": plot_path, "controller_stats": stats,
     }
@@ -180,6 +189,10 @@ def run_walk(args) -> int:
         print(f"  phi_loco at the end of the push: {verdict.rho_loco_after_push:+.4f} "
               f"({'satisfied' if verdict.rho_loco_after_push >= 0 else 'violated'})")
         print(f"  always phi_foot: {verdict.rho_foot:+.4f}")
+        if not math.isnan(verdict.rho_upright):
+            print(f"  phi_upright: {verdict.rho_upright:+.4f}")
+        if not math.isnan(verdict.rho_legs):
+            print(f"  no_leg_contact (learned leg clearance, m): {verdict.rho_legs:+.4f}")
         print("  phi_step at the keyframes after the push: " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
         if stats.get("solve_ms_median") is not None:
             print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "

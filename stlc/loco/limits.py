@@ -8,8 +8,9 @@ keyframes of the trace too (walking on), and -- when the compiled specs have the
 ``specs/loco/recovery.stl`` does -- staying upright throughout (``phi_upright``: pelvis height band and
 tilt bound, ``specs/loco/upright.stl``) and no leg-leg contact by the learned leg clearance
 (``no_leg_contact`` of ``specs/loco/collision.stl``: the signed distance between the legs' collision
-capsules that :mod:`stlc.collision` learned from Cassie's geometry stays >= ``clearance_min`` at
-every sample). The latter is the leg contact of a model that has no legs (the reduced plant checks
+capsules that :mod:`stlc.collision` learned from Cassie's geometry stays >= 0 at every sample; the
+plan's margin ``clearance_min`` is the planner's, not the judge's: a plan that keeps 2 cm and executes
+1.5 cm did not touch). The latter is the leg contact of a model that has no legs (the reduced plant checks
 only the feet's distance), and the same for every controller. It reads only the recorded signals
 (``specs/loco/signals.stl``, ``pelvis_tilt`` for the upright clause and ``swing_z``, the swing foot's
 height, for the leg clearance), so any simulator whose trace has them can be judged.

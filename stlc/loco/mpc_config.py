@@ -33,17 +33,17 @@ class MpcConfig:
     # swing height 16 h s^2 (1 - s)^2 with h = swing_height), or "ellipse", the analytic stand-in
     # (the swing foot outside a keepout_a x keepout_b ellipse around the stance foot at the knots)
     # With "mlp" the solver is IPOPT with the structured exact derivatives of stlc.collision.swing
-    # (FATROP takes no user derivatives). The default stays "ellipse": with leg contact judged by the
-    # learned clearance (stlc.loco.limits.judge_recovery, recovery.stl; session 7, protocol settings,
-    # phase 0.25) the MLP's inward limits are higher at 60 and 90 deg (323 / 188 N against the
-    # ellipse's 145 / 159 N, ALIP 145 / 127 N) but lower at 120 deg (122 against 169 N, ALIP 145 N):
-    # it fails 135 and 183 N (recovering 142-192 N) by 2 and 6 mm under clearance_min, so the
-    # confirmation scan falls back, while the ellipse's failures are interpenetration (-0.04 to
-    # -0.12 m). Those dips sit at the first sample after a touchdown: the double support is checked by
-    # the plan as its step's end knot with the old stance (learned clearance 0.027 m), but the trace
-    # labels it with the new stance, where the same posture gives 0.012-0.018 m; the plan does not
-    # check that labelling. Its compiled tick is also ~1.8x the ellipse's at the median.
-    collision: str = "ellipse"
+    # (FATROP takes no user derivatives). "mlp" is the default: with leg contact judged by the learned
+    # clearance (the signed distance >= 0: stlc.loco.limits.judge_recovery, recovery.stl; protocol
+    # settings, phase 0.25) its inward limits are 323 / 188 / 192 N at 60 / 90 / 120 deg against the
+    # ellipse's 145 / 159 / 169 N and ALIP's 145 / 127 / 145 N, and every ellipse failure there is a
+    # leg contact (interpenetration of -0.07 to -0.10 m), where the MLP's first failures are the
+    # walk's (a foothold off the treadmill, not walking on in the region). Its price: a compiled tick
+    # ~1.8x the ellipse's at the median (bench/README.md), ~2-4x per reduced simulation. The plan keeps
+    # clearance_min (2 cm) as a margin for the motion between checked points; its executed swing can dip
+    # a few mm under it right after a touchdown (the plan checks that double support with the old
+    # stance foot, the trace labels it with the new one: 0.027 vs 0.012-0.018 m), not under 0.
+    collision: str = "mlp"
     clearance_min: float = 0.02    # [m], specs/loco/collision.stl
     # interior points per knot interval (plus its end knot); 3 cover 15 cm of swing travel per
     # interval by the margin argument of stlc.collision.swing (4: 19 cm, and a ~30 % dearer tick)

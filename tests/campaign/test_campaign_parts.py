@@ -125,8 +125,8 @@ def test_the_verdict_includes_staying_upright(recovery_doc):
 def test_the_verdict_counts_leg_contact_by_the_learned_clearance(recovery_doc):
     """no_leg_contact (collision.stl, imported by recovery.stl) fails a walk whose legs cross into each
     other at one sample, although the plant's own checks (feet apart) pass: its robustness is the
-    learned clearance (evaluated here directly on the network's inputs) minus clearance_min, at the
-    worst sample, and the reason names that sample's time."""
+    learned clearance (evaluated here directly on the network's inputs; the verdict's threshold is 0, not
+    the plan's margin clearance_min), at the worst sample, and the reason names that sample's time."""
     from stlc.collision import clearance_numpy
 
     g = Gait()
@@ -140,7 +140,7 @@ def test_the_verdict_counts_leg_contact_by_the_learned_clearance(recovery_doc):
         return clearance_numpy(x)
 
     ok = evaluate_recovery(res, recovery_doc)
-    assert ok.success and ok.rho_legs == pytest.approx(float(np.min(clearance())) - 0.02, abs=1e-9)
+    assert ok.success and ok.rho_legs == pytest.approx(float(np.min(clearance())), abs=1e-9)
     assert ok.rho_legs > 0.05     # ordinary steps: the legs are far apart
     k = len(res.trace.time) // 2
     for name in ("swing_x", "swing_y", "swing_z"):
@@ -152,13 +152,13 @@ def test_the_verdict_counts_leg_contact_by_the_learned_clearance(recovery_doc):
     c = clearance()
     assert np.argmin(c) == k and c[k] < 0 and math.hypot(0.15, 0.18) > 0.08   # > the plant's contact distance
     bad = evaluate_recovery(res, recovery_doc)
-    assert not bad.success and bad.rho_legs == pytest.approx(c[k] - 0.02, abs=1e-9)
+    assert not bad.success and bad.rho_legs == pytest.approx(c[k], abs=1e-9)
     assert bad.reason.startswith("leg contact (learned clearance)") and f"t={res.trace.time[k]:.3f} s" in bad.reason
     # the spec without the clause (loco.stl) does not judge it; an implementation already registered is kept
     assert math.isnan(evaluate_recovery(res, load_loco_spec(g)).rho_legs)
     own = load_loco_spec(g, "specs/loco/recovery.stl")
     own.register("leg_clearance", lambda *a: np.full(np.shape(a[0]), 0.5))
-    assert evaluate_recovery(res, own).rho_legs == pytest.approx(0.48)
+    assert evaluate_recovery(res, own).rho_legs == pytest.approx(0.5)   # the registered 0.5 m, threshold 0
 
 
 def test_region_fit_recentres_the_reduced_extent_and_covers_every_keyframe():

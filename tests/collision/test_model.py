@@ -113,10 +113,13 @@ def test_spec_numpy_and_casadi_agree():
     rho_np = doc.robustness("no_leg_contact", tr, dt=0.05)
     rho_ca = doc.robustness("no_leg_contact", {k: ca.DM(v) for k, v in tr.items()}, dt=0.05, backend="casadi")
     np.testing.assert_allclose(np.array(ca.DM(rho_ca)).ravel(), np.asarray(rho_np).ravel(), atol=1e-10)
-    # the robustness at sample 0 of `always` is the worst clearance minus the margin
+    # the robustness at sample 0 of `always`: the worst clearance (the verdict, no_leg_contact), and the
+    # worst clearance minus the plan's margin (clear_with_margin)
     c = leg_clearance_numpy(tr["swing_x"] - tr["foot_x"], tr["swing_y"] - tr["foot_y"], tr["swing_z"],
                             tr["com_x"] - tr["foot_x"], tr["com_y"] - tr["foot_y"], tr["pelvis_z"], tr["stance"])
-    assert np.asarray(rho_np).ravel()[0] == pytest.approx(c.min() - 0.02, abs=1e-12)
+    assert np.asarray(rho_np).ravel()[0] == pytest.approx(c.min(), abs=1e-12)
+    margin = np.asarray(doc.robustness("clear_with_margin", tr, dt=0.05)).ravel()[0]
+    assert margin == pytest.approx(c.min() - 0.02, abs=1e-12)
 
 
 def test_spec_casadi_symbolic_gradient():

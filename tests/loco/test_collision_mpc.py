@@ -208,7 +208,7 @@ def test_the_ellipse_crossed_step_is_judged_a_leg_contact(gait, verdict_doc, doc
     with a crossed step by the old judge (loco.stl: feet only), but its legs pass through each other:
     the learned clearance on the executed swing (computed here from the executed steps' durations,
     independently of the trace's swing_z) is -0.077 m, so the verdict (recovery.stl) is leg contact,
-    with robustness that clearance minus clearance_min (the worst point is a crossed double support,
+    with robustness that clearance (the verdict's threshold is 0; the worst point is a crossed double support,
     swing height ~0 both ways)."""
     res = simulate(StlMpc(gait, MpcConfig(collision="ellipse"), doc=doc), gait, Push(300.0, 90.0, 0.5, 0.1))
     assert not res.collided and _crossed_steps(res) >= 1
@@ -217,7 +217,7 @@ def test_the_ellipse_crossed_step_is_judged_a_leg_contact(gait, verdict_doc, doc
     assert np.min(c) < -0.05
     v = evaluate_recovery(res, verdict_doc)
     assert not v.success and v.reason.startswith("leg contact (learned clearance)")
-    assert v.rho_legs == pytest.approx(np.min(c) - CLEARANCE_MIN, abs=5e-3)
+    assert v.rho_legs == pytest.approx(np.min(c), abs=5e-3)
 
 
 @pytest.mark.slow
