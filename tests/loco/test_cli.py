@@ -62,11 +62,11 @@ def test_alip_only_sweep_writes_csv_and_spider(tmp_path, capsys):
     assert (tmp_path / "spider.png").stat().st_size > 0
 
 
-def test_collision_option_has_help_and_defaults_to_the_ellipse():
+def test_collision_option_has_help_and_defaults_to_the_learned_clearance():
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers()
     for p in (cli.add_walk_parser(sub), cli.add_sweep_parser(sub)):
         text = " ".join(p.format_help().split())
-        assert "--collision MODEL" in text and "(default: ellipse)" in text and "mlp" in text
-    args = parser.parse_args(["walk", "--collision", "mlp"])
-    assert args.collision == "mlp"
+        assert "--collision MODEL" in text and "(default: mlp)" in text and "ellipse" in text
+    args = parser.parse_args(["walk", "--collision", "ellipse"])
+    assert args.collision == "ellipse"
