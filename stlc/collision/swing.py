@@ -94,12 +94,14 @@ def structured_derivatives(z, P, f, g_rows, groups, kappa: float, weights=None):
     and G_k symbols standing for w_k and dh/dx(x_k), put in afterwards; the network's curvature and
     the soft-min's are added as the products above, times the row's multiplier. casadi never
     differentiates the network; it is evaluated once per point (value, value and gradient, or value,
-    gradient and Hessian)."""
+    gradient and Hessian). H_k is only the block of the inputs that move with z (the rows of J_k
+    that are not structurally zero; :func:`stlc.collision.derivatives.clearance_hessian_function`):
+    the rest of J_k^T H_k J_k is multiplied by exact zeros."""
     import casadi as ca
 
-    from .derivatives import clearance_functions
+    from .derivatives import clearance_functions, clearance_hessian_function
 
-    value, gradient, hessian = clearance_functions(weights)
+    value, gradient, _ = clearance_functions(weights)
     if len(groups) != sum(e is None for e in g_rows):
         raise ValueError(f"{sum(e is None for e in g_rows)} clearance rows but {len(groups)} query groups")
     queries = [q for grp in groups for q in grp]
@@ -144,15 +146,18 @@ def structured_derivatives(z, P, f, g_rows, groups, kappa: float, weights=None):
     vals, grads = [v for v, _ in vg], [gk for _, gk in vg]
     jac = put_in(jac_lin, vals, grads)
     g_of_vals = rows_with(lambda ks: soft_min([vals[k] for k in ks], kappa))
-    # hess_lag: value, gradient and Hessian once per point
-    vgh = [hessian(q) for q in queries]
+    # hess_lag: value, gradient and Hessian block once per point, one Function per set of moving inputs
+    Js = [ca.jacobian(q, z) for q in queries]
+    active = [tuple(m for m in range(6) if J[m, :].nnz()) for J in Js]
+    block = {a: clearance_hessian_function(a, weights) for a in sorted(set(active))}
+    vgh = [block[a](q) for a, q in zip(active, queries)]
     vals, grads = [v for v, _, _ in vgh], [gk for _, gk, _ in vgh]
     w = weights_of(vals)
     curvature = 0
     for r, ks in zip(at, members):
-        Js = {k: ca.jacobian(queries[k], z) for k in ks}
         for k in ks:
-            curvature += lam_g[r] * w[k] * ca.mtimes(Js[k].T, ca.mtimes(vgh[k][2], Js[k]))
+            Ja = Js[k][list(active[k]), :]
+            curvature += lam_g[r] * w[k] * ca.mtimes(Ja.T, ca.mtimes(vgh[k][2], Ja))
         if len(ks) > 1:
             v = {k: ca.mtimes(Js[k].T, grads[k]) for k in ks}
             mean = sum(w[k] * v[k] for k in ks)
