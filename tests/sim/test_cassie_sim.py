@@ -127,9 +127,12 @@ def test_stl_mpc_planner_plugs_into_the_same_interface(model):
     assert isinstance(planner, Planner)
     from stlc.sim.run import SimConfig, simulate
 
-    r = simulate(SimConfig(planner="stl-mpc", speed=0.6, duration=3.0, check_spec=False), planner=planner, model=model)
+    # 3.5 s of walking: the default MPC (the learned leg clearance) steps every ~0.42 s on Cassie, so
+    # at least 7 touchdowns with one to spare (3 s gave 6 or 7, the seventh ~0.03 s before the end)
+    r = simulate(SimConfig(planner="stl-mpc", speed=0.6, duration=3.5, check_spec=False), planner=planner, model=model)
     assert not r.fell, r.fall_reason
     assert len(r.steps) >= 7
+    assert all(0.25 <= s["duration"] <= 0.6 for s in r.steps[1:]), [s["duration"] for s in r.steps]
 
 
 @pytest.mark.slow
