@@ -9,7 +9,8 @@ a magenta arrow (:mod:`stlc.loco.style`).
   treadmill's edges (``phi_foot``'s bounds), and the arrow at the CoM while the push acts, its length
   proportional to the force.
 
-Written as ``OUT/hardest_<series>.mp4`` (``.gif`` when ``imageio-ffmpeg`` is missing), by
+4x slow motion (``SLOW``) from ``SLOW_BEFORE`` before the push (on Cassie: from its start) to
+``SLOW_AFTER`` after it. Written as ``OUT/hardest_<series>.mp4`` (``.gif`` when ``imageio-ffmpeg`` is missing), by
 :func:`stlc.sim.render.write_video`.
 """
 from __future__ import annotations
@@ -28,9 +29,14 @@ ARROW_M_PER_N = 0.002   # reduced top view: arrow length per newton [m]
 SLOW, SLOW_BEFORE, SLOW_AFTER = 4, 0.1, 0.3
 
 
+def slow_span(push_window) -> tuple:
+    """The simulated-time span shown in slow motion around a push (t_start, t_end)."""
+    return push_window[0] - SLOW_BEFORE, push_window[1] + SLOW_AFTER
+
+
 def frame_times(t0: float, t1: float, push_window, fps: float = FPS) -> np.ndarray:
-    """Simulated times of the video's frames on [t0, t1]: 1/fps apart, 1/(SLOW fps) around the push."""
-    a, b = push_window[0] - SLOW_BEFORE, push_window[1] + SLOW_AFTER
+    """Simulated times of the video's frames on [t0, t1]: 1/fps apart, 1/(SLOW fps) in :func:`slow_span`."""
+    a, b = slow_span(push_window)
     fine = np.arange(t0, t1 + 1e-9, 1.0 / (SLOW * fps))
     slow = (fine >= a) & (fine <= b)
     keep = slow | (np.arange(len(fine)) % SLOW == 0)
@@ -82,7 +88,7 @@ def reduced_frames(trace, push_window, force_xy, bounds: dict, title: str, fps: 
     y_lo, y_hi = bounds["tm_y_lo"], bounds["tm_y_hi"]
     frames = []
     f_mag = float(np.hypot(*force_xy))
-    slow_a, slow_b = push_window[0] - SLOW_BEFORE, push_window[1] + SLOW_AFTER
+    slow_a, slow_b = slow_span(push_window)
     for tk in frame_times(t[0], t[-1], push_window, fps):
         k = int(np.searchsorted(t, tk + 1e-9, side="right")) - 1
         ax.clear()
@@ -155,9 +161,9 @@ class _TimedRecorder:
     def __call__(self, model, data):
         f = data.xfrc_applied
         if self.slow is None and np.any(f[:, :3] != 0):
-            self.slow = (data.time - SLOW_BEFORE, data.time + self.dur + SLOW_AFTER)
-            # the frames just before the push, kept at the coarse rate so far, cannot be re-rendered: the
-            # slow span starts at the push
+            # the frames before the push went by at the coarse rate (a run cannot be rendered backwards):
+            # on Cassie the slow span starts at the push itself
+            self.slow = (data.time, data.time + self.dur + SLOW_AFTER)
         slow = self.slow is not None and self.slow[0] <= data.time <= self.slow[1]
         if slow or self.n % SLOW == 0:
             self.rec(model, data)

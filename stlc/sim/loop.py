@@ -357,12 +357,10 @@ class ClosedLoop(StartupPhases):
                 self.plan_times = list(self.remote.times)
                 self.plan_overruns = sum(1 for x in self.plan_times if x > self.plan_budget)
                 cpu += self.remote.cpu_time
-        finally:
+            return self.finish(wall, cpu)
+        finally:  # also on an error: no progress bar or planner process left behind
             if pbar is not None:
                 pbar.close()
-        try:
-            return self.finish(wall, cpu)
-        finally:
             if self.remote is not None:
                 self.remote.close()
 

@@ -16,7 +16,6 @@ from stlc.collision.model import (
     clearance_grad_numpy,
     clearance_numpy,
     clearance_torch,
-    init_weights,
 )
 from stlc.collision.swing import soft_min, structured_derivatives
 
@@ -25,15 +24,6 @@ def _queries(n=8, seed=5):
     rng = np.random.default_rng(seed)
     lo, hi = np.array([-0.6, -0.6, 0, -0.4, -0.4, 0.85]), np.array([0.6, 0.25, 0.15, 0.4, 0.2, 1.1])
     return lo + (hi - lo) * rng.random((n, 6))
-
-
-@pytest.fixture(params=["shipped", "random"])
-def weights(request):
-    if request.param == "shipped":
-        return None
-    w = init_weights((16, 8), seed=7, mean=np.full(6, 0.1), scale=np.full(6, 0.3))
-    w["b1"] = np.random.default_rng(1).normal(size=16)
-    return w
 
 
 def test_closed_form_hessian_matches_torch_and_casadi_autodiff(weights):

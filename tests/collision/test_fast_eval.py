@@ -11,17 +11,8 @@ from stlc.collision.derivatives import (
     clearance_hessian_function,
     clearance_hessian_numpy,
 )
-from stlc.collision.model import clearance_grad_numpy, clearance_numpy, init_weights
+from stlc.collision.model import clearance_grad_numpy, clearance_numpy
 from stlc.collision.swing import structured_derivatives
-
-
-@pytest.fixture(params=["shipped", "random"])
-def weights(request):
-    if request.param == "shipped":
-        return None
-    w = init_weights((16, 8), seed=3, mean=np.full(6, 0.1), scale=np.full(6, 0.3))
-    w["b1"] = np.random.default_rng(4).normal(size=16)
-    return w
 
 
 @pytest.mark.parametrize("active", [(0, 1, 2, 3, 4, 5), (0, 1, 3, 4), (0, 1, 2, 3, 4), (2,)])
