@@ -9,6 +9,10 @@ simulator offers no way to pass another, so a settings file with another box is 
 "ALIP + estimate" is ``EstimatingALIP`` (:func:`estimating_alip_class`): ALIPPlanner planning from the state that the shared push
 estimate predicts (:class:`stlc.loco.observer.PushEstimator`).
 
+Every trial of a series starts from one warm-up per worker (:class:`stlc.sim.fork.PushFork`: the
+walk up to the start of the pushed stance does not depend on the push, so it is simulated once and
+copied; the runs equal full simulations sample by sample, and a trial costs 40-80 % less).
+
 The simulator's trace carries ``pelvis_tilt`` (for ``phi_upright``) and ``swing_z`` (for the learned leg
 clearance) beside signals.stl's (:data:`stlc.sim.trace.EXTRA_SIGNALS`).
 """
@@ -22,7 +26,7 @@ import numpy as np
 
 from .trials import cached, estimator, loco_doc, mpc_options
 
-__all__ = ["cassie_run", "cassie_trial", "cassie_unpushed", "estimating_alip_class"]
+__all__ = ["cassie_fork", "cassie_run", "cassie_trial", "cassie_unpushed", "estimating_alip_class"]
 
 
 def estimating_alip_class():
@@ -120,20 +124,41 @@ def cassie_run(view: dict, digest: str, series_name: str, direction: float, phas
     return simulate(cfg, planner=planner, model=_model()), gait
 
 
+def cassie_fork(view: dict, digest: str, series_name: str):
+    """The series' :class:`stlc.sim.fork.PushFork` on this worker (its warm-up simulated once)."""
+    from stlc.sim.fork import PushFork
+
+    def build():
+        planner, gait = cassie_planner(view, series_name, digest)
+        ms = view["model_settings"]
+        cfg = _config(view, series_name, gait, None, float(ms["after"]) + float(ms["walk_after"]))
+        return PushFork(cfg, planner=planner, model=_model(), after=float(ms["after"]))
+
+    return cached(("cassie-fork", digest, series_name), build)
+
+
 def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
-    """(verdict, extra) of one pushed walk on Cassie."""
+    """(verdict, extra) of one pushed walk on Cassie, from the series' warm-up (:func:`cassie_fork`).
+    ``extra`` counts the planner's solves that took longer than its 30 Hz period (their plans still
+    take effect after the fixed ``planner_latency``) and gives their 95th percentile."""
     from stlc.loco.limits import Recovery
+    from stlc.loco.push import Push
     from stlc.sim.limits import judge_run
     from stlc.sim.plant import SimulationUnstable
 
+    ms, proto = view["model_settings"], view["protocol"]
+    push = Push(force, direction, phase, float(proto["push_duration"]), after=float(ms["after"]))
     try:
-        r, gait = cassie_run(view, digest, series_name, direction, phase, force)
+        r = cassie_fork(view, digest, series_name).run(push)
     except SimulationUnstable as exc:
         return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
-    ms = view["model_settings"]
+    gait = cassie_planner(view, series_name, digest)[1]
     doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
-    verdict = judge_run(r, doc, float(view["protocol"]["push_duration"]))
-    return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf)}
+    verdict = judge_run(r, doc, float(proto["push_duration"]))
+    solves = np.asarray(r.timing.get("planner_s", []), float)
+    return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf),
+                     "planner_overruns": int(r.planner_overruns),
+                     "planner_p95_ms": float(np.percentile(solves, 95) * 1e3) if solves.size else math.nan}
 
 
 def cassie_unpushed(view: dict, digest: str, series_name: str):

@@ -333,7 +333,10 @@ class ClosedLoop(StartupPhases):
             self.render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
         return True
 
-    def run(self) -> RunResult:
+    def run(self, start: int = 0) -> RunResult:
+        """Ticks ``start`` .. the end (``start`` > 0: a loop copied after tick ``start - 1``, see
+        :class:`stlc.sim.fork.PushFork`; wall and CPU time, and so the real-time factor, cover only
+        the simulated time from there)."""
         cfg = self.cfg
         pbar = None
         if cfg.progress:
@@ -343,9 +346,9 @@ class ClosedLoop(StartupPhases):
                 pbar = tqdm(total=round(cfg.settle + cfg.shift + 0.3 + cfg.duration, 1), unit="sim s", leave=False)
             except ImportError:
                 pbar = None
-        wall0, cpu0 = _time.perf_counter(), _time.process_time()
+        wall0, cpu0, sim0 = _time.perf_counter(), _time.process_time(), self.d.time
         try:
-            for k in range(self.n_total):
+            for k in range(start, self.n_total):
                 if not self.tick(k):
                     break
                 if pbar is not None and k % 2000 == 0 and k:
@@ -357,20 +360,23 @@ class ClosedLoop(StartupPhases):
                 self.plan_times = list(self.remote.times)
                 self.plan_overruns = sum(1 for x in self.plan_times if x > self.plan_budget)
                 cpu += self.remote.cpu_time
-            return self.finish(wall, cpu)
+            return self.finish(wall, cpu, self.d.time - sim0)
         finally:  # also on an error: no progress bar or planner process left behind
             if pbar is not None:
                 pbar.close()
             if self.remote is not None:
                 self.remote.close()
 
-    def finish(self, wall: float, cpu: float) -> RunResult:
+    def finish(self, wall: float, cpu: float, span: float | None = None) -> RunResult:
+        """The run's result; ``span``: the simulated time that ``wall`` and ``cpu`` cover (all of it by
+        default)."""
         sim_time = self.d.time
+        span = sim_time if span is None else span
         trace = {k: np.asarray(v, dtype=float) for k, v in self.trace.items()}
         steps = self.steps
         tracking = tracking_summary(trace, steps, self.td_err, self.err_h, self.err_ori)
         res = RunResult(fell=self.fell, fall_time=self.fall_time, fall_reason=self.fall_reason, sim_time=sim_time,
-                        wall_time=wall, rtf=sim_time / wall if wall > 0 else float("inf"), steps=steps, trace=trace,
+                        wall_time=wall, rtf=span / wall if wall > 0 else float("inf"), steps=steps, trace=trace,
                         push_time=self.push_time, leg_contacts=self.leg_contacts,
                         qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg,
                         planner_overruns=self.plan_overruns, planner_budget_s=self.plan_budget)
@@ -378,7 +384,7 @@ class ClosedLoop(StartupPhases):
         if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
             res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}
         res.timing = {"planner_s": np.asarray(self.plan_times), "qp_s": np.asarray(getattr(self.wbc, "solve_times", None) or []),
-                      "cpu_s": cpu, "rtf_cpu": sim_time / cpu if cpu > 0 else float("inf")}
+                      "cpu_s": cpu, "rtf_cpu": span / cpu if cpu > 0 else float("inf")}
         if self.watch is not None:
             self.watch.finish()
             v = self.violation

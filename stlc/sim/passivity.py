@@ -338,6 +338,23 @@ class PassivityController:
             entry[1:] = [buf, ev]
         return entry[2]
 
+    def __deepcopy__(self, memo):
+        """A copy that continues this controller exactly (:class:`stlc.sim.fork.PushFork`): the casadi
+        functions are shared (immutable), their buffers -- raw pointers into this controller's and its
+        ``MjData``'s arrays -- are rebuilt for the copy's own arrays on its first tick."""
+        import copy
+
+        new = memo[id(self)] = object.__new__(type(self))
+        for k, v in self.__dict__.items():
+            if k in ("_buf", "_eval", "_data"):
+                v = None
+            elif k == "_maps":
+                v = {key: [entry[0], None, None] for key, entry in v.items()}
+            elif k != "_law_fn":
+                v = copy.deepcopy(v, memo)
+            setattr(new, k, v)
+        return new
+
     # ------------------------------------------------------------------ control
     def control(self, data, cmd: WbcCommand) -> np.ndarray:
         """Actuator torques (model.nu,) for this physics step; also writes ``data.ctrl``."""
