@@ -2,11 +2,12 @@
 
     stlc sim --planner alip|stl-mpc --speed V --push FORCE,DIR_DEG[,PHASE[,DURATION]] --duration T
              [--wbc qp|passivity] [--planner-latency measured|SECONDS|0] [--speed-ramp SECONDS]
-             [--steps-after N] [--video out.mp4] [--json] [--out DIR]
+             [--steps-after N] [--video out.mp4] [--snapshots strip.png] [--json] [--out DIR]
 
 Prints the outcome (fall or not, steps, real-time factor, tracking errors) and the spec verdict
 (``phi_loco`` of ``specs/loco/loco.stl`` with the numpy monitor); writes ``trace.csv``, ``com.png``,
-``footholds.png`` and ``result.json`` into ``--out``, and an offscreen video on request.
+``footholds.png`` and ``result.json`` into ``--out``, and on request an offscreen video and a strip of
+snapshots seen from the front (``--snapshots``: from the push to 1 s after it).
 Exit status: 0 no fall and the spec holds (or could not be checked), 1 a fall or a violated spec,
 2 an error (bad arguments, an unwritable output, a push that would not happen inside the run, no
 model, no renderer: a diagnostic E7xx of :mod:`stlc.loco.options`, checked before simulating).  Heavy imports happen inside :func:`run`.
@@ -58,6 +59,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "--duration); the same option as stlc walk --steps-after")
     p.add_argument("--video", metavar="PATH", default=None,
                    help="write an offscreen video (.mp4 or .gif); the push is drawn as a magenta arrow")
+    p.add_argument("--snapshots", metavar="PATH", default=None,
+                   help="with --push: write a strip of 6 snapshots (.png) of Cassie seen from the front, from the "
+                        "push to 1 s after it (the swing leg moving around the stance leg in a crossed step)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", metavar="DIR", default="sim_out",
                    help="output directory (trace.csv, com.png, footholds.png, result.json)")
@@ -156,6 +160,12 @@ def validate(args):
             except ImportError:
                 raise option_error("E706", "writing .mp4 needs the imageio-ffmpeg package",
                                    "pip install imageio-ffmpeg, or ask for a .gif") from None
+    if args.snapshots:
+        if push is None:
+            raise option_error("E701", "--snapshots shows the push and the steps after it: it needs --push")
+        if os.path.splitext(args.snapshots)[1].lower() not in (".png", ".pdf", ".svg"):
+            raise option_error("E704", f"--snapshots must end in .png, .pdf or .svg, got {args.snapshots}")
+        writable_file(args.snapshots, "--snapshots")
     writable_dir(args.out, "--out")
     args.planner_latency_value = latency
     return push, qp_every
@@ -188,13 +198,20 @@ def run(args) -> int:
     except StlcError as exc:  # an unusable option (E70x) or output path (E704)
         return report(exc)
 
-    from .render import FrameRecorder, VideoError, write_video
+    from .render import FrameRecorder, VideoError, write_snapshots, write_video
     from .run import simulate, write_trace_csv
     from .scene import ModelUnavailable
 
     recorder = FrameRecorder() if args.video else None
+    front = FrameRecorder(width=360, height=420, camera="front") if args.snapshots else None
+    recorders = [r for r in (recorder, front) if r is not None]
+
+    def record_frames(m, d):
+        for r in recorders:
+            r(m, d)
+
     cfg = SimConfig(planner=args.planner, speed=args.speed, duration=args.duration, push=push, qp_every=qp_every,
-                    record_frames=recorder, progress=not args.quiet,
+                    record_frames=record_frames if recorders else None, progress=not args.quiet,
                     monitor="online" if args.monitor == "online" else None, steps_after=args.steps_after,
                     wbc=args.wbc, planner_latency=args.planner_latency_value,
                     planner_process=args.planner_process == "on" or (args.planner_process == "auto"
@@ -239,6 +256,18 @@ def run(args) -> int:
             finally:
                 recorder.close()
             render_s = recorder.render_time + (_time.perf_counter() - t0)
+        if front is not None:   # (no push applied: no snapshots; the E705 / fall report below says why)
+            try:
+                if result.push_time is not None:
+                    files["snapshots"] = write_snapshots(
+                        front.frames, front.times, args.snapshots, result.push_time, result.push_time + 1.0,
+                        title=f"{args.planner}: {push.force:g} N at {push.direction_deg:g} deg for {push.duration:g} s, "
+                              "seen from the front (time after the push)")
+            except VideoError as exc:
+                return report(option_error("E706", str(exc)))
+            finally:
+                front.close()
+            render_s += front.render_time
         summary = result.summary()
         summary["planner"] = args.planner
         summary["wbc"] = args.wbc
@@ -247,7 +276,7 @@ def run(args) -> int:
                                                       "phase": push.phase, "duration_s": push.duration,
                                                       "after_s": push.after, "impulse_Ns": push.impulse}
         summary["push_applied"] = None if push is None else result.push_time is not None
-        summary["render_time"] = round(render_s, 3) if recorder is not None else None
+        summary["render_time"] = round(render_s, 3) if recorders else None
         summary["files"] = files
         if result.monitor:
             summary["online_monitor"] = {k: (None if isinstance(v, float) and math.isinf(v) else v)

@@ -2,7 +2,8 @@
 
 Frames are rendered during the run by :class:`FrameRecorder` (called by the closed loop every
 ``frame_dt``) from the model's tracking camera, then written as ``.mp4`` (H.264 through the ffmpeg
-binary of the ``imageio-ffmpeg`` package) or ``.gif`` (Pillow, always available).
+binary of the ``imageio-ffmpeg`` package) or ``.gif`` (Pillow, always available); or picked as a strip
+of snapshots (:func:`write_snapshots`) seen from the front, where the legs crossing and uncrossing show.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import os
 
 import numpy as np
 
-__all__ = ["FrameRecorder", "write_video", "VideoError", "add_push_arrows", "PUSH_ARROW_RGBA"]
+__all__ = ["FrameRecorder", "write_video", "write_snapshots", "pick_frames", "VideoError", "add_push_arrows", "PUSH_ARROW_RGBA"]
 
 
 class VideoError(RuntimeError):
@@ -51,17 +52,41 @@ def add_push_arrows(model, data, scene) -> int:
     return n
 
 
+#: The ``front`` camera: a free camera on the pelvis, looking back along -x at the walking robot (its
+#: left on the image's right), slightly from above, so the legs' lateral order reads directly.
+FRONT_CAMERA = {"distance": 1.8, "azimuth": 180.0, "elevation": -10.0}
+
+
 class FrameRecorder:
-    """Collects RGB frames; call it as ``recorder(model, data)``. A push (``data.xfrc_applied``) is
-    drawn as a magenta arrow (:func:`add_push_arrows`). ``render_time`` is the wall time spent rendering [s]."""
+    """Collects RGB frames and their simulated times; call it as ``recorder(model, data)``. ``camera``:
+    a camera of the model by name (``track``: Cassie's tracking camera) or ``front``
+    (:data:`FRONT_CAMERA`). A push (``data.xfrc_applied``) is drawn as a magenta arrow
+    (:func:`add_push_arrows`). ``render_time`` is the wall time spent rendering [s]."""
 
     def __init__(self, width: int = 640, height: int = 360, camera: str = "track", draw_push: bool = True):
         os.environ.setdefault("MUJOCO_GL", "egl")
         self.width, self.height, self.camera = width, height, camera
         self.draw_push = draw_push
         self.frames: list = []
+        self.times: list = []
         self.render_time = 0.0
         self._renderer = None
+        self._free = None
+
+    def _camera(self, model, data):
+        if self.camera != "front":
+            return self.camera
+        import mujoco
+
+        if self._free is None:
+            self._free = mujoco.MjvCamera()
+            self._free.type = mujoco.mjtCamera.mjCAMERA_FREE
+            for k, v in FRONT_CAMERA.items():
+                setattr(self._free, k, v)
+        pelvis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cassie-pelvis")
+        self._free.lookat[:] = data.xpos[pelvis] if pelvis >= 0 else data.subtree_com[0]
+        self._free.lookat[2] = 0.55   # a steady horizon: the camera follows the pelvis in x and y only
+        return self._free
 
     def __call__(self, model, data) -> None:
         import time
@@ -74,10 +99,11 @@ class FrameRecorder:
                 self._renderer = mujoco.Renderer(model, self.height, self.width)
             except Exception as exc:
                 raise VideoError(f"offscreen rendering failed (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}") from exc
-        self._renderer.update_scene(data, camera=self.camera)
+        self._renderer.update_scene(data, camera=self._camera(model, data))
         if self.draw_push:
             add_push_arrows(model, data, self._renderer.scene)
         self.frames.append(self._renderer.render().copy())
+        self.times.append(float(data.time))
         self.render_time += time.perf_counter() - t0
 
     def close(self) -> None:
@@ -113,3 +139,42 @@ def write_video(frames, path: str, fps: float = 30.0) -> str:
         writer.close()
         return path
     raise VideoError(f"unsupported video format {ext!r}: use .mp4 or .gif")
+
+
+def pick_frames(times, t0: float, t1: float, n: int) -> list:
+    """Indices of the recorded frames nearest to ``n`` times evenly spaced over [t0, t1]."""
+    times = np.asarray(times, dtype=float)
+    return [int(np.argmin(np.abs(times - t))) for t in np.linspace(t0, t1, n)]
+
+
+def write_snapshots(frames, times, path: str, t0: float, t1: float, n: int = 6, label_from: float | None = None,
+                    title: str = "") -> str:
+    """A strip of ``n`` frames evenly spaced in simulated time over [t0, t1] (the nearest recorded
+    ones), each labelled with its time after ``label_from`` (default ``t0``); written as an image
+    (.png, .pdf, .svg). For a crossed step: ``t0`` the push, ``t1`` two steps later."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not len(frames) or len(frames) != len(times):
+        raise VideoError("no frames with times were recorded")
+    times = np.asarray(times, dtype=float)
+    pick = pick_frames(times, t0, t1, n)
+    ref = t0 if label_from is None else label_from
+    h, w = frames[0].shape[:2]
+    panel = 1.8   # inches per snapshot's width
+    fig, axes = plt.subplots(1, n, figsize=(panel * n, panel * h / w + (0.75 if title else 0.35)), squeeze=False)
+    for ax, i in zip(axes[0], pick):
+        ax.imshow(frames[i])
+        ax.set_axis_off()
+        ax.set_title(f"{times[i] - ref:+.2f} s", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(pad=0.3, w_pad=0.2)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    try:
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+    return path

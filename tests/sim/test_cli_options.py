@@ -48,6 +48,8 @@ def blocker(tmp_path):
     (["--speed-ramp=-1"], "E701", "--speed-ramp"),
     (["--speed-ramp", "12", "--duration", "10"], "E701", "never reach"),
     (["--speed-ramp", "2", "--planner", "stl-mpc"], "E701", "ALIP planner only"),
+    (["--snapshots", "s.png"], "E701", "needs --push"),
+    (["--snapshots", "s.mp4", "--push", "100,90"], "E704", ".png"),
 ])
 def test_bad_numbers_exit_2_before_simulating(argv, code, needle, tmp_path, capsys):
     rc, out, err, wall = _main(["sim", *argv, "--out", str(tmp_path / "o"), "--quiet"], capsys)

@@ -69,6 +69,45 @@ def test_push_is_drawn_as_an_arrow_only_while_pushing(model):
     assert cols.mean() < np.median(robot_cols) + 5 or len(robot_cols) == 0
 
 
+def test_front_camera_shows_the_left_leg_on_the_right(model):
+    """The ``front`` camera looks back along -x: swinging the left leg (a +y body) forward changes the
+    image's right half (3x or more the changed pixels of its left half, where only shading moves: 6x measured)."""
+    import mujoco
+
+    from stlc.sim.render import FrameRecorder
+
+    rec = FrameRecorder(width=240, height=280, camera="front", draw_push=False)
+    try:
+        still = _frame(model, recorder=rec)
+        d = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
+        d.qpos[model.joint("left-hip-pitch").qposadr[0]] += 0.6   # the left leg swings
+        mujoco.mj_forward(model, d)
+        rec(model, d)
+        moved = np.abs(rec.frames[-1].astype(int) - still.astype(int)).sum(axis=2) > 60
+    finally:
+        rec.close()
+    half = moved.shape[1] // 2
+    left, right = int(moved[:, :half].sum()), int(moved[:, half:].sum())
+    assert right > 200 and right > 3 * left, (left, right)
+    assert rec.times == [0.0, 0.0]
+
+
+def test_snapshot_strip_picks_the_nearest_frames(tmp_path):
+    """write_snapshots: n frames evenly spaced over [t0, t1], the nearest recorded ones, labelled."""
+    from stlc.sim.render import VideoError, pick_frames, write_snapshots
+
+    frames = [np.full((40, 30, 3), 10 * k, np.uint8) for k in range(11)]
+    times = [0.1 * k for k in range(11)]
+    # 0.2, 0.4, 0.6, 0.8 (0.1 s apart: the nearest are exact), and with a jittered clock the nearest
+    assert pick_frames(times, 0.2, 0.8, 4) == [2, 4, 6, 8]
+    assert pick_frames([0.0, 0.33, 0.34, 0.7, 1.0], 0.0, 1.0, 3) == [0, 2, 4]
+    path = write_snapshots(frames, times, str(tmp_path / "s.png"), 0.2, 0.8, n=4, title="t")
+    assert os.path.getsize(path) > 1000
+    with pytest.raises(VideoError):
+        write_snapshots([], [], str(tmp_path / "e.png"), 0.0, 1.0)
+
+
 @pytest.mark.slow
 def test_sim_trace_has_no_nan_and_is_checkable_with_stlc_check(model, tmp_path, capsys):
     """``stlc check specs/loco/loco.stl DIR/trace.csv`` failed with E412 on NaN in target_x/target_y
