@@ -140,7 +140,8 @@ def cassie_fork(view: dict, digest: str, series_name: str):
 def cassie_trial(view: dict, digest: str, series_name: str, direction: float, phase: float, force: float):
     """(verdict, extra) of one pushed walk on Cassie, from the series' warm-up (:func:`cassie_fork`).
     ``extra`` counts the planner's solves that took longer than its 30 Hz period (their plans still
-    take effect after the fixed ``planner_latency``) and gives their 95th percentile."""
+    take effect after the fixed ``planner_latency``) and gives their 95th percentile, over the whole
+    walk (the warm-up's solves as timed once, on the worker that made the fork)."""
     from stlc.loco.limits import Recovery
     from stlc.loco.push import Push
     from stlc.sim.limits import judge_run
