@@ -11,16 +11,6 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def model():
-    from stlc.sim.scene import ModelUnavailable, build_model
-
-    try:
-        return build_model()
-    except ModelUnavailable as exc:
-        pytest.skip(f"Cassie model unavailable: set MENAGERIE_ROOT to a MuJoCo Menagerie root ({exc})")
-
-
-@pytest.fixture(scope="module")
 def view(model):
     v = copy.deepcopy(model_settings(load_settings(), "cassie"))
     v["model_settings"].update(after=0.6, walk_after=2.0)   # a short walk: the same code path
