@@ -141,7 +141,8 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     """(verdict, extra) of one pushed walk on Cassie, from the series' warm-up (:func:`cassie_fork`).
     ``extra`` counts the planner's solves that took longer than its 30 Hz period (their plans still
     take effect after the fixed ``planner_latency``) and gives their 95th percentile, over the whole
-    walk (the warm-up's solves as timed once, on the worker that made the fork)."""
+    walk (the warm-up's solves as timed once, on the worker that made the fork), and the STL-MPC's
+    relaxed and fallback plans."""
     from stlc.loco.limits import Recovery
     from stlc.loco.push import Push
     from stlc.sim.limits import judge_run
@@ -157,9 +158,13 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
     verdict = judge_run(r, doc, float(proto["push_duration"]))
     solves = np.asarray(r.timing.get("planner_s", []), float)
+    # the STL-MPC's fallbacks (stlc.loco.mpc): how often the spec was infeasible ("relaxed") and worse
+    fallbacks = {f"planner_{k}": int(v) for k, v in (r.planner_stats or {}).items()
+                 if k in ("relaxed", "fallback_shift", "fallback_alip")}
     return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf),
                      "planner_overruns": int(r.planner_overruns),
-                     "planner_p95_ms": float(np.percentile(solves, 95) * 1e3) if solves.size else math.nan}
+                     "planner_p95_ms": float(np.percentile(solves, 95) * 1e3) if solves.size else math.nan,
+                     **fallbacks}
 
 
 def cassie_unpushed(view: dict, digest: str, series_name: str):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import time
 
 from .config import RunResult, SimConfig
 from .loop import ClosedLoop
@@ -54,8 +55,6 @@ class PushFork:
         # the loop owns a copy of the planner: the caller's (often a cached one) may walk other runs
         loop = ClosedLoop(self.cfg, planner=copy.deepcopy(planner), model=model)
         self._model = loop.m
-        import time
-
         t0 = time.perf_counter()
         k = 0
         while k < loop.n_total:
