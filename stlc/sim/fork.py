@@ -35,17 +35,16 @@ __all__ = ["PushFork"]
 
 
 class PushFork:
-    """``PushFork(cfg, planner, model)`` walks ``cfg`` (any push in it only gives ``after``) up to the
-    start of the pushed stance; ``run(push)`` is then the :class:`RunResult` of ``cfg`` with ``push``.
+    """``PushFork(cfg, planner, model, after=...)`` walks ``cfg`` (its push, if any, is ignored) up to
+    the start of the first left stance ``after`` seconds into walking; ``run(push)`` is then the
+    :class:`RunResult` of ``cfg`` with ``push`` (whose ``after`` must be the same).
 
     The warm-up's own wall time is not in a run's ``wall_time`` / real-time factor (they measure the
     simulated time after the fork); ``warmup_wall_s`` holds it.
     """
 
-    def __init__(self, cfg: SimConfig, planner=None, model=None, after: float | None = None):
-        if after is None:
-            after = cfg.push.after if cfg.push is not None else None
-        if after is None or not after > 0:
+    def __init__(self, cfg: SimConfig, planner=None, model=None, *, after: float):
+        if not after > 0:
             raise ValueError("PushFork needs a push start after > 0 s of walking")
         if isinstance(cfg.planner_latency, str):
             raise ValueError("PushFork needs a fixed planner_latency: a measured one makes each run differ")

@@ -83,7 +83,8 @@ class FrameRecorder:
             self._free.type = mujoco.mjtCamera.mjCAMERA_FREE
             for k, v in FRONT_CAMERA.items():
                 setattr(self._free, k, v)
-        pelvis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cassie-pelvis")
+            self._pelvis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cassie-pelvis")
+        pelvis = self._pelvis
         self._free.lookat[:] = data.xpos[pelvis] if pelvis >= 0 else data.subtree_com[0]
         self._free.lookat[2] = 0.55   # a steady horizon: the camera follows the pelvis in x and y only
         return self._free
