@@ -30,9 +30,15 @@ a rule.
 
 The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
-IPOPT with the robustness constraint released ("relaxed": the spec is infeasible from this state
-within the horizon, e.g. right after a large push; the plan still maximises rho), the shifted previous
-plan ("fallback_shift"), the ALIP step ("fallback_alip"). With the learned clearance (IPOPT only) a
+IPOPT with the robustness constraint released and a heavy penalty on footholds off the treadmill
+(``relaxed_foot_w`` times softplus(-rho(phi_foot)) at each planned foothold; "relaxed": the spec is
+infeasible from this state within the horizon, e.g. right after a large push; the plan still
+maximises rho), the same without that penalty ("relaxed_foot"), the shifted previous plan
+("fallback_shift"), the ALIP step ("fallback_alip"). Why the penalty: the recovery clause is the one
+a push makes infeasible, and with the whole spec released at weight w_rho against the reference
+terms, the plan traded the treadmill for catching the lateral velocity, step after step (on Cassie,
+100 N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to
+y = 2.15 m, 1.55 m off the treadmill). With the learned clearance (IPOPT only) a
 quiet tick's first attempt is the iteration-capped solve (``mlp_max_iter``, see MpcConfig): its
 iterate is taken when feasible, otherwise the solve goes on from it.
 """
@@ -80,26 +86,31 @@ class StlMpc:
             robustness = spec_robustness(doc, self.cfg.spec_name, self.cfg.semantics)
             if step_robustness is None and self.cfg.step_spec_name:
                 step_robustness = spec_robustness(doc, self.cfg.step_spec_name, self.cfg.semantics, signal=True)
+        foot_robustness = None
+        if doc is not None and self.cfg.foot_spec_name:
+            foot_robustness = spec_robustness(doc, self.cfg.foot_spec_name, self.cfg.semantics, signal=True)
         self.doc = doc    # None with a caller's robustness: then no plan comparison under a push
-        self._build(robustness, step_robustness)
+        self._build(robustness, step_robustness, foot_robustness)
         self.fallback = AlipFootPlacement(self.gait, control_dt)
         self.reset()
 
     # ------------------------------------------------------------------ problem construction
-    def _build(self, robustness: Callable, step_robustness: Callable | None = None) -> None:
-        p = build_nlp(self.gait, self.cfg, robustness, step_robustness)
+    def _build(self, robustness: Callable, step_robustness: Callable | None = None,
+               foot_robustness: Callable | None = None) -> None:
+        p = build_nlp(self.gait, self.cfg, robustness, step_robustness, foot_robustness)
         self.problem = p
         self.nlp, self.solvers, self.codegen_paths = p.nlp, p.solvers, p.codegen_paths
         self.solver = self.solvers[self.cfg.solver]
         self.codegen_path = self.codegen_paths.get(self.cfg.solver)
         self._lbg, self._ubg, self._nz, self._ng, self._N, self._S = p.lbg, p.ubg, p.nz, p.ng, p.N, p.S
         self._rho_index, self._shift_g = p.rho_index, p.shift_g
+        self._has_foot = foot_robustness is not None
         self._plan_fn, self._rho_fn, self._signals_fn = p.plan_fn, p.rho_fn, p.signals_fn
         self.signal_names = p.signal_names
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
-        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "fallback_shift": 0, "fallback_alip": 0,
+        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "relaxed_foot": 0, "fallback_shift": 0, "fallback_alip": 0,
                       "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "capped": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
@@ -116,7 +127,7 @@ class StlMpc:
         a = np.zeros(2) if push is None else push
         tau = 0.0 if push is None else self.cfg.push_persist
         return PARAMS.pack(x0=np.concatenate([state.p, state.v, state.s]), t_step=state.t_step, side=float(state.side),
-                           foot=state.foot, ref=ref, push_a=a, push_tau=tau)
+                           foot=state.foot, ref=ref, push_a=a, push_tau=tau, foot_w=0.0)
 
     def _bounds(self, t_step: float):
         g, c = self.gait, self.cfg
@@ -264,7 +275,12 @@ class StlMpc:
         if c.backup_solver and sol is None:
             attempts.append(("solved_backup", c.backup_solver, c.rho_min))
         if sol is None:
-            attempts.append(("relaxed", c.backup_solver or c.solver, -np.inf))
+            relax = c.backup_solver or c.solver
+            if self._has_foot and c.relaxed_foot_w > 0:
+                attempts.append(("relaxed", relax, (-np.inf, c.relaxed_foot_w)))
+                attempts.append(("relaxed_foot", relax, -np.inf))
+            else:
+                attempts.append(("relaxed", relax, -np.inf))
         tried = set()
         for attempt, name, rho_lo in attempts:
             solver = self.solvers[name]
@@ -301,8 +317,13 @@ class StlMpc:
         return lbg
 
     def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0):
-        """One solver call with the spec constraint rho >= ``rho_lo``: (its output, its stats), or
-        (None, None) when casadi raises on an evaluation error (e.g. NaN in a function)."""
+        """One solver call with the spec constraint rho >= ``rho_lo`` (or, a pair, that and the weight
+        of the cost's foothold term): (its output, its stats), or (None, None) when casadi raises on
+        an evaluation error (e.g. NaN in a function)."""
+        if isinstance(rho_lo, tuple):
+            rho_lo, foot_w = rho_lo
+            P = P.copy()
+            P[PARAMS.slice("foot_w")] = foot_w
         args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._rho_lbg(rho_lo), "ubg": self._ubg}
         if lam_g0 is not None:
             args["lam_g0"], args["lam_x0"] = lam_g0, lam_x0

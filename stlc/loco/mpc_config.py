@@ -27,6 +27,11 @@ class MpcConfig:
     w_step: float = 0.0
     softplus_k: float = 20.0       # sharpness of that penalty [s/m]
     step_spec_name: str = "phi_step"
+    # the foothold spec (a robustness signal, read at each planned foothold) that the "relaxed"
+    # attempt penalises, weight relaxed_foot_w, while it releases rho >= 0 (stlc.loco.mpc);
+    # "" or 0: the former relaxed attempt, everything released at once
+    foot_spec_name: str = "phi_foot"
+    relaxed_foot_w: float = 100.0
     allow_cross: bool = True
     # leg self-collision of a crossing plan: "mlp", the learned leg clearance of stlc.collision >=
     # clearance_min along the swing (collision_points interior points per knot interval and the knots,

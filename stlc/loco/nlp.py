@@ -11,8 +11,8 @@ it: T_1 in [max(T_min - t_step, dt_min), T_max - t_step]), T_2, T_3 in [T_min, T
 swing-foot velocity, constant over the k-th of N equal knots of step j, |u| <= u_max per axis.
 Parameters (set per tick, the problem is built once): the reduced state
 x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy, the
-keyframe references, and an observed push (acceleration, how long it is assumed to go on; see "Pushes"
-in :mod:`stlc.loco.mpc`). Their layout in the parameter vector P is :data:`PARAMS` (one
+keyframe references, an observed push (acceleration, how long it is assumed to go on; see "Pushes"
+in :mod:`stlc.loco.mpc`) and the weight of the foothold term of the cost (below). Their layout in the parameter vector P is :data:`PARAMS` (one
 :class:`ParamLayout`, used where P is packed, :meth:`StlMpc._params`, and where it is read, here).
 
 Knot states: x_{j,k+1} = flow(x_{j,k}, u_{j,k}, T_j / N) and x_{j+1,0} = reset(x_{j,N})
@@ -40,13 +40,19 @@ swing, or the "ellipse" stand-in at the knots): one row per knot interval, :mod:
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
       + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
-      + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho.
+      + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho
+      + foot_w sum_footholds softplus(-rho(phi_foot)).
 The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
 receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
 (parameters v_des and sigma_y,ref = -w^2 d_apex^2) removes that without touching the spec. The
 sagittal reference is the touchdown velocity rather than sigma_x, whose sign-blindness let a probe
 settle into walking backwards after a backward push.
+The ``phi_foot`` term (the compiled robustness signal of the foothold spec at the sample right after
+each predicted touchdown) has its weight ``foot_w`` in the parameters: 0 in a normal solve, where
+rho >= 0 already holds every foothold on the treadmill (a zero weight leaves the solve as it was,
+which rows with loose bounds did not: they cost IPOPT extra iterations, over its cap in a probe),
+and ``MpcConfig.relaxed_foot_w`` in the "relaxed" one, which releases rho >= 0 (:mod:`stlc.loco.mpc`).
 The ``phi_step`` term (the compiled robustness signal of ``specs/loco/loco.stl``'s one-step spec,
 read at each predicted keyframe) asks every keyframe of the horizon to be back in the region as
 early as possible: ``eventually`` over three steps is content with a recovery at the third step,
@@ -121,7 +127,8 @@ class ParamLayout:
 #: The STL-MPC's parameters: the reduced state x0 = [p, v, s] in the stance-foot frame, the time
 #: in the step, the stance side, the stance foot (world xy), the keyframe references (v_des,
 #: sigma_y,ref), an observed push acceleration and how much longer it is assumed to act.
-PARAMS = ParamLayout(("x0", 6), ("t_step", 1), ("side", 1), ("foot", 2), ("ref", 2), ("push_a", 2), ("push_tau", 1))
+PARAMS = ParamLayout(("x0", 6), ("t_step", 1), ("side", 1), ("foot", 2), ("ref", 2), ("push_a", 2), ("push_tau", 1),
+                     ("foot_w", 1))
 
 
 @dataclass
@@ -166,8 +173,11 @@ class MpcNlp:
     iteration_cap: int = 0    # the solvers' iteration cap of a tick (MpcConfig.mlp_max_iter), 0 if none
 
 
-def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable | None = None) -> MpcNlp:
-    """Build the NLP of the module docstring for ``gait`` and ``cfg`` (a :class:`stlc.loco.mpc.MpcConfig`)."""
+def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable | None = None,
+              foot_robustness: Callable | None = None) -> MpcNlp:
+    """Build the NLP of the module docstring for ``gait`` and ``cfg`` (a :class:`stlc.loco.mpc.MpcConfig`).
+    ``robustness``: signals -> rho of the whole spec; ``step_robustness`` / ``foot_robustness``:
+    signals -> the robustness signal of the one-step spec / of the foothold spec (``phi_foot``)."""
     import casadi as ca
 
     g, c = gait, cfg
@@ -265,17 +275,24 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         raise ValueError(f"the MPC does not compute the spec signal(s) {', '.join(missing)} of signals.stl")
     signals = {n: ca.vertcat(*v) for n, v in sig.items()}
     rho = robustness(signals)
+    kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
+
+    def softplus(r):
+        """softplus(-k r) / k (k = softplus_k), written so that it never overflows"""
+        x = -c.softplus_k * r
+        return (ca.fmax(x, 0) + ca.log(1 + ca.exp(-ca.fabs(x)))) / c.softplus_k
+
     # early recovery: the compiled robustness *signal* of the one-step spec (phi_step: a keyframe
     # in the region), read at the keyframe samples; violations are penalised softly (softplus)
     early = 0
     if step_robustness is not None and c.w_step > 0:
         rho_step = step_robustness(signals)
-        kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
-        ks = c.softplus_k
-        for i in kf_idx:
-            x = -ks * rho_step[i]
-            # softplus(x) = log(1 + e^x), written so that it never overflows
-            early += (ca.fmax(x, 0) + ca.log(1 + ca.exp(-ca.fabs(x)))) / ks
+        early = sum(softplus(rho_step[i]) for i in kf_idx)
+    # the footholds (the samples right after a touchdown) on the treadmill, weighted by a parameter
+    off_treadmill = 0
+    if foot_robustness is not None:
+        rho_foot = foot_robustness(signals)
+        off_treadmill = sum(softplus(rho_foot[i]) for i in kf_idx)
     rho_index = len(g_list)
     con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
     # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)
@@ -291,7 +308,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
 
     dur = [t_step0 + T[0]] + T[1:]
     J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
-         + c.w_step * early - c.w_rho * rho)
+         + c.w_step * early - c.w_rho * rho + par["foot_w"] * off_treadmill)
 
     g_vec, custom = collision.finish(z, P, J, g_list)
     nlp = {"x": z, "p": P, "f": J, "g": g_vec}

@@ -81,11 +81,40 @@ def test_failed_solves_are_counted_and_answered(gait, doc):
     cmds = [bad(st) for _ in range(3)]
     for c in cmds:
         assert np.all(np.isfinite(c.u_knots)) and np.isfinite(c.t_remaining) and c.t_remaining > 0
-        assert c.status in ("solved", "solved_backup", "relaxed", "fallback_shift", "fallback_alip")
+        assert c.status in ("solved", "solved_backup", "relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")
     s = bad.stats
     assert s["ticks"] == 3
-    assert s["solved"] + s["solved_backup"] + s["relaxed"] + s["fallback_shift"] + s["fallback_alip"] == 3
+    assert sum(s[k] for k in ("solved", "solved_backup", "relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")) == 3
     assert s["fallback_alip"] >= 1 and len(s["solve_times"]) == 3
+
+
+def test_relaxed_plan_keeps_the_footholds_on_the_treadmill(mpc, gait, doc):
+    # right stance 0.2 m from the treadmill's left edge (y = 0.6), the CoM running left at 0.5 m/s:
+    # no plan recovers the region within the horizon, so rho >= 0 is released
+    x0 = periodic_touchdown_state(gait, -1)
+    x = flow(x0, [0.0, 0.0], gait.w, 0.05)
+    st = ReducedState(p=x[0:2], v=np.array([x[2], 0.5]), s=x0[4:6], side=-1, t_step=0.05,
+                      foot=np.array([0.0, 0.2]), t=0.05)
+    edge = doc.params["tm_y_hi"]
+
+    def relaxed_plan(m):
+        m.reset()
+        plan = m.solve(st)
+        assert plan is not None and plan.status == "relaxed" and plan.rho < 0
+        sig = m.plan_signals(plan, st)
+        kf = sig["keyframe"] > 0.5
+        # phi_foot by the exact numpy monitor at every planned foothold
+        return plan, np.asarray(doc.robustness("phi_foot", sig, 1.0))[kf]
+
+    plan, kept = relaxed_plan(mpc)
+    # released everything (the former "relaxed"): the plan steps 0.19 m off the treadmill
+    loose = StlMpc(gait, replace(mpc.cfg, foot_spec_name=""), doc=doc)
+    plan_loose, released = relaxed_plan(loose)
+    assert released.min() < -0.15 and plan_loose.footholds[:, 1].max() > edge + 0.15
+    # the penalty (soft: 3 cm off here) holds the footholds to within 5 cm of the edge, and the
+    # plan's rho is higher too: the released plan had settled far from the least violation
+    assert kept.min() > -0.05 and plan.footholds[:, 1].max() < edge + 0.05
+    assert plan.rho > plan_loose.rho + 0.1
 
 
 def test_touchdown_commitment_never_postpones_an_imminent_touchdown(mpc, gait):
@@ -358,6 +387,7 @@ def test_parameter_layout_covers_the_vector_and_round_trips(mpc):
     par = PARAMS.unpack(mpc._params(st))
     np.testing.assert_array_equal(par["x0"], st.x6)
     assert par["t_step"] == st.t_step and par["side"] == st.side and np.all(par["push_a"] == 0) and par["push_tau"] == 0
+    assert par["foot_w"] == 0   # the foothold penalty is the relaxed attempt's alone
     with pytest.raises(ValueError):
         PARAMS.pack(**{**values, "foot": np.zeros(3)})
     with pytest.raises(ValueError):

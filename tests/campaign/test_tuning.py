@@ -1,0 +1,22 @@
+"""The tuning probe (stlc.campaign.tuning): it refuses the campaign's scored phases and checks its
+overrides before any trial."""
+
+import pytest
+
+from stlc.campaign.settings import load_settings
+from stlc.campaign.tuning import _overrides, main, run_tuning
+
+
+def test_campaign_phases_are_refused(capsys):
+    scored = [float(p) for p in load_settings()["campaign"]["phases"]]
+    with pytest.raises(ValueError, match="campaign cells"):
+        run_tuning("alip", [0.1, scored[1]], [75.0], [90.0])
+    assert main(["--phases", str(scored[0])]) == 2
+    assert "campaign cells" in capsys.readouterr().err
+
+
+def test_overrides_are_mpc_config_fields_of_their_type():
+    assert _overrides(["w_ref=6", "allow_cross=false", "knots=4"]) == {"w_ref": 6.0, "allow_cross": False, "knots": 4}
+    for bad in ("no_such_field=1", "w_ref", "allow_cross=maybe"):
+        with pytest.raises(SystemExit):
+            _overrides([bad])
