@@ -26,12 +26,16 @@ def solver_options(name: str, cfg, nz: int, ng: int, max_iter: int | None = None
     (``max_iter``: the iteration limit, ``cfg.max_iter`` by default)."""
     c = cfg
     max_iter = c.max_iter if max_iter is None else max_iter
+    # no parameter multipliers: the MPC never reads lam_p, and casadi computes it after every solve
+    # with one more evaluation of the Lagrangian's gradient (its nlp_grad; 1.1 of 2.8 ms of a
+    # converged learned-clearance solve, bench/README.md)
+    common = {"print_time": False, "calc_lam_p": False}
     if name == "fatrop":
         # FATROP on the NLP as one dense stage (no dynamics: single shooting): its Riccati
         # recursion degenerates to one dense KKT solve with BLASFEO, much cheaper per iteration
         # than IPOPT + MUMPS on a problem this small (0.3 vs 0.8 ms in a probe).
         return {
-            "print_time": False,
+            **common,
             "structure_detection": "manual", "N": 1, "nx": [0, 0], "nu": [nz, 0], "ng": [ng, 0],
             "fatrop.print_level": 0,
             "fatrop.mu_init": c.mu_init,
@@ -42,7 +46,7 @@ def solver_options(name: str, cfg, nz: int, ng: int, max_iter: int | None = None
         }
     if name == "ipopt":
         return {
-            "print_time": False,
+            **common,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.mu_init": 1e-4,
