@@ -26,7 +26,7 @@ import numpy as np
 
 from .trials import cached, estimator, loco_doc, mpc_options
 
-__all__ = ["cassie_fork", "cassie_run", "cassie_trial", "cassie_unpushed", "estimating_alip_class"]
+__all__ = ["cassie_fork", "cassie_run", "cassie_trial", "cassie_unpushed", "estimating_alip_class", "sure_failure_stop"]
 
 
 def estimating_alip_class():
@@ -142,7 +142,9 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     ``extra`` counts the planner's solves that took longer than its 30 Hz period (their plans still
     take effect after the fixed ``planner_latency``) and gives their 95th percentile, over the whole
     walk (the warm-up's solves as timed once, on the worker that made the fork), and the STL-MPC's
-    relaxed and fallback plans."""
+    relaxed and fallback plans. A walk whose verdict is already a sure failure ends there
+    (:func:`sure_failure_stop`; ``extra["stopped_at"]``, the simulated time, else nan): the same
+    verdict, for a fraction of the simulation."""
     from stlc.loco.limits import Recovery
     from stlc.loco.push import Push
     from stlc.sim.limits import judge_run
@@ -150,21 +152,51 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
 
     ms, proto = view["model_settings"], view["protocol"]
     push = Push(force, direction, phase, float(proto["push_duration"]), after=float(ms["after"]))
-    try:
-        r = cassie_fork(view, digest, series_name).run(push)
-    except SimulationUnstable as exc:
-        return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
     gait = cassie_planner(view, series_name, digest)[1]
     doc = loco_doc(view, gait.w, dict(ms.get("region") or {}))
+    fork = cassie_fork(view, digest, series_name)
+    stop = sure_failure_stop(doc, fork.cfg.trace_dt, push.duration, int(proto["recovery_steps"]))
+    try:
+        r = fork.run(push, stop=stop)
+    except SimulationUnstable as exc:
+        return Recovery(False, f"simulation unstable: {exc}", math.nan, math.nan, []), {"sim_time": math.nan}
     verdict = judge_run(r, doc, float(proto["push_duration"]))
     solves = np.asarray(r.timing.get("planner_s", []), float)
     # the STL-MPC's fallbacks (stlc.loco.mpc): how often the spec was infeasible ("relaxed") and worse
     fallbacks = {f"planner_{k}": int(v) for k, v in (r.planner_stats or {}).items()
                  if k in ("relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")}
     return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf),
+                     "stopped_at": stop.time,
                      "planner_overruns": int(r.planner_overruns),
                      "planner_p95_ms": float(np.percentile(solves, 95) * 1e3) if solves.size else math.nan,
                      **fallbacks}
+
+
+def sure_failure_stop(doc, dt: float, push_duration: float, recovery_steps: int):
+    """A ``stop`` for :meth:`stlc.sim.loop.ClosedLoop.run`: True once the walk's verdict by ``doc`` is
+    a sure failure -- a MuJoCo leg-leg contact, or :class:`stlc.loco.limits.FailureWatch` on the
+    samples recorded since its last call. Its ``time`` is the simulated time it stopped at (nan)."""
+    from stlc.loco.limits import FailureWatch
+
+    watch = FailureWatch(doc, dt, recovery_steps)
+    seen = 0
+
+    def stop(loop) -> bool:
+        nonlocal seen
+        tr = loop.trace
+        n = len(tr["time"])
+        reason = f"{loop.leg_contacts} leg-leg contacts" if loop.leg_contacts > 0 else ""
+        if not reason and n > seen:
+            push_end = None if loop.push_time is None else loop.push_time + push_duration
+            reason = watch.update(np.asarray(tr["time"][seen:n]), {k: np.asarray(tr[k][seen:n]) for k in doc.signals},
+                                  push_end)
+            seen = n
+        if reason:
+            stop.time, stop.reason = float(loop.d.time), reason
+        return bool(reason)
+
+    stop.time, stop.reason = math.nan, ""
+    return stop
 
 
 def cassie_unpushed(view: dict, digest: str, series_name: str):

@@ -15,6 +15,14 @@ only the feet's distance), and the same for every controller. It reads only the 
 (``specs/loco/signals.stl``, ``pelvis_tilt`` for the upright clause and ``swing_z``, the swing foot's
 height, for the leg clearance), so any simulator whose trace has them can be judged.
 
+A trial can end as soon as its verdict is sure to be a failure (:class:`FailureWatch`, used by the
+Cassie campaign): each ``always`` clause above has a pointwise body, so one violating sample fails the
+walk whatever follows, and so do ``recovery_steps`` keyframes after the push all outside the region.
+The verdict of the shortened trace is then the same failure (:func:`judge_recovery` checks the
+clauses in the order that makes it so); what the remaining seconds would have added (a fall after
+the foothold that left the treadmill, more leg contacts) is not simulated, so the reason is the first
+sure one in time.
+
 Limit (:func:`push_limit`): the largest force F (fixed duration) such that a trial succeeds, by
 bisection on [0, f_max], assuming success is monotone in F. ``f_max`` itself is tried first, so a
 controller that survives it is reported as ">= f_max" (``capped``); otherwise the result is the
@@ -31,7 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Recovery", "judge_recovery", "PushLimit", "push_limit", "UPRIGHT_SPEC", "LEG_CONTACT_SPEC"]
+__all__ = ["Recovery", "judge_recovery", "FailureWatch", "PushLimit", "push_limit", "UPRIGHT_SPEC",
+           "LEG_CONTACT_SPEC"]
 
 UPRIGHT_SPEC = "phi_upright"        # specs/loco/upright.stl
 LEG_CONTACT_SPEC = "no_leg_contact"  # specs/loco/collision.stl
@@ -105,14 +114,56 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
                        f"at t={t_legs:.3f} s")
     if rho_foot < 0:
         return verdict(False, f"a foothold left the treadmill (phi_foot robustness {rho_foot:.3f})")
-    if len(riem_kf) < recovery_steps + walk_on_keyframes:
-        return verdict(False, f"only {len(riem_kf)} steps after the push")
-    if max(riem_kf[:recovery_steps]) < 0:
+    # the recovery is judged as soon as its keyframes exist (a trace that FailureWatch ended there
+    # fails for that reason, not for its length)
+    if len(riem_kf) >= recovery_steps and max(riem_kf[:recovery_steps]) < 0:
         return verdict(False, f"keyframe not back in the region within {recovery_steps} steps "
                        f"(phi_step {max(riem_kf[:recovery_steps]):.3f})")
+    if len(riem_kf) < recovery_steps + walk_on_keyframes:
+        return verdict(False, f"only {len(riem_kf)} steps after the push")
     if min(riem_kf[-walk_on_keyframes:]) < 0:
         return verdict(False, "did not walk on inside the region")
     return verdict(True, "recovered")
+
+
+class FailureWatch:
+    """Whether a growing trace's verdict (:func:`judge_recovery` with the same ``doc``) is already
+    sure to fail: :meth:`update` takes the samples recorded since its last call and returns the reason,
+    or "" while the walk can still succeed. The ``always`` clauses (``phi_upright``,
+    ``no_leg_contact`` when ``doc`` has them, ``phi_foot``) are evaluated on the new samples alone --
+    their bodies are pointwise, so the clause's value on the whole trace is the minimum over its
+    pieces -- and ``phi_step`` at each new keyframe from ``push_end`` on (None: the push has not
+    ended yet, no keyframe counts)."""
+
+    def __init__(self, doc, dt: float, recovery_steps: int = 2):
+        self.doc, self.dt, self.recovery_steps = doc, dt, recovery_steps
+        self.specs = [n for n in (UPRIGHT_SPEC, LEG_CONTACT_SPEC) if n in doc.all_specs]
+        if LEG_CONTACT_SPEC in self.specs and LEG_CLEARANCE_EXTERN not in doc.functions("numpy"):
+            from ..collision import register_leg_clearance
+
+            register_leg_clearance(doc)
+        self.riem_kf: list = []
+
+    def update(self, time, signals: dict, push_end: float | None) -> str:
+        if len(time) == 0:
+            return ""
+        for name in self.specs:
+            rho = float(np.asarray(self.doc.robustness(name, signals, self.dt), dtype=float)[0])
+            if rho < 0:
+                return f"{name} violated at t <= {float(time[-1]):.3f} s (robustness {rho:.4f})"
+        foot = float(np.min(np.asarray(self.doc.robustness("phi_foot", signals, self.dt), dtype=float)))
+        if foot < 0:
+            return f"a foothold left the treadmill (phi_foot robustness {foot:.3f})"
+        if push_end is not None and len(self.riem_kf) < self.recovery_steps:
+            riem = np.asarray(self.doc.robustness("phi_step", signals, self.dt), dtype=float)
+            t = np.asarray(time, dtype=float)
+            for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5):
+                if t[k] >= push_end - 1e-9:
+                    self.riem_kf.append(float(riem[k]))
+            first = self.riem_kf[:self.recovery_steps]
+            if len(first) == self.recovery_steps and max(first) < 0:
+                return f"keyframe not back in the region within {self.recovery_steps} steps"
+        return ""
 
 
 @dataclass

@@ -76,12 +76,13 @@ class PushFork:
 
         return {id(self._model): self._model, id(mujoco): mujoco}
 
-    def run(self, push) -> RunResult:
-        """The run of the fork's configuration with ``push`` (whose ``after`` must be the fork's)."""
+    def run(self, push, stop=None, stop_every: int = 500) -> RunResult:
+        """The run of the fork's configuration with ``push`` (whose ``after`` must be the fork's);
+        ``stop``, ``stop_every``: :meth:`stlc.sim.loop.ClosedLoop.run`'s."""
         if push is not None and abs(push.after - self.after) > 1e-12:
             raise ValueError(f"this fork starts pushes {self.after} s into walking, not {push.after}")
         loop = copy.deepcopy(self.loop, self._shared())
         loop.cfg = dataclasses.replace(self.cfg, push=push)
         if self.ended:
             return loop.run(start=loop.n_total)
-        return loop.run(start=self.k + 1)
+        return loop.run(start=self.k + 1, stop=stop, stop_every=stop_every)

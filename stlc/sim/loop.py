@@ -103,6 +103,7 @@ class ClosedLoop(StartupPhases):
             self.wbc.solve_times = []
         self.watch = online_watch(cfg.trace_dt, self.w) if cfg.monitor == "online" else None
         self.violation = None
+        self.stopped_at = None   # the time a run(stop=...) ended it early
         # bound once: a tick runs 2000 times per simulated second
         self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
@@ -333,10 +334,12 @@ class ClosedLoop(StartupPhases):
             self.render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
         return True
 
-    def run(self, start: int = 0) -> RunResult:
+    def run(self, start: int = 0, stop=None, stop_every: int = 500) -> RunResult:
         """Ticks ``start`` .. the end (``start`` > 0: a loop copied after tick ``start - 1``, see
         :class:`stlc.sim.fork.PushFork`; wall and CPU time, and so the real-time factor, cover only
-        the simulated time from there)."""
+        the simulated time from there). ``stop``: called with this loop every ``stop_every`` ticks,
+        True ends the run there (e.g. a verdict already decided, :class:`stlc.loco.limits.FailureWatch`);
+        it may read the loop, never change it."""
         cfg = self.cfg
         pbar = None
         if cfg.progress:
@@ -350,6 +353,9 @@ class ClosedLoop(StartupPhases):
         try:
             for k in range(start, self.n_total):
                 if not self.tick(k):
+                    break
+                if stop is not None and k % stop_every == 0 and stop(self):
+                    self.stopped_at = self.d.time
                     break
                 if pbar is not None and k % 2000 == 0 and k:
                     pbar.update(1.0)
