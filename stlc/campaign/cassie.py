@@ -166,7 +166,7 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     fallbacks = {f"planner_{k}": int(v) for k, v in (r.planner_stats or {}).items()
                  if k in ("relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")}
     return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf),
-                     "stopped_at": stop.time,
+                     "stopped_at": math.nan if r.stopped_at is None else float(r.stopped_at),
                      "planner_overruns": int(r.planner_overruns),
                      "planner_p95_ms": float(np.percentile(solves, 95) * 1e3) if solves.size else math.nan,
                      **fallbacks}
@@ -175,7 +175,7 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
 def sure_failure_stop(doc, dt: float, push_duration: float, recovery_steps: int):
     """A ``stop`` for :meth:`stlc.sim.loop.ClosedLoop.run`: True once the walk's verdict by ``doc`` is
     a sure failure -- a MuJoCo leg-leg contact, or :class:`stlc.loco.limits.FailureWatch` on the
-    samples recorded since its last call. Its ``time`` is the simulated time it stopped at (nan)."""
+    samples recorded since its last call (the verdict then names the failure)."""
     from stlc.loco.limits import FailureWatch
 
     watch = FailureWatch(doc, dt, recovery_steps)
@@ -183,19 +183,18 @@ def sure_failure_stop(doc, dt: float, push_duration: float, recovery_steps: int)
 
     def stop(loop) -> bool:
         nonlocal seen
+        if loop.leg_contacts > 0:
+            return True
         tr = loop.trace
         n = len(tr["time"])
-        reason = f"{loop.leg_contacts} leg-leg contacts" if loop.leg_contacts > 0 else ""
-        if not reason and n > seen:
-            push_end = None if loop.push_time is None else loop.push_time + push_duration
-            reason = watch.update(np.asarray(tr["time"][seen:n]), {k: np.asarray(tr[k][seen:n]) for k in doc.signals},
-                                  push_end)
-            seen = n
-        if reason:
-            stop.time, stop.reason = float(loop.d.time), reason
+        if n == seen:
+            return False
+        push_end = None if loop.push_time is None else loop.push_time + push_duration
+        reason = watch.update(np.asarray(tr["time"][seen:n]), {k: np.asarray(tr[k][seen:n]) for k in doc.signals},
+                              push_end)
+        seen = n
         return bool(reason)
 
-    stop.time, stop.reason = math.nan, ""
     return stop
 
 

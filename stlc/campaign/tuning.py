@@ -7,7 +7,8 @@ The protocol (``specs/loco/campaign.toml``, ``[tuning]``) allows tuning only on 
 campaign does not score, so a phase of the campaign's ``phases`` is refused. Each trial is the
 campaign's own (:func:`stlc.campaign.cassie.cassie_trial`: the frozen settings, the verdict spec, one
 warm-up per series); ``--set NAME=VALUE`` overrides an :class:`stlc.loco.mpc_config.MpcConfig` field
-of the STL-MPC for this run only (the settings file is not touched). A push limit is not searched:
+of the STL-MPC for this run only, as the series' ``mpc`` table (:func:`stlc.campaign.trials.mpc_options`;
+the settings file is not touched). A push limit is not searched:
 the same forces in every cell make two variants comparable trial by trial (success count, first
 failure, how often the MPC's spec was infeasible), at a fraction of a campaign's cost.
 """
@@ -30,7 +31,7 @@ def _floats(text: str) -> list:
 def _overrides(pairs) -> dict:
     from stlc.loco.mpc_config import MpcConfig
 
-    fields = {f.name: f for f in dataclasses.fields(MpcConfig)}
+    fields = {f.name for f in dataclasses.fields(MpcConfig)}
     out = {}
     for pair in pairs or ():
         name, _, value = pair.partition("=")
@@ -46,7 +47,7 @@ def _overrides(pairs) -> dict:
 def run_tuning(series: str, phases, forces, directions, overrides: dict | None = None, echo=print) -> list:
     """One row per (phase, direction, force): the campaign trial's verdict, its reason and the
     planner's counts. Raises ValueError on a campaign phase."""
-    from . import cassie, trials
+    from . import cassie
     from .settings import load_settings, model_settings, series_hash
 
     data = load_settings()
@@ -55,20 +56,9 @@ def run_tuning(series: str, phases, forces, directions, overrides: dict | None =
     if bad:
         raise ValueError(f"phase(s) {bad} are campaign cells ({sorted(scored)}): tune on others (campaign.toml [tuning])")
     view = model_settings(data, "cassie")
-    digest = series_hash(view, series) + ("+" + json.dumps(overrides, sort_keys=True) if overrides else "")
-    base = trials.mpc_options
     if overrides:
-        # cassie_planner builds the MPC from these options (one planner per digest and worker)
-        cassie.mpc_options = lambda v, s: {**base(v, s), **overrides}
-    try:
-        return _trials(view, digest, series, phases, forces, directions, echo)
-    finally:
-        cassie.mpc_options = base
-
-
-def _trials(view, digest, series, phases, forces, directions, echo) -> list:
-    from . import cassie
-
+        view["series"][series]["mpc"] = {**view["series"][series].get("mpc", {}), **overrides}
+    digest = series_hash(view, series)   # one planner per digest and worker: the variant's own
     rows = []
     for phase in phases:
         for d in directions:

@@ -60,6 +60,14 @@ class Recovery:
     rho_legs: float = math.nan       # robustness of no_leg_contact over the whole trace [m] (nan: not judged)
 
 
+def _with_leg_clearance(doc) -> None:
+    """Give ``doc`` the shipped learned leg clearance as its numpy ``leg_clearance`` unless it has one."""
+    if LEG_CLEARANCE_EXTERN not in doc.functions("numpy"):
+        from ..collision import register_leg_clearance
+
+        register_leg_clearance(doc)
+
+
 def _always_robustness(doc, name: str, signals: dict, dt: float, time) -> tuple:
     """(rho, t): the robustness of ``always phi`` spec ``name`` at the first sample, and the time of
     its worst sample. rho_k = min_{j >= k} r_j is non-decreasing in k, so the worst sample is the
@@ -96,10 +104,7 @@ def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, fail
     if UPRIGHT_SPEC in doc.all_specs:
         rho_up = float(np.asarray(doc.robustness(UPRIGHT_SPEC, signals, dt), dtype=float)[0])
     if LEG_CONTACT_SPEC in doc.all_specs:
-        if LEG_CLEARANCE_EXTERN not in doc.functions("numpy"):
-            from ..collision import register_leg_clearance
-
-            register_leg_clearance(doc)
+        _with_leg_clearance(doc)
         rho_legs, t_legs = _always_robustness(doc, LEG_CONTACT_SPEC, signals, dt, time)
 
     def verdict(ok: bool, why: str) -> Recovery:
@@ -138,10 +143,8 @@ class FailureWatch:
     def __init__(self, doc, dt: float, recovery_steps: int = 2):
         self.doc, self.dt, self.recovery_steps = doc, dt, recovery_steps
         self.specs = [n for n in (UPRIGHT_SPEC, LEG_CONTACT_SPEC) if n in doc.all_specs]
-        if LEG_CONTACT_SPEC in self.specs and LEG_CLEARANCE_EXTERN not in doc.functions("numpy"):
-            from ..collision import register_leg_clearance
-
-            register_leg_clearance(doc)
+        if LEG_CONTACT_SPEC in self.specs:
+            _with_leg_clearance(doc)
         self.riem_kf: list = []
 
     def update(self, time, signals: dict, push_end: float | None) -> str:

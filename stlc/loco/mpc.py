@@ -271,23 +271,24 @@ class StlMpc:
                     lam_g, lam_x = np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel()
                     if np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x)):
                         z0, lam_g0, lam_x0 = np.clip(zs, lbx, ubx), lam_g, lam_x
-        attempts = [] if sol is not None else [("solved", c.solver, c.rho_min)]
+        # (status, solver, lower bound of rho, weight of the cost's foothold term)
+        attempts = [] if sol is not None else [("solved", c.solver, c.rho_min, 0.0)]
         if c.backup_solver and sol is None:
-            attempts.append(("solved_backup", c.backup_solver, c.rho_min))
+            attempts.append(("solved_backup", c.backup_solver, c.rho_min, 0.0))
         if sol is None:
             relax = c.backup_solver or c.solver
             if self._has_foot and c.relaxed_foot_w > 0:
-                attempts.append(("relaxed", relax, (-np.inf, c.relaxed_foot_w)))
-                attempts.append(("relaxed_foot", relax, -np.inf))
+                attempts.append(("relaxed", relax, -np.inf, c.relaxed_foot_w))
+                attempts.append(("relaxed_foot", relax, -np.inf, 0.0))
             else:
-                attempts.append(("relaxed", relax, -np.inf))
+                attempts.append(("relaxed", relax, -np.inf, 0.0))
         tried = set()
-        for attempt, name, rho_lo in attempts:
+        for attempt, name, rho_lo, foot_w in attempts:
             solver = self.solvers[name]
-            if (id(solver), rho_lo) in tried:   # one solver under two names (the learned clearance)
+            if (id(solver), rho_lo, foot_w) in tried:   # one solver under two names (the learned clearance)
                 continue
-            tried.add((id(solver), rho_lo))
-            out, st = self._run(solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0)
+            tried.add((id(solver), rho_lo, foot_w))
+            out, st = self._run(solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w)
             if out is None:
                 continue
             zs = np.asarray(out["x"]).ravel()
@@ -316,12 +317,11 @@ class StlMpc:
         lbg[self._rho_index] = rho_lo
         return lbg
 
-    def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0):
-        """One solver call with the spec constraint rho >= ``rho_lo`` (or, a pair, that and the weight
-        of the cost's foothold term): (its output, its stats), or (None, None) when casadi raises on
-        an evaluation error (e.g. NaN in a function)."""
-        if isinstance(rho_lo, tuple):
-            rho_lo, foot_w = rho_lo
+    def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w: float = 0.0):
+        """One solver call with the spec constraint rho >= ``rho_lo`` and weight ``foot_w`` on the
+        cost's foothold term (the relaxed attempt's): (its output, its stats), or (None, None) when
+        casadi raises on an evaluation error (e.g. NaN in a function)."""
+        if foot_w:
             P = P.copy()
             P[PARAMS.slice("foot_w")] = foot_w
         args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._rho_lbg(rho_lo), "ubg": self._ubg}

@@ -12,8 +12,9 @@ swing-foot velocity, constant over the k-th of N equal knots of step j, |u| <= u
 Parameters (set per tick, the problem is built once): the reduced state
 x0 = [p, v, s] in the stance-foot frame, t_step, the stance side, the stance foot in world xy, the
 keyframe references, an observed push (acceleration, how long it is assumed to go on; see "Pushes"
-in :mod:`stlc.loco.mpc`) and the weight of the foothold term of the cost (below). Their layout in the parameter vector P is :data:`PARAMS` (one
-:class:`ParamLayout`, used where P is packed, :meth:`StlMpc._params`, and where it is read, here).
+in :mod:`stlc.loco.mpc`) and the weight of the foothold term of the cost (below). Their layout in
+the parameter vector P is :data:`PARAMS` (one :class:`ParamLayout`, used where P is packed,
+:meth:`StlMpc._params`, and where it is read, here).
 
 Knot states: x_{j,k+1} = flow(x_{j,k}, u_{j,k}, T_j / N) and x_{j+1,0} = reset(x_{j,N})
 (:mod:`stlc.loco.lipm`, the same function the simulator integrates).

@@ -83,6 +83,7 @@ class RunResult:
     planner_stats: dict = field(default_factory=dict)
     planner_overruns: int = 0  # planner calls whose measured solve time exceeded planner_budget_s
     planner_budget_s: float = 1.0 / 30.0  # the planner's period (1 / SimConfig.planner_rate)
+    stopped_at: Optional[float] = None  # the simulated time a run(stop=...) ended it early
 
     @property
     def recovered(self) -> bool:

@@ -103,7 +103,7 @@ class ClosedLoop(StartupPhases):
             self.wbc.solve_times = []
         self.watch = online_watch(cfg.trace_dt, self.w) if cfg.monitor == "online" else None
         self.violation = None
-        self.stopped_at = None   # the time a run(stop=...) ended it early
+        self.stopped_at = None   # RunResult.stopped_at
         # bound once: a tick runs 2000 times per simulated second
         self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
@@ -385,7 +385,8 @@ class ClosedLoop(StartupPhases):
                         wall_time=wall, rtf=span / wall if wall > 0 else float("inf"), steps=steps, trace=trace,
                         push_time=self.push_time, leg_contacts=self.leg_contacts,
                         qp_failures=getattr(self.wbc, "n_fail", 0), tracking=tracking, config=self.cfg,
-                        planner_overruns=self.plan_overruns, planner_budget_s=self.plan_budget)
+                        planner_overruns=self.plan_overruns, planner_budget_s=self.plan_budget,
+                        stopped_at=self.stopped_at)
         pst = self.remote.stats() if self.remote is not None else getattr(self.planner, "stats", None)
         if isinstance(pst, dict):  # e.g. the STL-MPC's solve / fallback counters (scalars only)
             res.planner_stats = {k: v for k, v in pst.items() if isinstance(v, (int, float))}

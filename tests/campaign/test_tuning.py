@@ -3,7 +3,8 @@ overrides before any trial."""
 
 import pytest
 
-from stlc.campaign.settings import load_settings
+from stlc.campaign.settings import load_settings, model_settings, series_hash
+from stlc.campaign.trials import mpc_options
 from stlc.campaign.tuning import _overrides, main, run_tuning
 
 
@@ -20,3 +21,11 @@ def test_overrides_are_mpc_config_fields_of_their_type():
     for bad in ("no_such_field=1", "w_ref", "allow_cross=maybe"):
         with pytest.raises(SystemExit):
             _overrides([bad])
+
+
+def test_a_series_mpc_table_reaches_the_mpc_and_its_hash():
+    view = model_settings(load_settings(), "cassie")
+    base, h0 = mpc_options(view, view["series"]["stl-mpc"]), series_hash(view, "stl-mpc")
+    view["series"]["stl-mpc"]["mpc"] = {"w_step": 0.3}
+    opts = mpc_options(view, view["series"]["stl-mpc"])
+    assert opts == {**base, "w_step": 0.3} and series_hash(view, "stl-mpc") != h0
