@@ -259,7 +259,9 @@ def interleaved(doc, name, trace, n, repeats=7) -> dict[str, float]:
     loops = {"update": lambda: _loop2(doc.online(name, 1.0).update, times, rows),
              "step": lambda: _loop1(doc.online(name, 1.0).step, rows),
              "many100": lambda: _blocks(doc.online(name, 1.0), trace, n, 100),
-             "many1000": lambda: _blocks(doc.online(name, 1.0), trace, n, 1000)}
+             "many1000": lambda: _blocks(doc.online(name, 1.0), trace, n, 1000),
+             "native": lambda: _loop2(doc.online(name, 1.0, native=True).update, times, rows),
+             "native_step": lambda: _loop1(doc.online(name, 1.0, native=True).step, rows)}
     try:
         import sentil
     except ImportError:
@@ -314,22 +316,24 @@ def peers_table(n: int) -> None:
           f"of 7 rounds, each monitor and call in turn; median/p95: per-update wall-clock timers); sentil "
           f"{sentil_version or 'not installed in this venv: its columns are n/a'}\n")
     print("| spec | latency | stlc update | median | p95 | step() | update_many/100 | update_many/1000 | "
-          "sentil update | sentil update_packed | sentil / stlc update | sentil packed / stlc step | "
-          "sentil / update_many/1000 | values |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+          "native update | native step() | sentil update | sentil update_packed | sentil / stlc update | "
+          "sentil / native update | sentil packed / native step | sentil / update_many/1000 | values |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name in SENTIL:
         _, med, p95, _, mon = time_stlc(doc, name, trace, repeats=1)
         best = interleaved(doc, name, trace, n)
         mean, step = best["update"], best["step"]
         b100, b1000 = best["many100"], best["many1000"]
+        nat, nat_step = best["native"], best["native_step"]
         if sentil_version:
             peer, packed = best["sentil"], best["sentil_packed"]
-            cells = (f"{peer * 1e6:.2f}", f"{packed * 1e6:.2f}", f"{peer / mean:.2f}x", f"{packed / step:.2f}x",
-                     f"{peer / b1000:.1f}x", check_sentil(doc, name, trace, min(n, 5000)))
+            cells = (f"{peer * 1e6:.2f}", f"{packed * 1e6:.2f}", f"{peer / mean:.2f}x", f"**{peer / nat:.2f}x**",
+                     f"{packed / nat_step:.2f}x", f"{peer / b1000:.1f}x", check_sentil(doc, name, trace, min(n, 5000)))
         else:
-            cells = ("n/a",) * 5 + ("not checked",)
+            cells = ("n/a",) * 6 + ("not checked",)
         print(f"| {name} | {mon.latency} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | {step * 1e6:.2f} | "
-              f"{b100 * 1e6:.2f} | {b1000 * 1e6:.2f} | " + " | ".join(cells) + " |")
+              f"{b100 * 1e6:.2f} | {b1000 * 1e6:.2f} | {nat * 1e6:.2f} | {nat_step * 1e6:.2f} | "
+              + " | ".join(cells) + " |")
     DT = saved
 
 

@@ -287,8 +287,8 @@ def online_runners(name, sig, n):
     times = [float(j) for j in range(n)]
     out = {}
 
-    def stlc_update():
-        mon, got = doc.online("phi", 1.0), []
+    def stlc_update(native=False):
+        mon, got = doc.online("phi", 1.0, native=native), []
         update = mon.update
         for t, row in zip(times, rows):
             got += update(t, row)
@@ -300,6 +300,8 @@ def online_runners(name, sig, n):
 
     every = lambda got, ours: (np.array([v for _, v in got]), ours)
     out["stlc update"] = (stlc_update, every)
+    doc.online("phi", 1.0, native=True)     # compiled once (cached): the runs time the monitor, not gcc
+    out["stlc update, native"] = (lambda: stlc_update(native=True), every)
     if hasattr(doc.online("phi", 1.0), "update_many"):
         out["stlc update_many"] = (stlc_many, every)
     lag = HORIZON[name]
@@ -344,21 +346,22 @@ def online_runners(name, sig, n):
 
 def online_table(sizes, repeat):
     print(f"\n### Online: mean time per sample of a run, median / p95 over {repeat} runs\n")
-    print("| formula | N | tool | per sample median | p95 | tool / stlc update | samples equal |")
-    print("|" + "---|" * 7)
+    print("| formula | N | tool | per sample median | p95 | tool / stlc update | tool / stlc native | samples equal |")
+    print("|" + "---|" * 8)
     for name in FORMULAS:
         for n in sizes:
             sig = signals(n)
             runners, offline = online_runners(name, sig, n)
-            base = None
+            base = native = None
             for tool, (run, values) in runners.items():
                 equal = agreement(*values(run(), offline))
                 times = [t / n for t in timed(run, repeat)]
                 med, p95 = median_p95(times)
                 base = med if base is None else base
+                native = med if tool == "stlc update, native" else native
                 label = f"{name} (body)" if name == "b" else name
                 print(f"| {label} | {n:.0e} | {tool} | {med * 1e6:.2f} µs | {p95 * 1e6:.2f} µs | {med / base:.2f} "
-                      f"| {equal} |", flush=True)
+                      f"| {f'{med / native:.2f}' if native else '-'} | {equal} |", flush=True)
 
 
 def main(argv=None) -> int:
@@ -369,6 +372,7 @@ def main(argv=None) -> int:
     parser.add_argument("--online-repeat", type=int, default=3)
     parser.add_argument("--limit", type=float, default=20.0, help="skip a peer above this projected time per run (s)")
     parser.add_argument("--skip-online", action="store_true")
+    parser.add_argument("--online-only", action="store_true", help="only the online table")
     parser.add_argument("--fixed-calls", type=int, default=3000, help="calls per formula of the fixed-cost table (0: none)")
     args = parser.parse_args(argv)
     versions = []
@@ -380,11 +384,12 @@ def main(argv=None) -> int:
             versions.append(f"{module} (not installed: skipped)")
     print(f"{machine_line()}; python {platform.python_version()}, numpy {np.__version__}, stlc {stlc.__version__}; "
           f"peers: {', '.join(versions)}; dt = 1, mstlo's chirp")
-    offline_table(args.sizes, args.repeat, args.limit)
-    if args.fixed_calls:
-        fixed_table(args.fixed_calls)
-    if args.hand_sizes:
-        hand_table(args.hand_sizes, max(3, args.repeat // 3))
+    if not args.online_only:
+        offline_table(args.sizes, args.repeat, args.limit)
+        if args.fixed_calls:
+            fixed_table(args.fixed_calls)
+        if args.hand_sizes:
+            hand_table(args.hand_sizes, max(3, args.repeat // 3))
     if not args.skip_online:
         online_table(args.sizes, args.online_repeat)
     return 0

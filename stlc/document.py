@@ -657,7 +657,7 @@ class Document:
             for key, fn in functions.items():
                 if not callable(fn):
                     raise TypeError(f"functions['{key}'] must be callable, got {_describe(fn)}")
-        for flag in ("realtime", "intervals"):
+        for flag in ("realtime", "intervals", "native"):
             if flag in options and not isinstance(options[flag], bool):
                 raise TypeError(f"{flag} must be True or False, got {_describe(options[flag])}")
         return OnlineMonitor(self, name, dt, semantics=semantics, **options)

@@ -29,6 +29,7 @@ import numpy as np
 from .. import ir
 from ..trace import TIME_TOLERANCE
 from ..monitor import sliding_extremum
+from .codegen import code_object
 from .windows import InlineWindow
 
 _SCALAR_ONLY = (" if ", "_sqrt(", "_fmin(", "_fmax(", "_ext_")
@@ -88,7 +89,7 @@ class BlockKernel:
         self.min_block = 256 + sum(n.op.L for n in comp.order if isinstance(n.op, InlineWindow)) // 4
         self.rings = rings
         self.load = load
-        self.terms = compile("\n".join(comp.term_lines) or "pass", "<stlc.online block terms>", "exec")
+        self.terms = code_object("\n".join(comp.term_lines) or "pass", "<stlc.online block terms>")
         self.ns = ns
         self.lazy: dict = {}        # windows whose lists a block has not written yet
         self.count = 0

@@ -16,7 +16,17 @@ a dict read and a finiteness test per signal, and the returned ``[(t_k, value)]`
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from .windows import InlineWindow
+
+
+@lru_cache(maxsize=512)
+def code_object(source: str, filename: str):
+    """``compile(source, filename, "exec")``, kept: compiling the generated program is most of a
+    monitor's construction (~4 ms of ~8 for f2 of bench/online.py), and monitors of one spec (one per
+    episode, per run) have the same source. Code objects are immutable, so sharing them is safe."""
+    return compile(source, filename, "exec")
 
 
 class Program:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
+from contextlib import contextmanager
 from itertools import repeat
 from typing import Any, Callable, Mapping, Optional
 
@@ -16,7 +18,7 @@ from ..trace import (
     TIME_TOLERANCE,  # sample j may sit this fraction of dt off t0 + j dt, as offline
 )
 from .blocks import BlockKernel, numpy_block, vectorisable
-from .codegen import Program
+from .codegen import Program, code_object
 from .compiler import Compiler
 from .intervals import leaves_of, record_length
 from .pending import PendingIntervals
@@ -47,7 +49,9 @@ class OnlineMonitor:
     document's values, as offline); ``functions`` implements externs on floats (default: the document's
     ``online`` implementations, else its ``numpy`` ones, called on floats). ``realtime=True`` bounds the
     cost of *every* update, not just the average (:mod:`stlc.online.realtime`: de-amortised windows and
-    until, 2-3x the average cost per temporal operator; the same values).
+    until, 2-3x the average cost per temporal operator; the same values). ``native=True`` runs ``update``
+    and ``step`` as C compiled for this spec (:mod:`stlc.online.native`: the same values, 3-5x faster a
+    sample; :attr:`native` says whether it could, a ``RuntimeWarning`` why not).
 
     The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
     hot loop costs one plain call per sample:
@@ -62,7 +66,7 @@ class OnlineMonitor:
     def __init__(self, doc, name: str, dt: float, semantics: Semantics = Standard(),
                  params: Optional[Mapping[str, float]] = None,
                  functions: Optional[Mapping[str, Callable]] = None, realtime: bool = False,
-                 intervals: bool = False):
+                 intervals: bool = False, native: bool = False):
         self.doc = doc
         self.realtime = realtime
         self.name = name
@@ -102,15 +106,55 @@ class OnlineMonitor:
         ns["_materialise"] = self._materialise
         self._source = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
                                tuple(leaf.var for leaf in self._leaves)).source()
-        exec(compile(self._source, f"<stlc.online {name}>", "exec"), ns)
+        exec(code_object(self._source, f"<stlc.online {name}>"), ns)
+        closures = ns["_factory"]()
         (self.update, self.step, self._run, self._many, self._state, self._set_time, self._close,
-         self._sync, load) = ns["_factory"]()
+         self._sync, load) = closures
         self._kernel = BlockKernel(comp, ns, self._delays, load) if vectorisable(comp) else None
         if self._kernel is not None:
             self._kernel.leaves = tuple(self._leaves)
         self.update.__doc__ = _UPDATE_DOC
         self.step.__doc__ = _STEP_DOC
         self._finished = False
+        #: whether update/step run the compiled C program (:mod:`stlc.online.native`)
+        self.native = False
+        self._native = None
+        if native:
+            self._go_native(comp, ns, closures, intervals)
+
+    def _go_native(self, comp, ns, closures, intervals: bool) -> None:
+        from .native import attach, unsupported
+
+        why = unsupported(comp, intervals)
+        kernel = None
+        if why is None:
+            kernel, why = attach(self, comp, ns, closures, self.update, self.step, self._state)
+        if kernel is None:
+            warnings.warn(f"stlc: the native online monitor of '{self.name}' is not available ({why}); "
+                          "it runs the Python program", RuntimeWarning, stacklevel=4)
+            return
+        self._native, self.native = kernel, True
+        self.update, self.step, self._state = kernel.update, kernel.step, kernel.state
+        run = self._run
+
+        def run_in_python(columns, out):
+            with self._python_state():
+                run(columns, out)
+        self._run = run_in_python
+
+    @contextmanager
+    def _python_state(self):
+        """The Python program holds the state inside (a no-op unless :attr:`native`): the C kernel's
+        state is copied into it before, and taken back after, whatever the body raised."""
+        kernel = self._native
+        if kernel is None:
+            yield
+            return
+        kernel.to_py()
+        try:
+            yield
+        finally:
+            kernel.from_py()
 
     # ---- facts
     @property
@@ -132,6 +176,10 @@ class OnlineMonitor:
         as ``(time, robustness)`` pairs. Further updates are an error (E605)."""
         if self._finished:
             return []
+        with self._python_state():
+            return self._finish()
+
+    def _finish(self) -> list[tuple[float, float]]:
         self._finished = True
         self._close()
         self._materialise()
@@ -206,13 +254,15 @@ class OnlineMonitor:
         if any(s not in columns for s in self.signals):
             return self._one_by_one(times, columns, max(n, 1))    # E410 from the first sample
         if self._kernel is not None and n >= self._kernel.min_block:
-            values = numpy_block(self, j0, t0, t_prev, times, columns, n)
+            with self._python_state():
+                values = numpy_block(self, j0, t0, t_prev, times, columns, n)
             if values is not None:
                 return values
         out: list = []
         cols = [_as_list(columns[s]) for s in self.signals]
         try:
-            self._many(_as_list(times) if times is not None else repeat(None, n), cols, out)
+            with self._python_state():
+                self._many(_as_list(times) if times is not None else repeat(None, n), cols, out)
         except TraceError as exc:
             exc.partial = out
             raise

@@ -1,0 +1,749 @@
+r"""The online monitor's per-sample program compiled to C: a CPython extension generated per spec.
+
+``OnlineMonitor(..., native=True)`` (``doc.online(name, dt, native=True)``). Why: the generated Python
+program (:mod:`stlc.online.codegen`) costs 60-170 bytecodes a sample, 0.7-1.8 us on a 2 GHz core, half
+of it fixed (the call, the time check, the dict read, the result); the Rust monitors do a whole update
+in ~0.5 us (``bench/online.py --peers-only``). The same program as C, one ``METH_FASTCALL`` method,
+leaves the call, the dict read and the result list.
+
+What it is. The same stream nodes in the same order, the same float operations (C doubles are the
+IEEE binary64 of Python floats, and the source is built with ``-ffp-contract=off`` so no multiply-add is
+fused): the values are bit-identical to the Python program's and so to :mod:`stlc.monitor`'s (tested).
+Windows, delay lines and connectives run in C on C arrays; ``until``/``since`` and externs stay the
+Python objects they are and are called from C (their state lives in those objects).
+
+Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite ``float``
+or ``int``, no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
+Anything else -- the first time stamp, every error, a lazy block -- copies the state into the Python
+program (:c:func:`to_py`), runs the Python ``update`` on the sample, and takes the state back
+(:c:func:`from_py`), so errors, messages and corner cases are the Python program's own. The C side owns
+the state while it runs: the Python closures' cells and lists are a copy, written when the C side has
+moved (``dirty``) and before any Python code of the monitor reads them (:meth:`OnlineMonitor.finish`,
+``update_many``, whole-trace runs).
+
+Values are read as C doubles: an ``int`` signal is converted as the offline monitor converts it (to a
+float array); other number types (``numpy.float32``, ``Decimal``) take the Python path every sample.
+
+Cost: a C compiler and Python's headers at run time (``sysconfig``; none -> the Python program, with a
+warning); the first monitor of a spec compiles ~10-60 kB of C, cached under ``$STLC_CACHE_DIR/online``
+(default ``~/.cache/stlc``) by the source's hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from typing import Optional
+
+from .. import ir
+from .terms import is_literal
+from .windows import InlineWindow
+
+__all__ = ["unsupported", "NativeProgram", "load_kernel", "attach"]
+
+_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-strict-aliasing")
+
+
+def unsupported(comp, intervals: bool) -> Optional[str]:
+    """Why the spec cannot run natively (``None``: it can)."""
+    if not comp.sem.exact:
+        return f"the {comp.sem.semantics} semantics' connectives are Python helpers"
+    if intervals:
+        return "interval robustness (intervals=True) records values in Python every sample"
+    return None
+
+
+def _c_literal(code: str) -> str:
+    """A Python literal of the generated program (:func:`stlc.online.terms.literal`) as C."""
+    return {"INF": "INFINITY", "(-INF)": "(-INFINITY)", "NAN": "NAN"}.get(code, code)
+
+
+class NativeProgram:
+    """C source of the extension module for one :class:`~stlc.online.compiler.Compiler`."""
+
+    def __init__(self, comp, dt: float, off_grid: float):
+        self.comp = comp
+        self.dt = repr(float(dt))
+        self.off = repr(float(off_grid))
+        self.windows = [n for n in comp.order if isinstance(n.op, InlineWindow)]
+        self.pushes = [n for n in comp.order if n.op is not None and not isinstance(n.op, InlineWindow)]
+        self.delays = list(comp.delay_names.items())      # ((child index, d), ring name)
+        # the ns names of the extern callables, one per call site, in the order of the term lines
+        self.externs = [f"_ext_{t.func}" for t, _ in comp.term_nodes
+                        if isinstance(t, ir.Call) and t.func not in ("abs", "sqrt", "min", "max")]
+        self.doubles: set[str] = set()
+        self._calls = 0
+
+    # ---- expressions
+    def code(self, py: str) -> str:
+        """A child's code in the generated Python (a local or a literal) as C."""
+        if py.isidentifier() and py not in ("INF", "NAN"):
+            self.doubles.add(py)
+            return py
+        return _c_literal(py)
+
+    def term(self, node: ir.Node, var: str) -> str:
+        """``var = ...`` for one term node, the float operations of :meth:`Compiler.term`."""
+        comp = self.comp
+        kid = [self.code(comp.terms[c]) for c in node.children() if c in comp.terms]
+        if isinstance(node, ir.Neg):
+            expr = f"-{kid[0]}"
+        elif isinstance(node, ir.BinOp):
+            x, y = self.code(comp.terms[node.lhs]), self.code(comp.terms[node.rhs])
+            if node.op == "/":
+                lit = comp.terms[node.rhs]
+                if is_literal(lit) and float(eval(lit, dict(comp.ns))) != 0:
+                    expr = f"{x} / {y}"
+                else:
+                    expr = f"({y} != 0.0 ? {x} / {y} : NAN)"
+            else:
+                expr = f"{x} {node.op} {y}"
+        elif isinstance(node, ir.Pow):
+            x = self.code(comp.terms[node.base])
+            k = node.exponent
+            expr = "1.0" if k == 0 else (x if k == 1 else (f"{x} * {x}" if k == 2 else f"stlc_pow({x}, {k})"))
+        elif isinstance(node, ir.Call):
+            if node.func == "abs":
+                expr = f"fabs({kid[0]})"
+            elif node.func == "sqrt":
+                expr = f"({kid[0]} >= 0.0 ? sqrt({kid[0]}) : NAN)"
+            elif node.func in ("min", "max"):
+                args = [self.code(comp.terms[a]) for a in node.args]
+                expr = args[0]
+                for a in args[1:]:
+                    expr = f"stlc_f{node.func}({expr}, {a})"
+            else:
+                args = [self.code(comp.terms[a]) for a in node.args]
+                k = self._calls
+                self._calls += 1
+                return (f"if (call_float(self->ext[{k}], (double[]){{{', '.join(args)}}}, {len(args)}, "
+                        f"&{var}) < 0) goto slow_clear;")
+        else:  # pragma: no cover - the Python program has the same cases
+            raise TypeError(f"no native rule for {type(node).__name__}")
+        return f"{var} = {expr};"
+
+    # ---- one sample (the warm body of codegen.Program.body: its guards are cheap in C)
+    def body(self) -> tuple[list[str], list[str]]:
+        """(pure lines: terms and the NaN check, which may still hand the sample over; state lines)."""
+        comp = self.comp
+        nodes = {var: node for node, var in comp.term_nodes}
+        pure = []
+        for line in comp.term_lines:
+            var, expr = line.split(" = ", 1)
+            self.doubles.add(var)
+            pure.append(self.term(nodes[var], var) if var in nodes else f"{var} = {_c_literal(expr)};")
+        checked = [self.code(p) for p in comp.predicates if p not in comp.nan_free]
+        if checked:
+            pure.append(f"if (isnan({' + '.join(checked)})) goto slow;")
+        lines = []
+        moduli = sorted({d for (_, d) in comp.delay_names})
+        lines += [f"const long long m{d} = j % {d};" for d in moduli]
+        ring_index = {key: i for i, (key, _) in enumerate(self.delays)}
+        emitted: set = set()
+        win_index = {n.index: i for i, n in enumerate(self.windows)}
+        push_index = {n.index: i for i, n in enumerate(self.pushes)}
+
+        def aligned(child, target: int) -> str:
+            d = target - child.latency
+            if d == 0:
+                return self.code(child.var)
+            key = (child.index, d)
+            var = f"{child.var}_d{d}"
+            if key not in emitted:
+                emitted.add(key)
+                self.doubles.add(var)
+                r = ring_index[key]
+                lines.append(f"if (j >= {child.latency}) {{ {var} = self->dl[{r}][m{d}]; "
+                             f"self->dl[{r}][m{d}] = {self.code(child.var)}; }}")
+            return var
+
+        for n in comp.order:
+            if n.kind in ("pred", "const"):
+                continue
+            args = [aligned(c, n.in_latency) for c in n.children]
+            v = n.var
+            self.doubles.add(v)
+            if n.kind == "not":
+                body = [f"{v} = -{args[0]};"]
+            elif n.kind in ("and", "or"):
+                cmp = "<" if n.kind == "and" else ">"
+                body = [f"{v} = {args[0]};"] + [f"if ({a} {cmp} {v}) {v} = {a};" for a in args[1:]]
+            elif n.kind == "iff":
+                body = [f"{v} = ({args[0]} == {args[1]}) ? 0.0 : -fabs({args[0]} - {args[1]});"]
+            elif isinstance(n.op, InlineWindow):
+                body = self.window(win_index[n.index], n.op, args[0], v)
+            else:
+                k = push_index[n.index]
+                body = [f"if (call_float(self->push[{k}], (double[]){{{', '.join(args)}}}, {len(args)}, "
+                        f"&{v}) < 0) return -1;"]
+            if n.in_latency > 0:
+                lines.append(f"if (j >= {n.in_latency}) {{")
+                lines += ["    " + b for b in body]
+                lines.append("}")
+            else:
+                lines += body
+        return pure, lines
+
+    def window(self, i: int, op: InlineWindow, x: str, out: str) -> list[str]:
+        """:meth:`InlineWindow.lines` in C; ``w`` is the window's struct."""
+        better = "<" if op.is_min else ">"
+        ident = "INFINITY" if op.is_min else "(-INFINITY)"
+        lines = [f"{{ Window *w = &self->win[{i}]; double xin = {x};"]
+        if op.delay_ring:
+            lines += ["    { double held = w->D[w->dp]; w->D[w->dp] = xin; w->dp += 1;",
+                      f"      if (w->dp == {op.a}) w->dp = 0; xin = held; }}"]
+        lines += ["    w->c[w->p] = xin;",
+                  f"    if (xin {better} w->r) w->r = xin;",
+                  "    w->p += 1;",
+                  f"    if (w->p == {op.L}) {{",
+                  f"        w->p = 0; w->r = {ident}; swap_blocks(w);",
+                  f"        suffix(w->q, w->s, {op.L}, {int(op.is_min)});",
+                  f"        {out} = w->s[0];",
+                  "    } else {",
+                  f"        {out} = w->s[w->p];",
+                  f"        if (w->r {better} {out}) {out} = w->r;",
+                  "    }",
+                  "}"]
+        return lines
+
+    # ---- the module
+    def source(self) -> str:
+        """The module's C source, its name left as ``@MODNAME@`` (the name is the source's hash)."""
+        comp = self.comp
+        self.doubles, self._calls = set(), 0
+        pure, state = self.body()
+        sv = [comp.signal_vars[s] for s in comp.signals]
+        self.doubles.update(sv)
+        lat = comp.top.latency
+        top = self.code(comp.top.var)
+        latdt = repr(lat * float(self.dt))
+        loads = [f"if (read_signal(vals, self->key[{i}], &{v}) < 0) goto slow;" for i, v in enumerate(sv)]
+        decl = sorted(self.doubles - {"INF", "NAN"})
+        declare = [f"double {', '.join(d + ' = 0.0' for d in decl)};"] if decl else []
+        sizes = ", ".join(str(n.op.L) for n in self.windows) or "0"
+        dsizes = ", ".join(str(n.op.a if n.op.delay_ring else 0) for n in self.windows) or "0"
+        rsizes = ", ".join(str(d) for (_, d), _ in self.delays) or "0"
+        grid = f"tv - tk - {latdt}" if lat else "tv - tk"
+        sample = ["    " + ln for ln in [*declare, *loads, *pure, *state]]
+        values = {
+            "NW": str(len(self.windows)), "ND": str(len(self.delays)),
+            "NP": str(len(self.pushes)), "NE": str(len(self.externs)), "NS": str(len(sv)),
+            "WSIZES": sizes, "WDELAYS": dsizes, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
+            "OFF": self.off, "GRID": grid, "TOP": top,
+            "SAMPLE": "\n".join(sample),
+        }
+        src = _TEMPLATE
+        for k, v in values.items():
+            src = src.replace(f"@{k}@", v)
+        return src
+
+
+def _compiler() -> Optional[tuple[str, str]]:
+    cc = shutil.which(os.environ.get("CC", "") or sysconfig.get_config_var("CC").split()[0] or "cc") \
+        or shutil.which("cc") or shutil.which("gcc")
+    include = sysconfig.get_paths().get("include")
+    if cc is None or not include or not os.path.exists(os.path.join(include, "Python.h")):
+        return None
+    return cc, include
+
+
+_loaded: dict[str, object] = {}
+
+
+def load_kernel(source: str) -> tuple[Optional[object], str]:
+    """Compile (or take from the cache) and import the module of ``source`` (:meth:`NativeProgram.source`);
+    returns ``(module, "")`` or ``(None, why)``."""
+    found = _compiler()
+    if found is None:
+        return None, "no C compiler or Python headers (Python.h) on this machine"
+    cc, include = found
+    digest = hashlib.sha256((source + " ".join(_CFLAGS) + sys.version).encode()).hexdigest()[:16]
+    modname = f"_stlc_online_{digest}"
+    if modname in _loaded:
+        return _loaded[modname], ""
+    cache = os.path.join(os.path.expanduser(os.environ.get("STLC_CACHE_DIR", "~/.cache/stlc")), "online")
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    path = os.path.join(cache, modname + suffix)
+    if not os.path.exists(path):
+        try:
+            os.makedirs(cache, exist_ok=True)
+            with tempfile.TemporaryDirectory() as tmp:
+                src = os.path.join(tmp, modname + ".c")
+                with open(src, "w") as fh:
+                    fh.write(source.replace("@MODNAME@", modname))
+                out = os.path.join(tmp, modname + suffix)
+                proc = subprocess.run([cc, *_CFLAGS, f"-I{include}", src, "-o", out, "-lm"],
+                                      capture_output=True, text=True, timeout=300)
+                if proc.returncode != 0:
+                    first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr[-300:])
+                    return None, f"the C compiler failed: {first.strip()}"
+                part = f"{path}.{os.getpid()}.part"     # atomic publish: processes may race
+                shutil.copyfile(out, part)
+                os.replace(part, path)
+        except (OSError, subprocess.SubprocessError) as exc:
+            return None, f"compiling the native monitor failed ({type(exc).__name__}: {exc})"
+    spec = importlib.util.spec_from_file_location(modname, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    _loaded[modname] = module
+    return module, ""
+
+
+def cells_of(closures) -> dict:
+    """name -> closure cell over every generated closure (they share one factory's cells)."""
+    cells = {}
+    for fn in closures:
+        for name, cell in zip(fn.__code__.co_freevars, fn.__closure__ or ()):
+            cells[name] = cell
+    return cells
+
+
+_by_program: dict[str, object] = {}
+
+
+def attach(mon, comp, ns, closures, py_update, py_step, py_state):
+    """The native kernel of ``mon``'s program, or ``(None, why)``. The module is looked up by the
+    Python program's source (``mon._source``, which the C source is a function of), so a second monitor
+    of a spec neither writes nor hashes C."""
+    prog = NativeProgram(comp, mon.dt, mon.dt * _tolerance())
+    module = _by_program.get(mon._source)
+    if module is None:
+        module, why = load_kernel(prog.source())
+        if module is None:
+            return None, why
+        _by_program[mon._source] = module
+    cells = cells_of(closures)
+    wins = [n.op for n in prog.windows]
+    win_cells = []
+    for n in prog.windows:
+        p = f"_w{n.index}"
+        win_cells.append(tuple(cells[p + s] for s in ("p", "r", "c", "q", "dp")))
+    kernel = module.Kernel(
+        py_update, py_step, py_state,
+        tuple(comp.signals),
+        (cells["j"], cells["t0"], cells["t_prev"], cells["halt"], cells["closed"]),
+        tuple(win_cells), tuple(op.suf for op in wins), tuple(op.delay_ring for op in wins),
+        tuple(mon._delays[name] for _, name in prog.delays),
+        tuple(n.op.push for n in prog.pushes),
+        tuple(ns[name] for name in prog.externs))
+    return kernel, ""
+
+
+def _tolerance() -> float:
+    from ..trace import TIME_TOLERANCE
+    return TIME_TOLERANCE
+
+
+_TEMPLATE = r"""
+/* The native online monitor of one spec (generated by stlc.online.native; see its docstring). */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#define NW @NW@
+#define ND @ND@
+#define NP @NP@
+#define NE @NE@
+#define NS @NS@
+#define LAT @LAT@LL
+
+static const long long WSIZE[] = {@WSIZES@};
+static const long long WDELAY[] = {@WDELAYS@};
+static const long long RSIZE[] = {@RSIZES@};
+
+typedef struct {
+    long long p, dp;
+    double r;
+    double *c, *q, *s, *D;             /* current block, previous block, suffix extrema, delay ring */
+    double *A, *B;                      /* the two block buffers c and q point into */
+    PyObject *lc, *lq;                  /* the Python lists that hold c and q (swapped with them) */
+    PyObject *cell[5];                  /* p, r, c, q, dp */
+    PyObject *ls, *lD;
+} Window;
+
+typedef struct {
+    PyObject_HEAD
+    long long j;
+    double t0;
+    PyObject *t_prev;
+    int halt, closed, dirty;
+    int depth;                          /* > 0: the Python program holds the state (to_py .. from_py) */
+    PyObject *py_update, *py_step, *py_state;
+    PyObject *key[NS > 0 ? NS : 1];
+    PyObject *cell[5];                  /* j, t0, t_prev, halt, closed */
+    Window win[NW > 0 ? NW : 1];
+    double *dl[ND > 0 ? ND : 1];
+    PyObject *ldl[ND > 0 ? ND : 1];
+    PyObject *push[NP > 0 ? NP : 1];
+    PyObject *ext[NE > 0 ? NE : 1];
+} Kernel;
+
+static inline double stlc_fmin(double x, double y) { return x <= y ? x : (y < x ? y : NAN); }
+static inline double stlc_fmax(double x, double y) { return x >= y ? x : (y > x ? y : NAN); }
+
+static double ipow_pos(double x, long long k) {   /* stlc.lowering.integer_power */
+    double result = 0.0; int have = 0;
+    while (k) {
+        if (k & 1) { result = have ? result * x : x; have = 1; }
+        k >>= 1;
+        if (k) x = x * x;
+    }
+    return have ? result : 1.0;
+}
+static inline double stlc_pow(double x, long long k) {
+    if (k >= 0) return ipow_pos(x, k);
+    double p = ipow_pos(x, -k);
+    return p != 0.0 ? 1.0 / p : NAN;
+}
+
+static void suffix(const double *src, double *dst, long long n, int is_min) {
+    double m = is_min ? INFINITY : -INFINITY;
+    for (long long i = n - 1; i >= 0; i--) {
+        double v = src[i];
+        if (is_min ? v < m : v > m) m = v;
+        dst[i] = m;
+    }
+}
+
+static inline void swap_blocks(Window *w) {
+    double *t = w->c; w->c = w->q; w->q = t;
+    PyObject *o = w->lc; w->lc = w->lq; w->lq = o;
+}
+
+/* a signal's value as a double: 0, or -1 (no error set) to hand the sample to Python */
+static inline int read_signal(PyObject *vals, PyObject *key, double *out) {
+    PyObject *o;
+    double v;
+    if (PyDict_CheckExact(vals)) {
+        o = PyDict_GetItemWithError(vals, key);
+        if (o == NULL) { PyErr_Clear(); return -1; }
+        if (PyFloat_Check(o)) v = PyFloat_AS_DOUBLE(o);
+        else if (PyLong_Check(o)) { v = PyLong_AsDouble(o); if (v == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return -1; } }
+        else return -1;
+    } else {
+        o = PyObject_GetItem(vals, key);
+        if (o == NULL) { PyErr_Clear(); return -1; }
+        if (PyFloat_Check(o)) v = PyFloat_AS_DOUBLE(o);
+        else if (PyLong_Check(o)) v = PyLong_AsDouble(o);
+        else { Py_DECREF(o); return -1; }
+        Py_DECREF(o);
+        if (v == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return -1; }
+    }
+    if (!isfinite(v)) return -1;
+    *out = v;
+    return 0;
+}
+
+/* fn(*args) -> double (None -> NaN: an operator still warming up, never read) */
+static int call_float(PyObject *fn, const double *a, int n, double *out) {
+    PyObject *args[8];
+    if (n > 8) { PyErr_SetString(PyExc_RuntimeError, "too many arguments"); return -1; }
+    for (int i = 0; i < n; i++) {
+        args[i] = PyFloat_FromDouble(a[i]);
+        if (args[i] == NULL) { for (int k = 0; k < i; k++) Py_DECREF(args[k]); return -1; }
+    }
+    PyObject *r = PyObject_Vectorcall(fn, args, n, NULL);
+    for (int i = 0; i < n; i++) Py_DECREF(args[i]);
+    if (r == NULL) return -1;
+    if (r == Py_None) { *out = NAN; Py_DECREF(r); return 0; }
+    double v = PyFloat_AsDouble(r);
+    Py_DECREF(r);
+    if (v == -1.0 && PyErr_Occurred()) return -1;
+    *out = v;
+    return 0;
+}
+
+/* ---- the state across: C -> the Python program's cells and lists, and back */
+static int list_from(PyObject *list, const double *src, long long n) {
+    if (!PyList_Check(list) || PyList_GET_SIZE(list) != n) {
+        PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: a state list changed size");
+        return -1;
+    }
+    for (long long i = 0; i < n; i++) {
+        PyObject *f = PyFloat_FromDouble(src[i]);
+        if (f == NULL) return -1;
+        PyList_SetItem(list, i, f);   /* steals f, drops the old item */
+    }
+    return 0;
+}
+static int list_to(PyObject *list, double *dst, long long n) {
+    if (!PyList_Check(list) || PyList_GET_SIZE(list) != n) {
+        PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: a state list changed size");
+        return -1;
+    }
+    for (long long i = 0; i < n; i++) {
+        double v = PyFloat_AsDouble(PyList_GET_ITEM(list, i));
+        if (v == -1.0 && PyErr_Occurred()) return -1;
+        dst[i] = v;
+    }
+    return 0;
+}
+static int set_cell(PyObject *cell, PyObject *value) {   /* steals value */
+    if (value == NULL) return -1;
+    int r = PyCell_Set(cell, value);
+    Py_DECREF(value);
+    return r;
+}
+static int get_ll(PyObject *cell, long long *out) {
+    PyObject *o = PyCell_GET(cell);
+    if (o == NULL) { PyErr_SetString(PyExc_RuntimeError, "empty cell"); return -1; }
+    long long v = PyLong_AsLongLong(o);
+    if (v == -1 && PyErr_Occurred()) return -1;
+    *out = v;
+    return 0;
+}
+static int get_d(PyObject *cell, double *out) {
+    PyObject *o = PyCell_GET(cell);
+    if (o == NULL) { PyErr_SetString(PyExc_RuntimeError, "empty cell"); return -1; }
+    double v = PyFloat_AsDouble(o);
+    if (v == -1.0 && PyErr_Occurred()) return -1;
+    *out = v;
+    return 0;
+}
+
+static int copy_to_py(Kernel *self) {
+    if (!self->dirty) return 0;
+    if (set_cell(self->cell[0], PyLong_FromLongLong(self->j)) < 0) return -1;
+    if (PyCell_Set(self->cell[2], self->t_prev ? self->t_prev : Py_None) < 0) return -1;
+    for (int i = 0; i < NW; i++) {
+        Window *w = &self->win[i];
+        long long L = WSIZE[i];
+        if (set_cell(w->cell[0], PyLong_FromLongLong(w->p)) < 0) return -1;
+        if (set_cell(w->cell[1], PyFloat_FromDouble(w->r)) < 0) return -1;
+        if (PyCell_Set(w->cell[2], w->lc) < 0 || PyCell_Set(w->cell[3], w->lq) < 0) return -1;
+        if (set_cell(w->cell[4], PyLong_FromLongLong(w->dp)) < 0) return -1;
+        if (list_from(w->lc, w->c, L) < 0 || list_from(w->lq, w->q, L) < 0) return -1;
+        if (list_from(w->ls, w->s, L + 1) < 0 || list_from(w->lD, w->D, WDELAY[i]) < 0) return -1;
+    }
+    for (int k = 0; k < ND; k++)
+        if (list_from(self->ldl[k], self->dl[k], RSIZE[k]) < 0) return -1;
+    self->dirty = 0;
+    return 0;
+}
+
+static int copy_from_py(Kernel *self) {
+    if (get_ll(self->cell[0], &self->j) < 0 || get_d(self->cell[1], &self->t0) < 0) return -1;
+    PyObject *tp = PyCell_GET(self->cell[2]);
+    if (tp == Py_None) tp = NULL;
+    Py_XINCREF(tp);
+    Py_XSETREF(self->t_prev, tp);
+    int h = PyObject_IsTrue(PyCell_GET(self->cell[3]));
+    int c = PyObject_IsTrue(PyCell_GET(self->cell[4]));
+    if (h < 0 || c < 0) return -1;
+    self->halt = h; self->closed = c;
+    for (int i = 0; i < NW; i++) {
+        Window *w = &self->win[i];
+        long long L = WSIZE[i];
+        if (get_ll(w->cell[0], &w->p) < 0 || get_d(w->cell[1], &w->r) < 0 || get_ll(w->cell[4], &w->dp) < 0)
+            return -1;
+        PyObject *lc = PyCell_GET(w->cell[2]), *lq = PyCell_GET(w->cell[3]);
+        if (lc == NULL || lq == NULL) { PyErr_SetString(PyExc_RuntimeError, "empty cell"); return -1; }
+        Py_INCREF(lc); Py_XSETREF(w->lc, lc);
+        Py_INCREF(lq); Py_XSETREF(w->lq, lq);
+        w->c = w->A; w->q = w->B;
+        if (list_to(lc, w->c, L) < 0 || list_to(lq, w->q, L) < 0) return -1;
+        if (list_to(w->ls, w->s, L + 1) < 0 || list_to(w->lD, w->D, WDELAY[i]) < 0) return -1;
+    }
+    for (int k = 0; k < ND; k++)
+        if (list_to(self->ldl[k], self->dl[k], RSIZE[k]) < 0) return -1;
+    self->dirty = 0;
+    return 0;
+}
+
+/* the Python program holds the state from the outermost to_py to its from_py */
+static int to_py(Kernel *self) {
+    if (self->depth++ > 0) return 0;
+    if (copy_to_py(self) < 0) { self->depth--; return -1; }
+    return 0;
+}
+static int from_py(Kernel *self) {
+    if (self->depth == 0 || --self->depth > 0) return 0;
+    return copy_from_py(self);
+}
+
+/* the Python program runs this sample: state across, call, state back (keeping fn's error first) */
+static PyObject *python_sample(Kernel *self, PyObject *fn, PyObject *const *args, size_t nargsf,
+                               PyObject *kwnames) {
+    if (self->depth > 0) return PyObject_Vectorcall(fn, args, nargsf, kwnames);
+    if (to_py(self) < 0) return NULL;
+    PyObject *res = PyObject_Vectorcall(fn, args, nargsf, kwnames);
+    PyObject *et, *ev, *tb;
+    PyErr_Fetch(&et, &ev, &tb);
+    if (from_py(self) < 0) {
+        if (et != NULL) { PyErr_Clear(); PyErr_Restore(et, ev, tb); }
+        Py_XDECREF(res);
+        return NULL;
+    }
+    PyErr_Restore(et, ev, tb);
+    return res;
+}
+
+/* one sample's formula work; returns 0, -1 (an error set) or 1 (hand the sample to Python) */
+static inline int sample(Kernel *self, PyObject *vals, double *result) {
+    const long long j = self->j;
+@SAMPLE@
+    *result = @TOP@;
+    return 0;
+slow_clear:
+    PyErr_Clear();
+slow:
+    return 1;
+}
+
+static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
+    if (nargs != 2 || kwnames != NULL || self->halt || self->depth) goto python;
+    PyObject *t = args[0];
+    double tk = self->t0 + (double)(self->j - LAT) * @DT@;
+    if (t != Py_None) {
+        double tv;
+        if (PyFloat_CheckExact(t)) tv = PyFloat_AS_DOUBLE(t);
+        else if (PyFloat_Check(t) || PyLong_Check(t)) {
+            tv = PyFloat_AsDouble(t);
+            if (tv == -1.0 && PyErr_Occurred()) { PyErr_Clear(); goto python; }
+        } else goto python;
+        double g = @GRID@;
+        if (!(-@OFF@ <= g && g <= @OFF@)) goto python;
+    } else if (tk != tk) {
+        tk = (double)(self->j - LAT) * @DT@;
+    }
+    double top;
+    int r = sample(self, args[1], &top);
+    if (r < 0) return NULL;
+    if (r > 0) goto python;
+    if (t != Py_None) { Py_INCREF(t); Py_XSETREF(self->t_prev, t); }
+    self->dirty = 1;
+    if (self->j++ < LAT) return PyList_New(0);
+    PyObject *pair = PyTuple_New(2);
+    if (pair == NULL) return NULL;
+    PyTuple_SET_ITEM(pair, 0, PyFloat_FromDouble(tk));
+    PyTuple_SET_ITEM(pair, 1, PyFloat_FromDouble(top));
+    PyObject *out = PyList_New(1);
+    if (out == NULL) { Py_DECREF(pair); return NULL; }
+    PyList_SET_ITEM(out, 0, pair);
+    return out;
+python:
+    return python_sample(self, self->py_update, args, (size_t)nargs, kwnames);
+}
+
+static PyObject *Kernel_step(Kernel *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
+    if (nargs != 1 || kwnames != NULL || self->halt || self->depth) goto python;
+    double top;
+    int r = sample(self, args[0], &top);
+    if (r < 0) return NULL;
+    if (r > 0) goto python;
+    self->dirty = 1;
+    if (self->j++ < LAT) Py_RETURN_NONE;
+    return PyFloat_FromDouble(top);
+python:
+    return python_sample(self, self->py_step, args, (size_t)nargs, kwnames);
+}
+
+static PyObject *Kernel_to_py(Kernel *self, PyObject *unused) {
+    if (to_py(self) < 0) return NULL;
+    Py_RETURN_NONE;
+}
+static PyObject *Kernel_from_py(Kernel *self, PyObject *unused) {
+    if (from_py(self) < 0) return NULL;
+    Py_RETURN_NONE;
+}
+static PyObject *Kernel_state(Kernel *self, PyObject *unused) {   /* the Python program's state() */
+    if (self->depth > 0) return PyObject_CallNoArgs(self->py_state);
+    return Py_BuildValue("(LdOO)", self->j, self->t0 == self->t0 ? self->t0 : 0.0,
+                         self->t_prev ? self->t_prev : Py_None, self->closed ? Py_True : Py_False);
+}
+
+static int take(PyObject **slot, PyObject *o) { Py_XINCREF(o); *slot = o; return 0; }
+
+static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
+    PyObject *upd, *stp, *sta, *keys, *cells, *wcells, *sufs, *rings, *dls, *pushes, *exts;
+    if (!PyArg_ParseTuple(args, "OOOO!O!O!O!O!O!O!O!", &upd, &stp, &sta, &PyTuple_Type, &keys, &PyTuple_Type, &cells,
+                          &PyTuple_Type, &wcells, &PyTuple_Type, &sufs, &PyTuple_Type, &rings, &PyTuple_Type,
+                          &dls, &PyTuple_Type, &pushes, &PyTuple_Type, &exts))
+        return -1;
+    if (PyTuple_GET_SIZE(keys) != NS || PyTuple_GET_SIZE(cells) != 5 || PyTuple_GET_SIZE(wcells) != NW
+        || PyTuple_GET_SIZE(dls) != ND || PyTuple_GET_SIZE(pushes) != NP || PyTuple_GET_SIZE(exts) != NE) {
+        PyErr_SetString(PyExc_ValueError, "stlc native monitor: the program's shape differs from the module's");
+        return -1;
+    }
+    take(&self->py_update, upd); take(&self->py_step, stp); take(&self->py_state, sta);
+    for (int i = 0; i < NS; i++) take(&self->key[i], PyTuple_GET_ITEM(keys, i));
+    for (int i = 0; i < 5; i++) take(&self->cell[i], PyTuple_GET_ITEM(cells, i));
+    for (int i = 0; i < NW; i++) {
+        Window *w = &self->win[i];
+        long long L = WSIZE[i];
+        PyObject *wc = PyTuple_GET_ITEM(wcells, i);
+        for (int k = 0; k < 5; k++) take(&w->cell[k], PyTuple_GET_ITEM(wc, k));
+        take(&w->ls, PyTuple_GET_ITEM(sufs, i));
+        take(&w->lD, PyTuple_GET_ITEM(rings, i));
+        w->A = PyMem_Calloc((size_t)(3 * L + 1 + WDELAY[i]), sizeof(double));
+        if (w->A == NULL) { PyErr_NoMemory(); return -1; }
+        w->B = w->A + L; w->s = w->B + L; w->D = w->s + L + 1;
+    }
+    for (int k = 0; k < ND; k++) {
+        take(&self->ldl[k], PyTuple_GET_ITEM(dls, k));
+        self->dl[k] = PyMem_Calloc((size_t)RSIZE[k], sizeof(double));
+        if (self->dl[k] == NULL) { PyErr_NoMemory(); return -1; }
+    }
+    for (int k = 0; k < NP; k++) take(&self->push[k], PyTuple_GET_ITEM(pushes, k));
+    for (int k = 0; k < NE; k++) take(&self->ext[k], PyTuple_GET_ITEM(exts, k));
+    return copy_from_py(self);
+}
+
+static void Kernel_dealloc(Kernel *self) {
+    Py_XDECREF(self->py_update); Py_XDECREF(self->py_step); Py_XDECREF(self->py_state);
+    Py_XDECREF(self->t_prev);
+    for (int i = 0; i < NS; i++) Py_XDECREF(self->key[i]);
+    for (int i = 0; i < 5; i++) Py_XDECREF(self->cell[i]);
+    for (int i = 0; i < NW; i++) {
+        Window *w = &self->win[i];
+        for (int k = 0; k < 5; k++) Py_XDECREF(w->cell[k]);
+        Py_XDECREF(w->lc); Py_XDECREF(w->lq); Py_XDECREF(w->ls); Py_XDECREF(w->lD);
+        PyMem_Free(w->A);
+    }
+    for (int k = 0; k < ND; k++) { Py_XDECREF(self->ldl[k]); PyMem_Free(self->dl[k]); }
+    for (int k = 0; k < NP; k++) Py_XDECREF(self->push[k]);
+    for (int k = 0; k < NE; k++) Py_XDECREF(self->ext[k]);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static PyMethodDef Kernel_methods[] = {
+    {"update", (PyCFunction)(void (*)(void))Kernel_update, METH_FASTCALL | METH_KEYWORDS,
+     "update(t, values) -> [(t_k, robustness)]: OnlineMonitor.update, natively"},
+    {"step", (PyCFunction)(void (*)(void))Kernel_step, METH_FASTCALL | METH_KEYWORDS,
+     "step(values) -> robustness | None: OnlineMonitor.step, natively"},
+    {"to_py", (PyCFunction)Kernel_to_py, METH_NOARGS, "write the state into the Python program"},
+    {"from_py", (PyCFunction)Kernel_from_py, METH_NOARGS, "take the state from the Python program"},
+    {"state", (PyCFunction)Kernel_state, METH_NOARGS, "(samples, t0, t_prev, closed)"},
+    {NULL, NULL, 0, NULL}
+};
+
+static PyTypeObject KernelType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "@MODNAME@.Kernel",
+    .tp_basicsize = sizeof(Kernel),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Kernel_init,
+    .tp_dealloc = (destructor)Kernel_dealloc,
+    .tp_methods = Kernel_methods,
+};
+
+static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "@MODNAME@", NULL, -1, NULL};
+
+PyMODINIT_FUNC PyInit_@MODNAME@(void) {
+    if (PyType_Ready(&KernelType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&moddef);
+    if (m == NULL) return NULL;
+    Py_INCREF(&KernelType);
+    if (PyModule_AddObject(m, "Kernel", (PyObject *)&KernelType) < 0) { Py_DECREF(&KernelType); Py_DECREF(m); return NULL; }
+    return m;
+}
+"""

@@ -1,0 +1,180 @@
+"""The native online monitor (``native=True``, :mod:`stlc.online.native`) against the Python program.
+
+The Python program is the reference (itself tested against the offline monitor): every operation of a
+random session -- updates on and off the time grid, missing, non-finite and non-numeric values, ints,
+``t = None``, ``step``, ``update_many`` blocks on the numpy and on the loop path, ``finish`` and updates
+after it -- must give the same result or raise the same error on both, and the final values must equal
+the offline robustness. One compiled module per spec (compiled once, then cached).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import stlc
+from stlc.diagnostics import TraceError
+from stlc.online.native import _compiler
+
+pytestmark = pytest.mark.skipif(_compiler() is None, reason="the native online monitor needs a C compiler and "
+                                                            "Python's headers (Python.h)")
+
+SPECS = """signal x, y
+param c = 0.3
+extern def sq(u)
+spec terms = ((x + y) * 2 - y / 3 > 0.1) and (abs(x - y) < 1.5) or (sqrt(abs(x)) >= 0.3) and (min(x, y, 0.2) < max(y, -x))
+spec powdiv = (x ^ 3 - y ^ -2 > -4) and (x / y < 2) or (x ^ 5 > 0.2)
+spec f2 = always[0, 10] ((x > 0.5) implies eventually[0, 3] (x < 0))
+spec windows = historically[2, 5] (x > -0.5) or once[1, 4] (y > 0.8) and eventually[2, 6] (x < y)
+spec nested = always[1, 4] ((eventually[0, 3] (x > 0)) iff (y < 0.5))
+spec untl = (x < 0.5) until[1, 6] (y > 0.2)
+spec snc = (x > -0.8) since[0, 4] (y > 0.5)
+spec past = once (x > 0.9) and historically (y > -0.95)
+spec consts = true and (x > 0) or false
+spec negs = not (always[0, 2] (x > 0)) and not (y > 0)
+spec par = always[0, 3] (x > c)
+spec ext = eventually[0, 2] (sq(x) < 0.5)
+spec wide = always[0, 300] (x > -2.5) and eventually[0, 40] (y > 0)
+"""
+NAMES = ["terms", "powdiv", "f2", "windows", "nested", "untl", "snc", "past", "consts", "negs", "par", "ext", "wide"]
+DT = 0.5
+
+
+def _doc():
+    doc = stlc.loads(SPECS)
+    doc.register("sq", lambda u: u * u, backend="online")
+    return doc
+
+
+def outcome(fn, *args):
+    """What a call gives: its value, or the error's type and message."""
+    try:
+        return ("ok", fn(*args))
+    except (TraceError, TypeError, ValueError) as exc:
+        return ("error", type(exc).__name__, str(exc))
+
+
+def session(rng, n):
+    """A random list of operations (what, arguments) for a monitor of signals x, y at DT."""
+    ops, j = [], 0
+    while j < n:
+        r = rng.random()
+        row = {"x": float(rng.normal()), "y": float(rng.normal())}
+        t = 1.0 + j * DT
+        if r < 0.55:
+            ops.append(("update", t, row))
+            j += 1
+        elif r < 0.60:
+            ops.append(("update", None, row))
+            j += 1
+        elif r < 0.64:
+            ops.append(("update", t, {"x": int(rng.integers(-2, 3)), "y": np.float64(row["y"])}))
+            j += 1
+        elif r < 0.70:
+            ops.append(("step", row))
+            j += 1
+        elif r < 0.73:
+            ops.append(("update", t + 0.3 * DT, row))                       # off the grid: E602
+        elif r < 0.75:
+            ops.append(("update", t, {"x": row["x"]}))                      # no y: E410
+        elif r < 0.77:
+            ops.append(("update", t, {"x": math.nan, "y": 0.0}))            # E412
+        elif r < 0.78:
+            ops.append(("update", t, {"x": "1.0", "y": 0.0}))               # E411
+        elif r < 0.79:
+            ops.append(("samples",))
+        else:
+            m = int(rng.choice([1, 5, 30, 300]))
+            m = min(m, n - j)
+            ops.append(("many", [1.0 + (j + i) * DT for i in range(m)],
+                        {"x": rng.normal(size=m), "y": rng.normal(size=m)}))
+            j += m
+    ops.append(("finish",))
+    ops.append(("update", 1.0 + n * DT, {"x": 0.0, "y": 0.0}))          # after finish: E605
+    return ops
+
+
+def play(mon, ops):
+    out = []
+    for op in ops:
+        if op[0] == "update":
+            out.append(outcome(mon.update, op[1], op[2]))
+        elif op[0] == "step":
+            out.append(outcome(mon.step, op[1]))
+        elif op[0] == "many":
+            out.append(outcome(mon.update_many, op[1], op[2]))
+        elif op[0] == "samples":
+            out.append(("samples", mon.samples, mon.time_of(mon.samples)))
+        else:
+            out.append(outcome(mon.finish))
+    return out
+
+
+@pytest.fixture(scope="module")
+def doc():
+    return _doc()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_native_sessions_equal_the_python_program(doc, name):
+    first = doc.online(name, DT, native=True)
+    assert first.native, name
+    rng = np.random.default_rng(sum(map(ord, name)))
+    for trial in range(12):
+        ops = session(rng, int(rng.integers(0, 80)))
+        native, python = doc.online(name, DT, native=True), doc.online(name, DT)
+        assert play(native, ops) == play(python, ops)
+
+
+@pytest.mark.parametrize("name", ["f2", "windows", "nested", "untl", "wide"])
+def test_native_stream_equals_the_offline_values(doc, name):
+    rng = np.random.default_rng(7)
+    n = 700
+    trace = {"x": rng.normal(size=n), "y": rng.normal(size=n)}
+    mon = doc.online(name, DT, native=True)
+    got = []
+    for j in range(n):
+        got += mon.update(j * DT, {"x": float(trace["x"][j]), "y": float(trace["y"][j])})
+    assert len(got) == n - mon.latency
+    got += mon.finish()
+    offline = doc.robustness(name, trace, DT, check_horizon=False)
+    assert [t for t, _ in got] == pytest.approx(np.arange(n) * DT, abs=1e-9)
+    np.testing.assert_array_equal([v for _, v in got], offline)   # bit for bit, as the Python program
+    # the whole-trace path (stream_signal) through the native monitor's Python hand-over
+    from stlc.online import stream_signal
+    np.testing.assert_array_equal(stream_signal(doc, name, trace, DT, check_horizon=False, native=True), offline)
+
+
+def test_native_realtime_windows_are_called_from_c(doc):
+    rng = np.random.default_rng(3)
+    ops = session(rng, 120)
+    native = doc.online("windows", DT, native=True, realtime=True)
+    assert native.native
+    assert play(native, ops) == play(doc.online("windows", DT, realtime=True), ops)
+
+
+def test_native_falls_back_with_a_warning_where_it_cannot_run(doc):
+    with pytest.warns(RuntimeWarning, match="logsumexp"):
+        mon = doc.online("f2", DT, semantics=stlc.LogSumExp(10.0), native=True)
+    assert not mon.native
+    with pytest.warns(RuntimeWarning, match="intervals"):
+        mon = doc.online("f2", DT, intervals=True, native=True)
+    assert not mon.native and mon.update(0.0, {"x": 1.0}) == []
+    with pytest.raises(TypeError, match="native"):
+        doc.online("f2", DT, native="yes")
+
+
+def test_native_error_leaves_the_state_as_python_does(doc):
+    """A failed sample consumes nothing, natively too: the same values after the error as without it."""
+    mon, ref = doc.online("f2", DT, native=True), doc.online("f2", DT, native=True)
+    rows = [{"x": math.sin(0.7 * j), "y": 0.0} for j in range(40)]
+    a, b = [], []
+    for j, row in enumerate(rows):
+        if j == 20:
+            with pytest.raises(TraceError, match="E412"):
+                mon.update(j * DT, {"x": math.inf, "y": 0.0})
+            with pytest.raises(TraceError, match="E602"):
+                mon.update(j * DT + 0.2, row)
+        a += mon.update(j * DT, row)
+        b += ref.update(j * DT, row)
+    assert a == b and mon.finish() == ref.finish()
