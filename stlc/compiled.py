@@ -52,6 +52,7 @@ class CompiledSpec:
     sources: Mapping[str, str]
     document: Any = field(default=None, repr=False)      # the Document it was compiled from
     _evaluators: dict = field(default_factory=dict, repr=False)
+    _online: dict = field(default_factory=dict, repr=False)   # stlc.online.compiler.compiler_for
 
     def evaluator(self, semantics: Any = None, params: Optional[Mapping[str, Any]] = None):
         """The offline numpy evaluator of this spec (:class:`stlc.evaluator.Evaluator`), built once

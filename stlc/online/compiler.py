@@ -7,7 +7,9 @@ writes the per-sample program from these nodes."""
 
 from __future__ import annotations
 
+import copy
 import math
+from functools import partial
 from typing import Any, Callable, Mapping
 
 from .. import ir
@@ -25,7 +27,7 @@ NAN = math.nan
 class StreamNode:
     """One sub-formula of the monitored formula."""
 
-    __slots__ = ("formula", "kind", "var", "latency", "in_latency", "children", "op", "index")
+    __slots__ = ("formula", "kind", "var", "latency", "in_latency", "children", "op", "index", "make")
 
     def __init__(self, formula, kind, var, latency, in_latency, children, op=None):
         self.formula = formula
@@ -36,6 +38,7 @@ class StreamNode:
         self.children = children
         self.op = op
         self.index = 0
+        self.make = None              # () -> a fresh op (Compiler.renew)
 
 
 class Compiler:
@@ -63,6 +66,7 @@ class Compiler:
         self.ns: dict[str, Any] = {"INF": INF, "NAN": NAN, "_pow": power, "_sqrt": sqrt,
                                    "_fmin": fmin, "_fmax": fmax, "abs": abs, **self.sem.helpers}
         self.counter = 0
+        self.sources: dict = {}   # (dt, recorded vars) -> the generated program (stlc.online.codegen)
         self.check(formula)
         self.delay_names: dict[tuple[int, int], str] = {}   # (child index, delay) -> name of its ring
         if not diags:
@@ -74,6 +78,21 @@ class Compiler:
                     d = n.in_latency - c.latency
                     if d and (c.index, d) not in self.delay_names:
                         self.delay_names[(c.index, d)] = f"_dl{len(self.delay_names)}"
+
+    def renew(self) -> "Compiler":
+        """A copy with fresh operator state: the same terms, nodes and code, new op objects (the
+        only state a monitor changes), so a second monitor of a spec is built without compiling."""
+        new = copy.copy(self)
+        order: list[StreamNode] = []
+        for n in self.order:
+            m = StreamNode(n.formula, n.kind, n.var, n.latency, n.in_latency,
+                           [order[c.index] for c in n.children], n.make() if n.make else None)
+            m.index, m.make = n.index, n.make
+            order.append(m)
+        new.order = order
+        new.nodes = {f: order[n.index] for f, n in self.nodes.items()}
+        new.top = order[self.top.index]
+        return new
 
     def latency(self, f: ir.Formula) -> int:
         """The compiled spec's horizon of ``f``: its value at ``k`` is final with sample ``k + latency``."""
@@ -216,26 +235,53 @@ class Compiler:
             lin = max(c.latency for c in kids)
             if sem.exact and not self.realtime and hi is not None\
                     and isinstance(f, (ir.Always, ir.Eventually, ir.Historically, ir.Once)):
-                op = InlineWindow(lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future)
-                op.lin = lin
+                make = partial(_inline_window, lo, hi, isinstance(f, (ir.Always, ir.Historically)), f.future, lin)
             elif isinstance(f, (ir.Always, ir.Eventually)):
-                op = sem.future_window(lo, hi, isinstance(f, ir.Always))
+                make = partial(sem.future_window, lo, hi, isinstance(f, ir.Always))
             elif isinstance(f, (ir.Historically, ir.Once)):
-                op = sem.past_window(lo, hi, isinstance(f, ir.Historically))
+                make = partial(sem.past_window, lo, hi, isinstance(f, ir.Historically))
             elif isinstance(f, ir.Until):
-                op = until_op(lo, hi, self.realtime)
+                make = partial(until_op, lo, hi, self.realtime)
             else:
-                op = since_op(lo, hi, sem)
+                make = partial(since_op, lo, hi, sem)
+            op = make()
             if lin + op.delay != lat:  # pragma: no cover - the operators' delays are the horizon's rule
                 raise RuntimeError(f"online delay {lin + op.delay} of {type(f).__name__} differs from its "
                                    f"horizon {lat}")
             n = StreamNode(f, "temporal", self.fresh("v"), lat, lin, kids, op)
+            n.make = make
         else:  # pragma: no cover
             raise TypeError(f"no online rule for {type(f).__name__}")
         n.index = len(self.order)
         self.nodes[f] = n
         self.order.append(n)
         return n
+
+
+def compiler_for(compiled, semantics: Semantics, params: Mapping[str, float],
+                 functions: Mapping[str, Callable], diags: Collector, realtime: bool = False) -> Compiler:
+    """The :class:`Compiler` of one monitor: the first of a spec (and semantics, param values,
+    extern implementations, realtime) is built and kept on ``compiled``; later ones are its
+    :meth:`~Compiler.renew` (measured: 0.3 ms of a ~0.4 ms construction for f1 of bench/online.py).
+    A compile that reported errors is not kept."""
+    try:
+        key = (semantics, tuple(sorted(params.items())), tuple(sorted(functions.items())), bool(realtime))
+        hash(key)
+    except TypeError:   # an unhashable extern implementation: build every time
+        key = None
+    kept = compiled._online.get(key) if key is not None else None
+    if kept is not None:
+        return kept.renew()
+    comp = Compiler(compiled, semantics, params, functions, diags, realtime)
+    if key is not None and not diags:
+        compiled._online[key] = comp
+    return comp
+
+
+def _inline_window(lo: int, hi: int, is_min: bool, future: bool, lin: int) -> InlineWindow:
+    op = InlineWindow(lo, hi, is_min, future)
+    op.lin = lin
+    return op
 
 
 def nan_free(term: ir.Node) -> bool:

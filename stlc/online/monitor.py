@@ -19,7 +19,7 @@ from ..trace import (
 )
 from .blocks import BlockKernel, numpy_block, vectorisable
 from .codegen import Program, code_object
-from .compiler import Compiler
+from .compiler import compiler_for
 from .intervals import leaves_of, record_length
 from .pending import PendingIntervals
 from .windows import InlineWindow, suffix_extremum
@@ -77,7 +77,7 @@ class OnlineMonitor:
         self.formula = compiled.formula
         fns = {**doc.functions("numpy"), **doc.functions("online"), **(functions or {})}
         diags = Collector()
-        comp = Compiler(compiled, semantics, doc.param_env(params), fns, diags, realtime)
+        comp = compiler_for(compiled, semantics, doc.param_env(params), fns, diags, realtime)
         if intervals and not comp.sem.exact and not diags:
             diags.error("E603", f"interval robustness of pending samples is computed under the standard "
                                 f"semantics only, not {semantics}", compiled.span,
@@ -91,10 +91,10 @@ class OnlineMonitor:
                   _bad_input=self._bad_input, _nan_found=self._nan_found, _suffix=suffix_extremum, DT=self.dt,
                   OFF_GRID=self.dt * TIME_TOLERANCE)
         for n in comp.order:
-            if n.op is not None:
+            if isinstance(n.op, InlineWindow):
+                ns[f"_W{n.index}"] = n.op
+            elif n.op is not None:
                 ns[f"_push{n.index}"] = n.op.push
-                if isinstance(n.op, InlineWindow):
-                    ns[f"_W{n.index}"] = n.op
         self._delays = {name: [0.0] * d for (_, d), name in comp.delay_names.items()}
         ns.update(self._delays)
         self.intervals = bool(intervals)
@@ -104,8 +104,11 @@ class OnlineMonitor:
         self._decided: set = set()
         ns["_rec"] = self._record.append
         ns["_materialise"] = self._materialise
-        self._source = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
-                               tuple(leaf.var for leaf in self._leaves)).source()
+        record = tuple(leaf.var for leaf in self._leaves)
+        self._source = comp.sources.get((self.dt, record))   # shared by a spec's renewed compilers
+        if self._source is None:
+            self._source = comp.sources[self.dt, record] = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
+                                                                   record).source()
         exec(code_object(self._source, f"<stlc.online {name}>"), ns)
         closures = ns["_factory"]()
         (self.update, self.step, self._run, self._many, self._state, self._set_time, self._close,
@@ -204,12 +207,14 @@ class OnlineMonitor:
             if node.kind == "temporal":
                 if isinstance(node.op, InlineWindow):
                     node.op.count = max(0, n - lin)
-                push = node.op.push
-                out = []
-                for xs in zip(*inputs):
-                    v = push(*xs)
-                    if v is not None:
-                        out.append(v)
+                    out = node.op.push_many(inputs[0])
+                else:
+                    push = node.op.push
+                    out = []
+                    for xs in zip(*inputs):
+                        v = push(*xs)
+                        if v is not None:
+                            out.append(v)
                 out.extend(node.op.finish())
             elif node.kind == "not":
                 out = [-x for x in inputs[0]]
@@ -221,8 +226,7 @@ class OnlineMonitor:
             rest[node.index] = out
         top = self._comp.top
         values = [] if top.kind in ("pred", "const") else rest[top.index]
-        first = max(0, n - self.latency)
-        return [(self.time_of(first + i), v) for i, v in enumerate(values)]
+        return self._stamped(values, n, self.time_of(0))
 
     # ---- blocks of samples
     def update_many(self, times, columns: Mapping[str, Any]) -> list[tuple[float, float]]:

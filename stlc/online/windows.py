@@ -187,8 +187,8 @@ class InlineWindow:
     deque, no allocation; memory ``3 L + a`` floats, whatever the data (a monotone wedge's worst case,
     ``O(L)`` pops on one update, becomes a fixed pass every ``L`` updates).
 
-    ``push``/``finish`` run the same algorithm in Python on the same lists, for
-    :meth:`OnlineMonitor.finish`, after :meth:`load` has taken the generated code's scalar state."""
+    ``push_many``/``finish`` run the same algorithm in Python on the same lists, for
+    :meth:`OnlineMonitor.finish`, after ``sync`` has given them the generated code's scalar state."""
 
     def __init__(self, a: int, b: int, is_min: bool, future: bool):
         self.a, self.b, self.is_min, self.future = a, b, is_min, future
@@ -247,26 +247,39 @@ class InlineWindow:
                   f"    if {p}r {better} {out}: {out} = {p}r"]
         return lines
 
-    def push(self, x):
-        if self.delay_ring:
-            ring = self.delay_ring
-            x, ring[self.dpos] = ring[self.dpos], x
-            self.dpos = (self.dpos + 1) % self.a
-        self.count += 1
-        self.cur[self.pos] = x
-        if (x < self.run) if self.is_min else (x > self.run):
-            self.run = x
-        self.pos += 1
-        if self.pos == self.L:
-            self.pos, self.run = 0, self.ident
-            self.cur, self.prev = self.prev, self.cur
-            suffix_extremum(self.prev, self.suf, self.is_min)
-            out = self.suf[0]
-        else:
-            s = self.suf[self.pos]
-            out = min(s, self.run) if self.is_min else max(s, self.run)
-        if self.future and self.count <= self.b:
-            return None
+    def push_many(self, xs) -> list:
+        """Push the inputs ``xs`` (the generated code's algorithm, on the op's own state, for
+        :meth:`OnlineMonitor.finish`); returns the outputs that became final (a future window's
+        first ``b`` inputs complete none)."""
+        ring, a, L, is_min, ident = self.delay_ring, self.a, self.L, self.is_min, self.ident
+        cur, prev, suf, pos, run, dpos = self.cur, self.prev, self.suf, self.pos, self.run, self.dpos
+        skip = max(0, self.b - self.count) if self.future else 0   # outputs still warming up
+        out = []
+        for x in xs:
+            if ring:
+                x, ring[dpos] = ring[dpos], x
+                dpos += 1
+                if dpos == a:
+                    dpos = 0
+            cur[pos] = x
+            if (x < run) if is_min else (x > run):
+                run = x
+            pos += 1
+            if pos == L:
+                pos, run = 0, ident
+                cur, prev = prev, cur
+                suffix_extremum(prev, suf, is_min)
+                v = suf[0]
+            else:
+                v = suf[pos]
+                if (run < v) if is_min else (run > v):
+                    v = run
+            if skip:
+                skip -= 1
+            else:
+                out.append(v)
+        self.cur, self.prev, self.pos, self.run, self.dpos = cur, prev, pos, run, dpos
+        self.count += len(xs)
         return out
 
     def finish(self) -> list:
@@ -279,11 +292,10 @@ class InlineWindow:
         first = m - len(raw)
         tail = [self.ident] * (len(raw) + 1)
         suffix_extremum(raw, tail, self.is_min)
-        out = []
-        for k in range(max(0, m - self.b), m):
-            i = k + self.a - first
-            out.append(tail[i] if i < len(raw) else self.ident)
-        return out
+        # outputs k = max(0, m - b) .. m - 1 read tail[k + a - first] (the identity past the inputs)
+        start, count = max(0, m - self.b) + self.a - first, min(m, self.b)
+        out = tail[start:start + count]
+        return out + [self.ident] * (count - len(out))
 
 
 def lse_window(a: int, b: Optional[int], is_min: bool, k: float, future: bool) -> StreamOp:

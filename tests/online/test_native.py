@@ -178,3 +178,21 @@ def test_native_error_leaves_the_state_as_python_does(doc):
         a += mon.update(j * DT, row)
         b += ref.update(j * DT, row)
     assert a == b and mon.finish() == ref.finish()
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_monitors_of_one_spec_share_no_state(doc, native):
+    """Monitors of a spec are built from one kept compile (``compiler_for``, renewed operators): fed
+    different traces in turns, each gives its own trace's offline values."""
+    rng = np.random.default_rng(11)
+    n = 120
+    traces = [{"x": rng.normal(size=n), "y": rng.normal(size=n)} for _ in range(3)]
+    for name in ("untl", "snc", "windows", "past"):
+        mons = [doc.online(name, DT, native=native) for _ in traces]
+        got = [[] for _ in traces]
+        for j in range(n):
+            for mon, trace, out in zip(mons, traces, got):
+                out += mon.update(j * DT, {"x": float(trace["x"][j]), "y": float(trace["y"][j])})
+        for mon, trace, out in zip(mons, traces, got):
+            out += mon.finish()
+            np.testing.assert_array_equal([v for _, v in out], doc.robustness(name, trace, DT, check_horizon=False))
