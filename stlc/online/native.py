@@ -12,8 +12,8 @@ fused): the values are bit-identical to the Python program's and so to :mod:`stl
 Windows, delay lines and connectives run in C on C arrays; ``until``/``since`` and externs stay the
 Python objects they are and are called from C (their state lives in those objects).
 
-Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite ``float``
-or ``int``, no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
+Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite number
+(below), no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
 Anything else -- the first time stamp, every error, a lazy block -- copies the state into the Python
 program (:c:func:`to_py`), runs the Python ``update`` on the sample, and takes the state back
 (:c:func:`from_py`), so errors, messages and corner cases are the Python program's own. The C side owns
@@ -21,8 +21,9 @@ the state while it runs: the Python closures' cells and lists are a copy, writte
 moved (``dirty``) and before any Python code of the monitor reads them (:meth:`OnlineMonitor.finish`,
 ``update_many``, whole-trace runs).
 
-Values are read as C doubles: an ``int`` signal is converted as the offline monitor converts it (to a
-float array); other number types (``numpy.float32``, ``Decimal``) take the Python path every sample.
+Values (and time stamps) are read as C doubles, ``float(v)``, as the offline monitor reads a trace:
+``float``, ``int`` and numpy's scalars (so a ``numpy.float32`` signal is float64 arithmetic here, float32
+in the Python program's); any other type takes the Python program every sample.
 
 Cost: a C compiler and Python's headers at run time (``sysconfig``; none -> the Python program, with a
 warning); the first monitor of a spec compiles ~10-60 kB of C, cached under ``$STLC_CACHE_DIR/online``
@@ -418,28 +419,34 @@ static inline void swap_blocks(Window *w) {
     PyObject *o = w->lc; w->lc = w->lq; w->lq = o;
 }
 
-/* a signal's value as a double: 0, or -1 (no error set) to hand the sample to Python */
+/* a number as a double, as the offline monitor reads it (float(v)): floats, ints and numpy's scalars;
+   0, or -1 (no error set) for anything else, which the Python program then handles */
+static inline int as_double(PyObject *o, double *out) {
+    if (PyFloat_Check(o)) { *out = PyFloat_AS_DOUBLE(o); return 0; }
+    if (PyLong_Check(o) || strncmp(Py_TYPE(o)->tp_name, "numpy.", 6) == 0) {
+        double v = PyFloat_AsDouble(o);
+        if (v == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return -1; }
+        *out = v;
+        return 0;
+    }
+    return -1;
+}
+
+/* a signal's finite value: 0, or -1 (no error set) to hand the sample to Python */
 static inline int read_signal(PyObject *vals, PyObject *key, double *out) {
     PyObject *o;
-    double v;
+    int r;
     if (PyDict_CheckExact(vals)) {
         o = PyDict_GetItemWithError(vals, key);
         if (o == NULL) { PyErr_Clear(); return -1; }
-        if (PyFloat_Check(o)) v = PyFloat_AS_DOUBLE(o);
-        else if (PyLong_Check(o)) { v = PyLong_AsDouble(o); if (v == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return -1; } }
-        else return -1;
+        r = as_double(o, out);
     } else {
         o = PyObject_GetItem(vals, key);
         if (o == NULL) { PyErr_Clear(); return -1; }
-        if (PyFloat_Check(o)) v = PyFloat_AS_DOUBLE(o);
-        else if (PyLong_Check(o)) v = PyLong_AsDouble(o);
-        else { Py_DECREF(o); return -1; }
+        r = as_double(o, out);
         Py_DECREF(o);
-        if (v == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return -1; }
     }
-    if (!isfinite(v)) return -1;
-    *out = v;
-    return 0;
+    return (r == 0 && isfinite(*out)) ? 0 : -1;
 }
 
 /* fn(*args) -> double (None -> NaN: an operator still warming up, never read) */
@@ -604,11 +611,7 @@ static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t n
     double tk = self->t0 + (double)(self->j - LAT) * @DT@;
     if (t != Py_None) {
         double tv;
-        if (PyFloat_CheckExact(t)) tv = PyFloat_AS_DOUBLE(t);
-        else if (PyFloat_Check(t) || PyLong_Check(t)) {
-            tv = PyFloat_AsDouble(t);
-            if (tv == -1.0 && PyErr_Occurred()) { PyErr_Clear(); goto python; }
-        } else goto python;
+        if (as_double(t, &tv) < 0) goto python;
         double g = @GRID@;
         if (!(-@OFF@ <= g && g <= @OFF@)) goto python;
     } else if (tk != tk) {

@@ -196,3 +196,19 @@ def test_monitors_of_one_spec_share_no_state(doc, native):
         for mon, trace, out in zip(mons, traces, got):
             out += mon.finish()
             np.testing.assert_array_equal([v for _, v in out], doc.robustness(name, trace, DT, check_horizon=False))
+
+
+def test_native_reads_numpy_scalars_as_the_offline_monitor_reads_arrays(doc):
+    """numpy's scalars (an int64 time stamp, float32 and int64 values: what iterating over arrays
+    gives) are read as float(v) in C, the offline monitor's float64 view of the same arrays."""
+    rng = np.random.default_rng(5)
+    n = 60
+    x = rng.normal(size=n).astype(np.float32)
+    y = rng.integers(-2, 3, size=n)
+    mon = doc.online("nested", 1.0, native=True)
+    got = []
+    for j, t in enumerate(np.arange(n)):
+        got += mon.update(t, {"x": x[j], "y": y[j]})
+    got += mon.finish()
+    offline = doc.robustness("nested", {"x": x.astype(float), "y": y.astype(float)}, 1.0, check_horizon=False)
+    np.testing.assert_array_equal([v for _, v in got], offline)
