@@ -96,7 +96,11 @@ class SwingCollisionRows:
 
         if not self.queries:
             return ca.vertcat(*g_rows), {}
+        if self.c.clearance_hessian not in ("exact", "gauss-newton"):
+            raise ValueError(f"MpcConfig.clearance_hessian must be 'exact' or 'gauss-newton', "
+                             f"got {self.c.clearance_hessian!r}")
         # the network in the clearance rows; the exact constraint Jacobian and Hessian assembled from
         # its closed-form 6 x 6 blocks (stlc.collision.swing), handed to IPOPT
-        g_vec, jac_g, hess_lag = structured_derivatives(z, P, f, g_rows, self.queries, self.c.collision_kappa)
+        g_vec, jac_g, hess_lag = structured_derivatives(z, P, f, g_rows, self.queries, self.c.collision_kappa,
+                                                        curvature=self.c.clearance_hessian == "exact")
         return g_vec, {"jac_g": jac_g, "hess_lag": hess_lag}

@@ -56,6 +56,10 @@ class MpcConfig:
     # one constraint per knot interval: the soft-min of its points' clearances, sharpness [1/m]
     # (conservative by at most log(collision_points + 1) / collision_kappa: 3.5 mm)
     collision_kappa: float = 400.0
+    # the clearance rows' part of the Lagrangian Hessian: "exact" (the network's 6 x 6 Hessians and
+    # the soft-min's curvature), or "gauss-newton" (both left out; stlc.collision.swing.
+    # structured_derivatives: the Hessian evaluation 2.2 -> 0.8 ms, the same KKT points)
+    clearance_hessian: str = "exact"
     swing_height: float = 0.09     # swing apex of the profile [m] (the full-model swing's)
     keepout_a: float = 0.14        # sagittal semi-axis of the self-collision ellipse [m]
     keepout_b: float = 0.12        # lateral semi-axis [m]

@@ -95,6 +95,42 @@ def test_structured_nlp_derivatives_equal_casadis_on_the_inlined_network(weights
         structured_derivatives(z, P, f, rows, [[q1]], kappa, weights)
 
 
+def test_gauss_newton_hessian_is_the_frozen_linearisation(weights):
+    """``curvature=False`` (MpcConfig.clearance_hessian = "gauss-newton"): the same rows and Jacobian,
+    and as Hessian casadi's own Hessian of the Lagrangian in which each clearance row is replaced by
+    sum_k w_k G_k . x_k(z), its soft-min weights w_k and the network's gradients G_k frozen at the
+    point (numbers from the numpy network): the queries' curvature only."""
+    z = ca.SX.sym("z", 4)
+    P = ca.SX.sym("P", 2)
+    q1 = ca.vertcat(ca.sin(z[0]) * P[0], z[1] * z[2], 0.05 + 0.1 * z[3] ** 2, ca.cosh(z[0]) - 1, -z[2], 0.95 + P[1])
+    q2 = ca.vertcat(z[3] * z[0], ca.exp(-z[1]) - 0.8, 0.02 * z[2], 0.1 * z[1], z[0] * z[3] * P[0], 1.0)
+    q3 = ca.vertcat(0.1 * z[2], -0.1 + 0.2 * z[0] * z[1], 0.05, 0.0, 0.1 * ca.sin(z[3]), 1.0)
+    f = ca.sumsqr(z) + ca.sin(z[0] * z[1])
+    rows = [z[0] * z[3], None, ca.cos(z[2]), None]
+    kappa = 30.0
+    groups = [[q1], [q2, q3]]
+    _, exact_jac, _ = structured_derivatives(z, P, f, rows, groups, kappa, weights)
+    g, jac_g, hess_lag = structured_derivatives(z, P, f, rows, groups, kappa, weights, curvature=False)
+    at = ca.Function("queries", [z, P], [q1, q2, q3])
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        zv, pv = rng.normal(size=4) * 0.4, np.array([0.7, 0.05])
+        lam_f, lam_g = 0.8, rng.normal(size=4)
+        xs = [np.asarray(x).ravel() for x in at(zv, pv)]
+        h = np.array([float(clearance_numpy(x, weights)) for x in xs])
+        G = [np.asarray(clearance_grad_numpy(x, weights)).ravel() for x in xs]
+        e = np.exp(-kappa * (h[1:] - h[1]))
+        w = [1.0, *(e / e.sum())]
+        frozen = [rows[0], ca.dot(ca.DM(G[0]), q1), rows[2],
+                  w[1] * ca.dot(ca.DM(G[1]), q2) + w[2] * ca.dot(ca.DM(G[2]), q3)]
+        lagrangian = lam_f * f + ca.dot(ca.DM(lam_g), ca.vertcat(*frozen))
+        ref = ca.Function("ref", [z, P], [ca.hessian(lagrangian, z)[0]])(zv, pv)
+        hv = np.asarray(ca.densify(hess_lag(zv, pv, lam_f, lam_g)))
+        np.testing.assert_allclose(hv, np.triu(np.asarray(ref)), atol=1e-10)
+        for got, want in zip(jac_g(zv, pv), exact_jac(zv, pv)):
+            np.testing.assert_allclose(np.asarray(ca.densify(got)), np.asarray(ca.densify(want)), atol=0)
+
+
 def test_soft_min_is_a_conservative_minimum():
     v = np.array([0.05, 0.02, 0.3, 0.021])
     s = float(soft_min([ca.DM(x) for x in v], 400.0))
