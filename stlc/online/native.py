@@ -700,20 +700,36 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
     return copy_from_py(self);
 }
 
+/* the kernel holds the Python program's closures, whose globals hold the monitor, which holds the
+   kernel: a cycle, so the type takes part in the garbage collector (else every monitor leaks) */
+#define KERNEL_OBJECTS(DO) \
+    DO(self->py_update); DO(self->py_step); DO(self->py_state); DO(self->t_prev); \
+    for (int i = 0; i < NS; i++) DO(self->key[i]); \
+    for (int i = 0; i < 5; i++) DO(self->cell[i]); \
+    for (int i = 0; i < NW; i++) { \
+        Window *w = &self->win[i]; \
+        for (int k = 0; k < 5; k++) DO(w->cell[k]); \
+        DO(w->lc); DO(w->lq); DO(w->ls); DO(w->lD); \
+    } \
+    for (int k = 0; k < ND; k++) DO(self->ldl[k]); \
+    for (int k = 0; k < NP; k++) DO(self->push[k]); \
+    for (int k = 0; k < NE; k++) DO(self->ext[k]);
+
+static int Kernel_traverse(Kernel *self, visitproc visit, void *arg) {
+    KERNEL_OBJECTS(Py_VISIT)
+    return 0;
+}
+
+static int Kernel_clear(Kernel *self) {
+    KERNEL_OBJECTS(Py_CLEAR)
+    return 0;
+}
+
 static void Kernel_dealloc(Kernel *self) {
-    Py_XDECREF(self->py_update); Py_XDECREF(self->py_step); Py_XDECREF(self->py_state);
-    Py_XDECREF(self->t_prev);
-    for (int i = 0; i < NS; i++) Py_XDECREF(self->key[i]);
-    for (int i = 0; i < 5; i++) Py_XDECREF(self->cell[i]);
-    for (int i = 0; i < NW; i++) {
-        Window *w = &self->win[i];
-        for (int k = 0; k < 5; k++) Py_XDECREF(w->cell[k]);
-        Py_XDECREF(w->lc); Py_XDECREF(w->lq); Py_XDECREF(w->ls); Py_XDECREF(w->lD);
-        PyMem_Free(w->A);
-    }
-    for (int k = 0; k < ND; k++) { Py_XDECREF(self->ldl[k]); PyMem_Free(self->dl[k]); }
-    for (int k = 0; k < NP; k++) Py_XDECREF(self->push[k]);
-    for (int k = 0; k < NE; k++) Py_XDECREF(self->ext[k]);
+    PyObject_GC_UnTrack(self);
+    Kernel_clear(self);
+    for (int i = 0; i < NW; i++) { PyMem_Free(self->win[i].A); self->win[i].A = NULL; }
+    for (int k = 0; k < ND; k++) { PyMem_Free(self->dl[k]); self->dl[k] = NULL; }
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -732,7 +748,9 @@ static PyTypeObject KernelType = {
     PyVarObject_HEAD_INIT(NULL, 0)
     .tp_name = "@MODNAME@.Kernel",
     .tp_basicsize = sizeof(Kernel),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+    .tp_traverse = (traverseproc)Kernel_traverse,
+    .tp_clear = (inquiry)Kernel_clear,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)Kernel_init,
     .tp_dealloc = (destructor)Kernel_dealloc,

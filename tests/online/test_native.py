@@ -212,3 +212,20 @@ def test_native_reads_numpy_scalars_as_the_offline_monitor_reads_arrays(doc):
     got += mon.finish()
     offline = doc.robustness("nested", {"x": x.astype(float), "y": y.astype(float)}, 1.0, check_horizon=False)
     np.testing.assert_array_equal([v for _, v in got], offline)
+
+
+def test_native_monitors_are_garbage_collected(doc):
+    """The kernel holds the Python program's closures, whose globals hold the monitor: a cycle the
+    collector must be able to see through (the kernel type takes part in garbage collection)."""
+    import gc
+
+    from stlc.online import OnlineMonitor
+
+    gc.collect()
+    before = sum(isinstance(o, OnlineMonitor) for o in gc.get_objects())
+    for _ in range(20):
+        mon = doc.online("f2", DT, native=True)
+        mon.update(0.0, {"x": 1.0, "y": 0.0})
+    del mon
+    gc.collect()
+    assert sum(isinstance(o, OnlineMonitor) for o in gc.get_objects()) == before
