@@ -274,8 +274,14 @@ def compiler_for(compiled, semantics: Semantics, params: Mapping[str, float],
         return kept.renew()
     comp = Compiler(compiled, semantics, params, functions, diags, realtime)
     if key is not None and not diags:
-        compiled._online[key] = comp
+        kept = compiled._online
+        if len(kept) >= _KEPT:   # bounded: e.g. a param swept over many values, a fresh lambda per call
+            kept.pop(next(iter(kept)))
+        kept[key] = comp
     return comp
+
+
+_KEPT = 16   # compiles kept per compiled spec (the oldest goes first)
 
 
 def _inline_window(lo: int, hi: int, is_min: bool, future: bool, lin: int) -> InlineWindow:

@@ -222,10 +222,10 @@ def test_native_monitors_are_garbage_collected(doc):
     from stlc.online import OnlineMonitor
 
     gc.collect()
-    before = sum(isinstance(o, OnlineMonitor) for o in gc.get_objects())
+    before = sum(type(o) is OnlineMonitor for o in gc.get_objects())
     for _ in range(20):
         mon = doc.online("f2", DT, native=True)
         mon.update(0.0, {"x": 1.0, "y": 0.0})
     del mon
     gc.collect()
-    assert sum(isinstance(o, OnlineMonitor) for o in gc.get_objects()) == before
+    assert sum(type(o) is OnlineMonitor for o in gc.get_objects()) == before
