@@ -51,7 +51,7 @@ class OnlineMonitor:
     cost of *every* update, not just the average (:mod:`stlc.online.realtime`: de-amortised windows and
     until, 2-3x the average cost per temporal operator; the same values). ``native=True`` runs ``update``
     and ``step`` as C compiled for this spec (:mod:`stlc.online.native`: the same values, 2.5-4x faster a
-    sample, ``until``/``since`` excepted; :attr:`native` says whether it could, a ``RuntimeWarning`` why not).
+    sample, ``since`` excepted; :attr:`native` says whether it could, a ``RuntimeWarning`` why not).
 
     The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
     hot loop costs one plain call per sample:

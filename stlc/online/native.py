@@ -9,8 +9,10 @@ leaves the call, the dict read and the result list.
 What it is. The same stream nodes in the same order, the same float operations (C doubles are the
 IEEE binary64 of Python floats, and the source is built with ``-ffp-contract=off`` so no multiply-add is
 fused): the values are bit-identical to the Python program's and so to :mod:`stlc.monitor`'s (tested).
-Windows, delay lines and connectives run in C on C arrays; ``until``/``since`` and externs stay the
-Python objects they are and are called from C (their state lives in those objects).
+Windows, delay lines and connectives run in C on C arrays, ``f until[0, b] g`` (the block scheme of
+:func:`stlc.online.until.until_window`) in C on its op's own closure state; ``until[a, b]`` with
+``a > 0``, ``since``, the realtime windows and externs stay the Python objects they are and are
+called from C (their state lives in those objects).
 
 Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite number
 (below), no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
@@ -74,7 +76,9 @@ class NativeProgram:
         self.dt = repr(float(dt))
         self.off = repr(float(off_grid))
         self.windows = [n for n in comp.order if isinstance(n.op, InlineWindow)]
-        self.pushes = [n for n in comp.order if n.op is not None and not isinstance(n.op, InlineWindow)]
+        self.untils = [n for n in comp.order if _block_until(comp, n)]
+        self.pushes = [n for n in comp.order if n.op is not None and not isinstance(n.op, InlineWindow)
+                       and n not in self.untils]
         self.delays = list(comp.delay_names.items())      # ((child index, d), ring name)
         # the ns names of the extern callables, one per call site, in the order of the term lines
         self.externs = [f"_ext_{t.func}" for t, _ in comp.term_nodes
@@ -149,6 +153,7 @@ class NativeProgram:
         ring_index = {key: i for i, (key, _) in enumerate(self.delays)}
         emitted: set = set()
         win_index = {n.index: i for i, n in enumerate(self.windows)}
+        until_index = {n.index: i for i, n in enumerate(self.untils)}
         push_index = {n.index: i for i, n in enumerate(self.pushes)}
 
         def aligned(child, target: int) -> str:
@@ -180,6 +185,8 @@ class NativeProgram:
                 body = [f"{v} = ({args[0]} == {args[1]}) ? 0.0 : -fabs({args[0]} - {args[1]});"]
             elif isinstance(n.op, InlineWindow):
                 body = self.window(win_index[n.index], n.op, args[0], v)
+            elif n.index in until_index:
+                body = [f"until_push(&self->until[{until_index[n.index]}], {args[0]}, {args[1]}, &{v});"]
             else:
                 k = push_index[n.index]
                 body = [f"if (call_float(self->push[{k}], (double[]){{{', '.join(args)}}}, {len(args)}, "
@@ -235,6 +242,7 @@ class NativeProgram:
         sample = ["    " + ln for ln in [*declare, *loads, *pure, *state]]
         values = {
             "NW": str(len(self.windows)), "ND": str(len(self.delays)),
+            "NU": str(len(self.untils)), "USIZES": ", ".join(str(n.op.bound) for n in self.untils) or "0",
             "NP": str(len(self.pushes)), "NE": str(len(self.externs)), "NS": str(len(sv)),
             "WSIZES": sizes, "WDELAYS": dsizes, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
             "OFF": self.off, "GRID": grid, "TOP": top,
@@ -332,9 +340,26 @@ def attach(mon, comp, ns, closures, py_update, py_step, py_state):
         (cells["j"], cells["t0"], cells["t_prev"], cells["halt"], cells["closed"]),
         tuple(win_cells), tuple(op.suf for op in wins), tuple(op.delay_ring for op in wins),
         tuple(mon._delays[name] for _, name in prog.delays),
+        tuple(_until_cells(n.op.push) for n in prog.untils),
         tuple(n.op.push for n in prog.pushes),
         tuple(ns[name] for name in prog.externs))
     return kernel, ""
+
+
+_UNTIL_STATE = ("P", "Fp", "prev_s", "prev_f", "pos", "cur_f", "cur_g")
+
+
+def _until_cells(push) -> tuple:
+    cells = dict(zip(push.__code__.co_freevars, push.__closure__ or ()))
+    return tuple(cells[name] for name in _UNTIL_STATE)
+
+
+def _block_until(comp, node) -> bool:
+    """``f until[0, b] g`` as :func:`stlc.online.until.until_window` (standard, not realtime): run in C
+    on the op's own closure state (the cells ``_UNTIL_STATE``); any other until is called."""
+    f = node.formula
+    return (isinstance(f, ir.Until) and node.op is not None and not comp.realtime and comp.sem.exact
+            and int(f.interval.lo) == 0 and set(_UNTIL_STATE) <= set(node.op.push.__code__.co_freevars))
 
 
 def _tolerance() -> float:
@@ -352,6 +377,7 @@ _TEMPLATE = r"""
 #define NW @NW@
 #define ND @ND@
 #define NP @NP@
+#define NU @NU@
 #define NE @NE@
 #define NS @NS@
 #define LAT @LAT@LL
@@ -359,6 +385,7 @@ _TEMPLATE = r"""
 static const long long WSIZE[] = {@WSIZES@};
 static const long long WDELAY[] = {@WDELAYS@};
 static const long long RSIZE[] = {@RSIZES@};
+static const long long USIZE[] = {@USIZES@};
 
 typedef struct {
     long long p, dp;
@@ -369,6 +396,14 @@ typedef struct {
     PyObject *cell[5];                  /* p, r, c, q, dp */
     PyObject *ls, *lD;
 } Window;
+
+typedef struct {                        /* f until[0, L-1] g: stlc.online.until.until_window's state */
+    long long L, n, pos;                /* block length; inputs in the current block; the next read */
+    int have_prev;
+    double P, Fp;                       /* prefix until and min f of the current block */
+    double *cf, *cg, *ps, *pf;          /* the current block's f and g; the previous block's S and F */
+    PyObject *cell[7];                  /* P, Fp, prev_s, prev_f, pos, cur_f, cur_g */
+} Until;
 
 typedef struct {
     PyObject_HEAD
@@ -381,6 +416,7 @@ typedef struct {
     PyObject *key[NS > 0 ? NS : 1];
     PyObject *cell[5];                  /* j, t0, t_prev, halt, closed */
     Window win[NW > 0 ? NW : 1];
+    Until until[NU > 0 ? NU : 1];
     double *dl[ND > 0 ? ND : 1];
     PyObject *ldl[ND > 0 ? ND : 1];
     PyObject *push[NP > 0 ? NP : 1];
@@ -412,6 +448,42 @@ static void suffix(const double *src, double *dst, long long n, int is_min) {
         if (is_min ? v < m : v > m) m = v;
         dst[i] = m;
     }
+}
+
+/* until_window's push (stlc/online/until.py), the same comparisons in the same order; *out is NaN
+   while no block is complete (the Python op returns None then, and nothing reads it) */
+static void until_push(Until *u, double f, double g, double *out) {
+    double t = g < u->Fp ? g : u->Fp;
+    if (t > u->P) u->P = t;
+    if (f < u->Fp) u->Fp = f;
+    u->cf[u->n] = f;
+    u->cg[u->n] = g;
+    u->n += 1;
+    if (u->n == u->L) {   /* close the block: S(k) = max(g, min(f, S(k+1))), F(k) = min f[k..] */
+        double sv = -INFINITY, fm = INFINITY;
+        for (long long i = u->L - 1; i >= 0; i--) {
+            double fi = u->cf[i], gi = u->cg[i];
+            double tt = fi < sv ? fi : sv;
+            sv = gi > tt ? gi : tt;
+            if (fi < fm) fm = fi;
+            u->ps[i] = sv;
+            u->pf[i] = fm;
+        }
+        u->have_prev = 1;
+        u->n = 0;
+        u->P = -INFINITY;
+        u->Fp = INFINITY;
+        u->pos = 1;
+        *out = u->ps[0];
+        return;
+    }
+    if (!u->have_prev) { *out = NAN; return; }
+    long long p = u->pos;
+    u->pos = p + 1;
+    t = u->pf[p];
+    if (u->P < t) t = u->P;
+    double sp = u->ps[p];
+    *out = sp > t ? sp : t;
 }
 
 static inline void swap_blocks(Window *w) {
@@ -493,6 +565,16 @@ static int list_to(PyObject *list, double *dst, long long n) {
     }
     return 0;
 }
+static PyObject *new_list(const double *src, long long n) {
+    PyObject *list = PyList_New(n);
+    if (list == NULL) return NULL;
+    for (long long i = 0; i < n; i++) {
+        PyObject *f = PyFloat_FromDouble(src[i]);
+        if (f == NULL) { Py_DECREF(list); return NULL; }
+        PyList_SET_ITEM(list, i, f);
+    }
+    return list;
+}
 static int set_cell(PyObject *cell, PyObject *value) {   /* steals value */
     if (value == NULL) return -1;
     int r = PyCell_Set(cell, value);
@@ -532,6 +614,17 @@ static int copy_to_py(Kernel *self) {
     }
     for (int k = 0; k < ND; k++)
         if (list_from(self->ldl[k], self->dl[k], RSIZE[k]) < 0) return -1;
+    for (int i = 0; i < NU; i++) {   /* the op's closure rebinds its lists: fresh ones here too */
+        Until *u = &self->until[i];
+        if (set_cell(u->cell[0], PyFloat_FromDouble(u->P)) < 0 || set_cell(u->cell[1], PyFloat_FromDouble(u->Fp)) < 0
+            || set_cell(u->cell[4], PyLong_FromLongLong(u->pos)) < 0
+            || set_cell(u->cell[5], new_list(u->cf, u->n)) < 0 || set_cell(u->cell[6], new_list(u->cg, u->n)) < 0)
+            return -1;
+        if (u->have_prev) {
+            if (set_cell(u->cell[2], new_list(u->ps, u->L)) < 0 || set_cell(u->cell[3], new_list(u->pf, u->L)) < 0)
+                return -1;
+        } else if (PyCell_Set(u->cell[2], Py_None) < 0 || PyCell_Set(u->cell[3], Py_None) < 0) return -1;
+    }
     self->dirty = 0;
     return 0;
 }
@@ -561,6 +654,21 @@ static int copy_from_py(Kernel *self) {
     }
     for (int k = 0; k < ND; k++)
         if (list_to(self->ldl[k], self->dl[k], RSIZE[k]) < 0) return -1;
+    for (int i = 0; i < NU; i++) {
+        Until *u = &self->until[i];
+        PyObject *cf = PyCell_GET(u->cell[5]), *cg = PyCell_GET(u->cell[6]), *ps = PyCell_GET(u->cell[2]);
+        if (get_d(u->cell[0], &u->P) < 0 || get_d(u->cell[1], &u->Fp) < 0 || get_ll(u->cell[4], &u->pos) < 0)
+            return -1;
+        if (cf == NULL || cg == NULL || !PyList_Check(cf) || PyList_GET_SIZE(cf) > u->L) {
+            PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: an until block changed shape");
+            return -1;
+        }
+        u->n = PyList_GET_SIZE(cf);
+        if (list_to(cf, u->cf, u->n) < 0 || list_to(cg, u->cg, u->n) < 0) return -1;
+        u->have_prev = ps != NULL && ps != Py_None;
+        if (u->have_prev && (list_to(ps, u->ps, u->L) < 0 || list_to(PyCell_GET(u->cell[3]), u->pf, u->L) < 0))
+            return -1;
+    }
     self->dirty = 0;
     return 0;
 }
@@ -666,13 +774,13 @@ static PyObject *Kernel_state(Kernel *self, PyObject *unused) {   /* the Python 
 static int take(PyObject **slot, PyObject *o) { Py_XINCREF(o); *slot = o; return 0; }
 
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
-    PyObject *upd, *stp, *sta, *keys, *cells, *wcells, *sufs, *rings, *dls, *pushes, *exts;
-    if (!PyArg_ParseTuple(args, "OOOO!O!O!O!O!O!O!O!", &upd, &stp, &sta, &PyTuple_Type, &keys, &PyTuple_Type, &cells,
+    PyObject *upd, *stp, *sta, *keys, *cells, *wcells, *sufs, *rings, *dls, *ucells, *pushes, *exts;
+    if (!PyArg_ParseTuple(args, "OOOO!O!O!O!O!O!O!O!O!", &upd, &stp, &sta, &PyTuple_Type, &keys, &PyTuple_Type, &cells,
                           &PyTuple_Type, &wcells, &PyTuple_Type, &sufs, &PyTuple_Type, &rings, &PyTuple_Type,
-                          &dls, &PyTuple_Type, &pushes, &PyTuple_Type, &exts))
+                          &dls, &PyTuple_Type, &ucells, &PyTuple_Type, &pushes, &PyTuple_Type, &exts))
         return -1;
     if (PyTuple_GET_SIZE(keys) != NS || PyTuple_GET_SIZE(cells) != 5 || PyTuple_GET_SIZE(wcells) != NW
-        || PyTuple_GET_SIZE(dls) != ND || PyTuple_GET_SIZE(pushes) != NP || PyTuple_GET_SIZE(exts) != NE) {
+        || PyTuple_GET_SIZE(dls) != ND || PyTuple_GET_SIZE(ucells) != NU || PyTuple_GET_SIZE(pushes) != NP || PyTuple_GET_SIZE(exts) != NE) {
         PyErr_SetString(PyExc_ValueError, "stlc native monitor: the program's shape differs from the module's");
         return -1;
     }
@@ -695,6 +803,15 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
         self->dl[k] = PyMem_Calloc((size_t)RSIZE[k], sizeof(double));
         if (self->dl[k] == NULL) { PyErr_NoMemory(); return -1; }
     }
+    for (int i = 0; i < NU; i++) {
+        Until *u = &self->until[i];
+        PyObject *uc = PyTuple_GET_ITEM(ucells, i);
+        for (int k = 0; k < 7; k++) take(&u->cell[k], PyTuple_GET_ITEM(uc, k));
+        u->L = USIZE[i];
+        u->cf = PyMem_Calloc((size_t)(4 * u->L), sizeof(double));
+        if (u->cf == NULL) { PyErr_NoMemory(); return -1; }
+        u->cg = u->cf + u->L; u->ps = u->cg + u->L; u->pf = u->ps + u->L;
+    }
     for (int k = 0; k < NP; k++) take(&self->push[k], PyTuple_GET_ITEM(pushes, k));
     for (int k = 0; k < NE; k++) take(&self->ext[k], PyTuple_GET_ITEM(exts, k));
     return copy_from_py(self);
@@ -712,6 +829,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
         DO(w->lc); DO(w->lq); DO(w->ls); DO(w->lD); \
     } \
     for (int k = 0; k < ND; k++) DO(self->ldl[k]); \
+    for (int i = 0; i < NU; i++) for (int k = 0; k < 7; k++) DO(self->until[i].cell[k]); \
     for (int k = 0; k < NP; k++) DO(self->push[k]); \
     for (int k = 0; k < NE; k++) DO(self->ext[k]);
 
@@ -730,6 +848,7 @@ static void Kernel_dealloc(Kernel *self) {
     Kernel_clear(self);
     for (int i = 0; i < NW; i++) { PyMem_Free(self->win[i].A); self->win[i].A = NULL; }
     for (int k = 0; k < ND; k++) { PyMem_Free(self->dl[k]); self->dl[k] = NULL; }
+    for (int i = 0; i < NU; i++) { PyMem_Free(self->until[i].cf); self->until[i].cf = NULL; }
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 

@@ -28,6 +28,8 @@ spec f2 = always[0, 10] ((x > 0.5) implies eventually[0, 3] (x < 0))
 spec windows = historically[2, 5] (x > -0.5) or once[1, 4] (y > 0.8) and eventually[2, 6] (x < y)
 spec nested = always[1, 4] ((eventually[0, 3] (x > 0)) iff (y < 0.5))
 spec untl = (x < 0.5) until[1, 6] (y > 0.2)
+spec untl0 = (x < 0.5) until[0, 5] (y > 0.2)
+spec untl_nested = always[0, 3] ((x > -1) until[0, 4] (eventually[0, 2] (y > 0.5))) or (x > 1.5) until[0, 2] (y < 0)
 spec snc = (x > -0.8) since[0, 4] (y > 0.5)
 spec past = once (x > 0.9) and historically (y > -0.95)
 spec consts = true and (x > 0) or false
@@ -36,7 +38,7 @@ spec par = always[0, 3] (x > c)
 spec ext = eventually[0, 2] (sq(x) < 0.5)
 spec wide = always[0, 300] (x > -2.5) and eventually[0, 40] (y > 0)
 """
-NAMES = ["terms", "powdiv", "f2", "windows", "nested", "untl", "snc", "past", "consts", "negs", "par", "ext", "wide"]
+NAMES = ["terms", "powdiv", "f2", "windows", "nested", "untl", "untl0", "untl_nested", "snc", "past", "consts", "negs", "par", "ext", "wide"]
 DT = 0.5
 
 
@@ -126,7 +128,7 @@ def test_native_sessions_equal_the_python_program(doc, name):
         assert play(native, ops) == play(python, ops)
 
 
-@pytest.mark.parametrize("name", ["f2", "windows", "nested", "untl", "wide"])
+@pytest.mark.parametrize("name", ["f2", "windows", "nested", "untl", "untl0", "untl_nested", "wide"])
 def test_native_stream_equals_the_offline_values(doc, name):
     rng = np.random.default_rng(7)
     n = 700
