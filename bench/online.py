@@ -261,7 +261,8 @@ def interleaved(doc, name, trace, n, repeats=7) -> dict[str, float]:
              "many100": lambda: _blocks(doc.online(name, 1.0), trace, n, 100),
              "many1000": lambda: _blocks(doc.online(name, 1.0), trace, n, 1000),
              "native": lambda: _loop2(doc.online(name, 1.0, native=True).update, times, rows),
-             "native_step": lambda: _loop1(doc.online(name, 1.0, native=True).step, rows)}
+             "native_step": lambda: _loop1(doc.online(name, 1.0, native=True).step, rows),
+             "native_many1000": lambda: _blocks(doc.online(name, 1.0, native=True), trace, n, 1000)}
     try:
         import sentil
     except ImportError:
@@ -316,9 +317,9 @@ def peers_table(n: int) -> None:
           f"of 7 rounds, each monitor and call in turn; median/p95: per-update wall-clock timers); sentil "
           f"{sentil_version or 'not installed in this venv: its columns are n/a'}\n")
     print("| spec | latency | stlc update | median | p95 | step() | update_many/100 | update_many/1000 | "
-          "native update | native step() | sentil update | sentil update_packed | sentil / stlc update | "
+          "native update | native step() | native update_many/1000 | sentil update | sentil update_packed | sentil / stlc update | "
           "sentil / native update | sentil packed / native step | sentil / update_many/1000 | values |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name in SENTIL:
         _, med, p95, _, mon = time_stlc(doc, name, trace, repeats=1)
         best = interleaved(doc, name, trace, n)
@@ -333,6 +334,7 @@ def peers_table(n: int) -> None:
             cells = ("n/a",) * 6 + ("not checked",)
         print(f"| {name} | {mon.latency} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | {step * 1e6:.2f} | "
               f"{b100 * 1e6:.2f} | {b1000 * 1e6:.2f} | {nat * 1e6:.2f} | {nat_step * 1e6:.2f} | "
+              f"{best['native_many1000'] * 1e6:.2f} | "
               + " | ".join(cells) + " |")
     DT = saved
 

@@ -6,7 +6,6 @@ import math
 import warnings
 from collections import deque
 from contextlib import contextmanager
-from itertools import repeat
 from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
@@ -257,16 +256,23 @@ class OnlineMonitor:
                             "Nones) to know the block's length")
         if any(s not in columns for s in self.signals):
             return self._one_by_one(times, columns, max(n, 1))    # E410 from the first sample
-        if self._kernel is not None and n >= self._kernel.min_block:
+        if self._native is None and self._kernel is not None and n >= self._kernel.min_block:
             with self._python_state():
                 values = numpy_block(self, j0, t0, t_prev, times, columns, n)
             if values is not None:
                 return values
         out: list = []
         cols = [_as_list(columns[s]) for s in self.signals]
+        stamps = _as_list(times) if times is not None else [None] * n
         try:
-            with self._python_state():
-                self._many(_as_list(times) if times is not None else repeat(None, n), cols, out)
+            if self._native is None:
+                self._many(stamps, cols, out)
+                return out
+            # the C loop; a sample it hands over (the first stamp, an error) is fed to update
+            i = self._native.many(stamps, cols, out, 0)
+            while i < n:
+                out += self.update(stamps[i], {s: c[i] for s, c in zip(self.signals, cols)})
+                i = self._native.many(stamps, cols, out, i + 1)
         except TraceError as exc:
             exc.partial = out
             raise

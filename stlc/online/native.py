@@ -14,7 +14,8 @@ Windows, delay lines and connectives run in C on C arrays, ``f until[0, b] g`` (
 ``a > 0``, ``since``, the realtime windows and externs stay the Python objects they are and are
 called from C (their state lives in those objects).
 
-Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite number
+``update_many`` runs the same fast path in one C loop over the block (no numpy blocks, no call per
+sample), feeding a sample it hands over to ``update``. Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite number
 (below), no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
 Anything else -- the first time stamp, every error, a lazy block -- copies the state into the Python
 program (:c:func:`to_py`), runs the Python ``update`` on the sample, and takes the state back
@@ -232,7 +233,7 @@ class NativeProgram:
         lat = comp.top.latency
         top = self.code(comp.top.var)
         latdt = repr(lat * float(self.dt))
-        loads = [f"if (read_signal(vals, self->key[{i}], &{v}) < 0) goto slow;" for i, v in enumerate(sv)]
+        loads = [f"{v} = in[{i}];" for i, v in enumerate(sv)]
         decl = sorted(self.doubles - {"INF", "NAN"})
         declare = [f"double {', '.join(d + ' = 0.0' for d in decl)};"] if decl else []
         sizes = ", ".join(str(n.op.L) for n in self.windows) or "0"
@@ -701,8 +702,9 @@ static PyObject *python_sample(Kernel *self, PyObject *fn, PyObject *const *args
     return res;
 }
 
-/* one sample's formula work; returns 0, -1 (an error set) or 1 (hand the sample to Python) */
-static inline int sample(Kernel *self, PyObject *vals, double *result) {
+/* one sample's formula work on its signal values `in`; returns 0, -1 (an error set) or 1 (hand the
+   sample to Python: a NaN predicate, an extern that raised; nothing has changed then) */
+static inline int formula(Kernel *self, const double *in, double *result) {
     const long long j = self->j;
 @SAMPLE@
     *result = @TOP@;
@@ -711,6 +713,64 @@ slow_clear:
     PyErr_Clear();
 slow:
     return 1;
+}
+
+/* the same, the values read from the mapping `vals` (1 also for a missing, non-numeric or non-finite one) */
+static inline int sample(Kernel *self, PyObject *vals, double *result) {
+    double in[NS > 0 ? NS : 1];
+    for (int k = 0; k < NS; k++)
+        if (read_signal(vals, self->key[k], &in[k]) < 0) return 1;
+    return formula(self, in, result);
+}
+
+/* update_many's per-sample loop: the samples start.. of `times` (a list: stamps or Nones) and `cols`
+   (a list per signal) through the fast path, (t_k, value) appended to `out`; returns the index of the
+   first sample the fast path does not take (the caller feeds that one to update), or the length */
+static PyObject *Kernel_many(Kernel *self, PyObject *args) {
+    PyObject *times, *cols, *out;
+    Py_ssize_t start;
+    if (!PyArg_ParseTuple(args, "O!O!O!n", &PyList_Type, &times, &PyList_Type, &cols, &PyList_Type, &out, &start))
+        return NULL;
+    Py_ssize_t n = PyList_GET_SIZE(times), i;
+    if (PyList_GET_SIZE(cols) != NS) { PyErr_SetString(PyExc_ValueError, "one column per signal"); return NULL; }
+    for (int k = 0; k < NS; k++) {
+        PyObject *c = PyList_GET_ITEM(cols, k);
+        if (!PyList_Check(c) || PyList_GET_SIZE(c) != n) {
+            PyErr_SetString(PyExc_ValueError, "columns of the block's length");
+            return NULL;
+        }
+    }
+    for (i = start < 0 ? 0 : start; i < n; i++) {
+        if (self->halt || self->depth) break;
+        PyObject *t = PyList_GET_ITEM(times, i);
+        double tk = self->t0 + (double)(self->j - LAT) * @DT@;
+        if (t != Py_None) {
+            double tv;
+            if (as_double(t, &tv) < 0) break;
+            double g = @GRID@;
+            if (!(-@OFF@ <= g && g <= @OFF@)) break;
+        } else if (tk != tk) {
+            tk = (double)(self->j - LAT) * @DT@;
+        }
+        double in[NS > 0 ? NS : 1], top;
+        int bad = 0;
+        for (int k = 0; k < NS; k++)
+            if (as_double(PyList_GET_ITEM(PyList_GET_ITEM(cols, k), i), &in[k]) < 0 || !isfinite(in[k])) bad = 1;
+        if (bad) break;
+        int r = formula(self, in, &top);
+        if (r < 0) return NULL;
+        if (r > 0) break;
+        if (t != Py_None) { Py_INCREF(t); Py_XSETREF(self->t_prev, t); }
+        self->dirty = 1;
+        if (self->j++ >= LAT) {
+            PyObject *pair = Py_BuildValue("(dd)", tk, top);
+            if (pair == NULL) return NULL;
+            int e = PyList_Append(out, pair);
+            Py_DECREF(pair);
+            if (e < 0) return NULL;
+        }
+    }
+    return PyLong_FromSsize_t(i);
 }
 
 static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
@@ -857,6 +917,8 @@ static PyMethodDef Kernel_methods[] = {
      "update(t, values) -> [(t_k, robustness)]: OnlineMonitor.update, natively"},
     {"step", (PyCFunction)(void (*)(void))Kernel_step, METH_FASTCALL | METH_KEYWORDS,
      "step(values) -> robustness | None: OnlineMonitor.step, natively"},
+    {"many", (PyCFunction)Kernel_many, METH_VARARGS,
+     "many(times, columns, out, start) -> index: update_many's loop, natively, up to the first hand-over"},
     {"to_py", (PyCFunction)Kernel_to_py, METH_NOARGS, "write the state into the Python program"},
     {"from_py", (PyCFunction)Kernel_from_py, METH_NOARGS, "take the state from the Python program"},
     {"state", (PyCFunction)Kernel_state, METH_NOARGS, "(samples, t0, t_prev, closed)"},

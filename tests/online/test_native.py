@@ -53,7 +53,7 @@ def outcome(fn, *args):
     try:
         return ("ok", fn(*args))
     except (TraceError, TypeError, ValueError) as exc:
-        return ("error", type(exc).__name__, str(exc))
+        return ("error", type(exc).__name__, str(exc), getattr(exc, "partial", None))
 
 
 def session(rng, n):
@@ -88,8 +88,14 @@ def session(rng, n):
         else:
             m = int(rng.choice([1, 5, 30, 300]))
             m = min(m, n - j)
-            ops.append(("many", [1.0 + (j + i) * DT for i in range(m)],
-                        {"x": rng.normal(size=m), "y": rng.normal(size=m)}))
+            block = {"x": rng.normal(size=m), "y": rng.normal(size=m)}
+            if m > 1 and rng.random() < 0.25:   # a bad value inside the block: E412 there, the rest not fed
+                bad = int(rng.integers(m))
+                block["x"][bad] = math.nan
+                ops.append(("many", [1.0 + (j + i) * DT for i in range(m)], block))
+                j += bad                         # the samples before it are fed
+                continue
+            ops.append(("many", [1.0 + (j + i) * DT for i in range(m)], block))
             j += m
     ops.append(("finish",))
     ops.append(("update", 1.0 + n * DT, {"x": 0.0, "y": 0.0}))          # after finish: E605
