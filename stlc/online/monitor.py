@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+import weakref
 from collections import deque
 from contextlib import contextmanager
 from typing import Any, Callable, Mapping, Optional
@@ -86,9 +87,13 @@ class OnlineMonitor:
         self.signals: tuple[str, ...] = tuple(comp.signals)
         self.latency: int = comp.top.latency
         ns = dict(comp.ns)
-        ns.update(_closed=self._closed, _time_error=self._time_error, _missing_signal=self._missing_signal,
-                  _bad_input=self._bad_input, _nan_found=self._nan_found, _suffix=suffix_extremum, DT=self.dt,
-                  OFF_GRID=self.dt * TIME_TOLERANCE)
+        # the generated code's error paths reach the monitor through a weak reference: a bound method
+        # in its globals would make monitor -> closures -> globals -> monitor a cycle, and every
+        # monitor garbage for the cyclic collector (a full collection took ~60 ms here)
+        me = weakref.ref(self)
+        ns.update({name: _weak_method(me, name) for name in
+                   ("_closed", "_time_error", "_missing_signal", "_bad_input", "_nan_found", "_materialise")})
+        ns.update(_suffix=suffix_extremum, DT=self.dt, OFF_GRID=self.dt * TIME_TOLERANCE)
         for n in comp.order:
             if isinstance(n.op, InlineWindow):
                 ns[f"_W{n.index}"] = n.op
@@ -102,14 +107,13 @@ class OnlineMonitor:
         self._rosi = PendingIntervals(self.formula, self._leaves, self._record.maxlen) if intervals else None
         self._decided: set = set()
         ns["_rec"] = self._record.append
-        ns["_materialise"] = self._materialise
         record = tuple(leaf.var for leaf in self._leaves)
         self._source = comp.sources.get((self.dt, record))   # shared by a spec's renewed compilers
         if self._source is None:
             self._source = comp.sources[self.dt, record] = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
                                                                    record).source()
         exec(code_object(self._source, f"<stlc.online {name}>"), ns)
-        closures = ns["_factory"]()
+        closures = ns.pop("_factory")()   # popped: ns -> _factory -> its globals ns would be a cycle
         (self.update, self.step, self._run, self._many, self._state, self._set_time, self._close,
          self._sync, load) = closures
         self._kernel = BlockKernel(comp, ns, self._delays, load) if vectorisable(comp) else None
@@ -137,12 +141,6 @@ class OnlineMonitor:
             return
         self._native, self.native = kernel, True
         self.update, self.step, self._state = kernel.update, kernel.step, kernel.state
-        run = self._run
-
-        def run_in_python(columns, out):
-            with self._python_state():
-                run(columns, out)
-        self._run = run_in_python
 
     @contextmanager
     def _python_state(self):
@@ -421,6 +419,14 @@ class OnlineMonitor:
                 f"signals={list(self.signals)}, semantics={self.semantics})")
 
 
+def _weak_method(ref, name: str):
+    """``ref().name(*args)``: a monitor's method for its generated code, without a strong reference."""
+    def call(*args):
+        return getattr(ref(), name)(*args)
+    call.__name__ = name
+    return call
+
+
 def _as_list(values) -> list:
     return values.tolist() if isinstance(values, np.ndarray) else list(values)
 
@@ -444,6 +450,7 @@ def stream_signal(doc, name: str, signals: Mapping[str, Any], dt: float, semanti
     mon = OnlineMonitor(doc, name, dt, semantics=semantics, params=params, **options)
     columns = [checked[s].tolist() for s in mon.signals] or [range(checked.n)]
     out: list = []
-    mon._run(columns, out)
+    with mon._python_state():
+        mon._run(columns, out)
     out.extend(v for _, v in mon.finish())
     return np.asarray(out, dtype=float)

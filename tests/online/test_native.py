@@ -237,3 +237,25 @@ def test_native_monitors_are_garbage_collected(doc):
     del mon
     gc.collect()
     assert sum(type(o) is OnlineMonitor for o in gc.get_objects()) == before
+
+
+@pytest.mark.parametrize("options", [{}, {"native": True}, {"intervals": True}, {"realtime": True}])
+def test_a_dropped_monitor_is_freed_at_once(doc, options):
+    """No reference cycle through a monitor (its generated code reaches it weakly): dropped, it is
+    freed by reference counting, without waiting for a full collection (~60 ms here with the
+    cyclic collector's whole heap to scan)."""
+    import gc
+    import weakref
+
+    gc.collect()
+    gc.disable()
+    try:
+        mon = doc.online("untl", DT, **options)
+        mon.update(0.0, {"x": 1.0, "y": 0.0})
+        mon.update_many([DT, 2 * DT], {"x": [1.0, 2.0], "y": [0.0, 0.5]})
+        mon.finish()
+        gone = weakref.ref(mon)
+        del mon
+        assert gone() is None
+    finally:
+        gc.enable()
