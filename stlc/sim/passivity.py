@@ -124,15 +124,24 @@ rows of ``efc_J``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import weakref
+from dataclasses import astuple, dataclass
 from time import perf_counter as _perf_counter
 
 import numpy as np
 
 from .cassie import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand
-from .passivity_law import N_PAR, N_Z, PAR, build_law, build_maps, distribute_wrench
+from .passivity_law import N_PAR, N_Z, PAR, build_law, build_maps, compile_functions, distribute_wrench
 
 __all__ = ["PassivityController", "PbcGains", "distribute_wrench"]
+
+#: model -> {(what, gains, constants): casadi Function(s)}: the law and the maps depend only on the model, the
+#: gains and the constants derived from them, and building them costs ~20-40 ms a contact mode (~80 ms a
+#: walk, paid inside the loop when a mode is first met), so every controller on the same model shares them
+_BUILT = weakref.WeakKeyDictionary()
+
+#: the contact modes of a walk, compiled with the law at construction (others are built when first met)
+_WALK_MODES = (((True, True), -1), ((True, False), RIGHT), ((False, True), LEFT))
 
 
 @dataclass
@@ -172,14 +181,16 @@ class PbcGains:
 class PassivityController:
     """The passivity-based whole-body controller of the module docstring (closed form, 2 kHz).
 
-    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=8, **ignored)``: ``gains`` a
-    :class:`PbcGains` (anything else, e.g. a :class:`~stlc.sim.wbc.WbcGains` meant for the QP, is
+    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=8, compiled=True, **ignored)``:
+    ``gains`` a :class:`PbcGains` (anything else, e.g. a :class:`~stlc.sim.wbc.WbcGains` meant for the QP, is
     ignored and the defaults are used); ``qp_every`` is accepted for drop-in compatibility and sets
-    the default command-refresh period ``cmd_every``.
+    the default command-refresh period ``cmd_every``; ``compiled``: run the law and the walk's maps
+    compiled to C (:func:`~stlc.sim.passivity_law.compile_functions`, the same numbers bit for bit;
+    without a C compiler, or ``compiled=False``, the casadi virtual machine).
     """
 
     def __init__(self, model, gains=None, qp_every: int = 1, cmd_every: int | None = None,
-                 proj_every: int = 8, **ignored):
+                 proj_every: int = 8, compiled: bool = True, **ignored):
         import mujoco
 
         if model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE:
@@ -223,7 +234,24 @@ class PassivityController:
         # the per-tick law (stlc.sim.passivity_law) and the buffers it reads and writes in place
         self._consts = {"half_len": half_len, "Ic": self._Ic, "tau_max": tau_max, "dt": float(model.opt.timestep),
                         "dep": self._dep_used, "hip_jnt": self._hip_jnt}
-        self._law_fn = build_law(model, idx, g, self._consts)
+        # what the built functions depend on besides the model's dimensions and names (a changed model
+        # field that enters them gives another key)
+        self._fkey = (astuple(g), tuple(half_len), self._Ic.tobytes(), tau_max.tobytes(), float(model.opt.timestep),
+                      self._dep_used.tobytes(), tuple(h.tobytes() for h in self._hip_jnt), float(model.opt.gravity[2]),
+                      idx.mass, idx.gear.tobytes())
+        built = _BUILT.setdefault(model, {})
+        fns = built.get(("compiled", compiled) + self._fkey)
+        if fns is None:
+            fns = {"law": self._built("law", lambda: build_law(model, idx, g, self._consts))}
+            fns.update({mode: self._built(mode, lambda mode=mode: build_maps(model, idx, g, self._consts, *mode))
+                        for mode in _WALK_MODES})
+            if compiled:
+                c_fns = compile_functions(list(fns.values()))
+                if c_fns is not None:
+                    fns = dict(zip(fns, c_fns))
+            built[("compiled", compiled) + self._fkey] = fns
+        self._fns = fns
+        self._law_fn = fns["law"]
         self._maps = {}  # (stance, sw) -> [casadi function of the maps, its bound evaluator]
         self._ncol = 2 * nv + N_Z
         self._Mbig = np.zeros((10, self._ncol), order="F")
@@ -248,6 +276,14 @@ class PassivityController:
         self.last_status = "ok"
         self.last_tau = self._tau
         self.solve_times = None  # set to [] to record the wall time of every control tick [s]
+
+    def _built(self, what, make):
+        """The casadi function ``what`` of this model, gains and constants, made by ``make()`` once (:data:`_BUILT`)."""
+        built = _BUILT.setdefault(self.m, {})
+        fn = built.get((what,) + self._fkey)
+        if fn is None:
+            fn = built[(what,) + self._fkey] = make()
+        return fn
 
     @staticmethod
     def _centroidal_inertia(model) -> np.ndarray:
@@ -327,7 +363,10 @@ class PassivityController:
         """The bound evaluator of this contact mode's maps (:func:`~stlc.sim.passivity_law.build_maps`)."""
         entry = self._maps.get((stance, sw))
         if entry is None:
-            entry = self._maps[(stance, sw)] = [build_maps(self.m, self.idx, self.g, self._consts, stance, sw), None, None]
+            fn = self._fns.get((stance, sw))
+            if fn is None:  # a mode a walk does not meet (e.g. flight): the virtual machine, built once
+                fn = self._built((stance, sw), lambda: build_maps(self.m, self.idx, self.g, self._consts, stance, sw))
+            entry = self._maps[(stance, sw)] = [fn, None, None]
         if entry[2] is None:
             d = self._data
             buf, ev = entry[0].buffer()
@@ -350,7 +389,7 @@ class PassivityController:
                 v = None
             elif k == "_maps":
                 v = {key: [entry[0], None, None] for key, entry in v.items()}
-            elif k != "_law_fn":
+            elif k not in ("_law_fn", "_fns", "_fkey"):
                 v = copy.deepcopy(v, memo)
             setattr(new, k, v)
         return new
