@@ -108,6 +108,7 @@ class ClosedLoop(StartupPhases):
         self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
         self._rel_ends = [e.tolist() for e in plant.rel_ends]
+        self._td_plan, self._td_T = None, 0.0  # touchdown: the plan whose step time _td_T holds
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
@@ -166,7 +167,8 @@ class ClosedLoop(StartupPhases):
     def walk_tick(self, k, t, build: bool):
         if self.swing_ref is None:
             self.start_walking(t)
-        self._apply_pending(t)
+        if self.pending:
+            self._apply_pending(t)
         if self.replan_due or self.plan is None or (k % self.plan_every == 0 and not self.pending):
             self.replan(t)
         plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
@@ -175,7 +177,7 @@ class ClosedLoop(StartupPhases):
             cmd = self.cmd
             com = self.d.subtree_com[self.idx.pelvis]
             fx, fy = float(plan.footholds[0][0]), float(plan.footholds[0][1])
-            tgt_ends = np.array([[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]])
+            tgt_ends = [[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]]  # lists: SwingRef reads floats
             sp, sv, sa = self.swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, self.plant.rel_ends[swing])
             cmd.contact = (self.stance == LEFT, self.stance == RIGHT)
             cmd.swing_side = swing
@@ -187,7 +189,8 @@ class ClosedLoop(StartupPhases):
             cmd.com_acc = np.array([w2 * (com[0] - sf[0]), w2 * (com[1] - sf[1]), 0.0])
             cmd.com_vel = np.zeros(3)
             cmd.com_xy_feedback = False
-        self.push_start(t, t_in, T)
+        if self.push_time is None and self.cfg.push is not None:
+            self.push_start(t, t_in, T)
 
     def push_start(self, t, t_in, T):
         p = self.cfg.push
@@ -210,13 +213,16 @@ class ClosedLoop(StartupPhases):
         (``steps_after`` touchdowns after the push)."""
         d, cfg, plan = self.d, self.cfg, self.plan
         t_in = d.time - self.t_td
-        swing = 1 - self.stance
-        T_plan = float(plan.step_durations[0])
+        if plan is not self._td_plan:  # the planned step time, converted once per plan (this runs every tick)
+            self._td_plan, self._td_T = plan, float(plan.step_durations[0])
+        T_plan = self._td_T
         # contact force above the threshold after half the step; past the planned touchdown time
         # any real contact counts (a foot landing on its toe alone can stay under the threshold
         # while the reference keeps pushing it down)
-        if not (t_in > 0.5 * T_plan and self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan
-                                                                        else cfg.touchdown_force_late)):
+        if not t_in > 0.5 * T_plan:
+            return True
+        swing = 1 - self.stance
+        if not self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan else cfg.touchdown_force_late):
             return True
         new_c = self.plant.foot_pivot(swing)
         self.steps.append({"time": d.time, "side": "left" if swing == LEFT else "right",
@@ -273,13 +279,14 @@ class ClosedLoop(StartupPhases):
         # no plan yet (standing) -> the swing foot itself; right after a touchdown, before the next
         # plan -> the foothold just planned (held): never NaN, so the CSV stays checkable
         tg = self.last_target if self.last_target is not None else (float(sw[0]), float(sw[1]))
+        f_left, f_right = self.plant.foot_normal_forces()
         row = {
             "time": d.time, "com_x": com[0], "com_y": com[1], "com_z": com[2], "com_vx": vcom[0], "com_vy": vcom[1],
             "foot_x": sf[0], "foot_y": sf[1], "stance": float(side_sign(self.stance)), "swing_x": sw[0],
             "swing_y": sw[1], "t_step": d.time - self.t_td, "keyframe": 1.0 if self.keyframe_pending else 0.0,
             "sigma_x": vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, "sigma_y": vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
-            "pelvis_z": d.qpos[2], "contact_left": float(self.plant.foot_normal_force(LEFT) > 1.0),
-            "contact_right": float(self.plant.foot_normal_force(RIGHT) > 1.0), "target_x": tg[0], "target_y": tg[1],
+            "pelvis_z": d.qpos[2], "contact_left": float(f_left > 1.0),
+            "contact_right": float(f_right > 1.0), "target_x": tg[0], "target_y": tg[1],
             "push_fx": float(d.xfrc_applied[idx.pelvis, 0]), "push_fy": float(d.xfrc_applied[idx.pelvis, 1]),
             "pelvis_tilt": self.plant.tilt(), "swing_z": sw[2] - sf[2],
         }

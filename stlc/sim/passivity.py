@@ -265,6 +265,7 @@ class PassivityController:
         self._check = np.zeros(1)
         self._forces = np.zeros(12)
         self._data = None
+        self._feet = self._Jeq_flat = None  # views bound by _bind
         self._eval = None
         self._key = None
         self._proj_key = None
@@ -358,6 +359,14 @@ class PassivityController:
         self._buf, self._eval, self._data = buf, ev, data  # the buffer holds pointers: keep the owners
         for entry in self._maps.values():
             entry[1:] = [None, None]
+        # the views _refresh reads and writes (an MjData field access costs ~1 us; these arrays live as
+        # long as ``data``): per foot, the capsule centre, its axis column, the axis buffer, then per end
+        # point (heel, toe) its position and the three rows of its Jacobian
+        Jr, pts = self._Jraw, self._pts
+        self._feet = [(data.geom_xpos[idx_g], data.geom_xmat[idx_g, 2::3], self._half_len[s], np.zeros(3),
+                       pts[2 * s], pts[2 * s + 1], Jr[6 * s:6 * s + 3], Jr[6 * s + 3:6 * s + 6], self.idx.foot_body[s])
+                      for s, idx_g in ((LEFT, self.idx.foot_geom[LEFT]), (RIGHT, self.idx.foot_geom[RIGHT]))]
+        self._Jeq_flat = self._Jeq.reshape(-1)
 
     def _maps_eval(self, stance: tuple, sw: int):
         """The bound evaluator of this contact mode's maps (:func:`~stlc.sim.passivity_law.build_maps`)."""
@@ -385,7 +394,7 @@ class PassivityController:
 
         new = memo[id(self)] = object.__new__(type(self))
         for k, v in self.__dict__.items():
-            if k in ("_buf", "_eval", "_data"):
+            if k in ("_buf", "_eval", "_data", "_feet", "_Jeq_flat"):  # views into the old arrays: rebound by _bind
                 v = None
             elif k == "_maps":
                 v = {key: [entry[0], None, None] for key, entry in v.items()}
@@ -419,7 +428,7 @@ class PassivityController:
             ok = False
             self.last_status = f"{type(exc).__name__}: {exc}"
         if ok:
-            self._st[:] = self._st_out
+            np.copyto(self._st, self._st_out)
             self.last_status = "ok"
         else:  # safe fallback: motor damping only, counted like the QP's failures
             self.n_fail += 1
@@ -437,16 +446,14 @@ class PassivityController:
         set (module docstring, "Rates"): the four foot points' Jacobians (``mj_jac``), the loop rows of
         ``efc_J`` and the mass matrix into the buffers of :func:`~stlc.sim.passivity_law.build_maps`,
         which writes ``Mbig`` and ``B`` of the law in place."""
-        mj, m, idx = self._mj, self.m, self.idx
-        Jr, pts = self._Jraw, self._pts
-        for s in (LEFT, RIGHT):  # the four capsule end points (heel, toe) and their Jacobians
-            gid = idx.foot_geom[s]
-            c, ax = data.geom_xpos[gid], self._half_len[s] * data.geom_xmat[gid, 2::3]
-            np.add(c, ax, out=pts[2 * s])
-            np.subtract(c, ax, out=pts[2 * s + 1])
-            for i in (2 * s, 2 * s + 1):
-                mj.mj_jac(m, data, Jr[3 * i:3 * i + 3], None, pts[i], idx.foot_body[s])
-        np.copyto(self._Jeq.reshape(-1), data.efc_J[: self._Jeq.size])
+        mj, m = self._mj, self.m
+        for c, col, hl, ax, heel, toe, J_heel, J_toe, body in self._feet:  # the capsule end points, their Jacobians
+            np.multiply(col, hl, out=ax)
+            np.add(c, ax, out=heel)
+            np.subtract(c, ax, out=toe)
+            mj.mj_jac(m, data, J_heel, None, heel, body)
+            mj.mj_jac(m, data, J_toe, None, toe, body)
+        np.copyto(self._Jeq_flat, data.efc_J[: self._Jeq_flat.size])
         if sw >= 0:
             mj.mj_fullM(m, data, self._M)
         self._maps_eval(stance, sw)()

@@ -2,6 +2,7 @@
 it: foot points and pivots, contact forces, the reduced state, falls and leg-leg contacts."""
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -30,9 +31,9 @@ class CassiePlant:
         import mujoco
 
         from .scene import build_model
-        from .cassie import CassieIndex, foot_points
+        from .cassie import CassieIndex
 
-        self.mj, self._foot_points = mujoco, foot_points
+        self.mj = mujoco
         m = self.m = model if model is not None else build_model()
         d = self.d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
@@ -47,14 +48,37 @@ class CassiePlant:
             name = m.body(b).name
             leg_of_body[b] = 0 if name.startswith("left") else (1 if name.startswith("right") else -1)
         self.geom_leg = leg_of_body[m.geom_bodyid]
+        self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._bind_views()
         # foot end-point offsets relative to the pivot at heading 0 (from the home pose)
         self.rel_ends = [self.foot_points(s) - self.foot_pivot(s) for s in (LEFT, RIGHT)]
         self.r = self.idx.foot_radius
-        self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self._f6 = np.zeros(6)
 
+    _VIEWS = ("_qpos", "_qvel", "_warn_qacc", "_pelvis_xmat", "_foot_xpos", "_foot_R")
+
+    def _bind_views(self):
+        """Views of the ``MjData`` fields the per-tick checks read (an ``MjData`` field access costs ~1 us;
+        these arrays and the warning record live as long as ``d``)."""
+        d = self.d
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._warn_qacc = d.warning[self.bad_qacc]
+        self._pelvis_xmat = d.xmat[self.idx.pelvis]
+        self._foot_xpos = [d.xpos[b] for b in self.idx.foot_body]
+        self._foot_R = [d.xmat[b].reshape(3, 3) for b in self.idx.foot_body]
+
+    def __deepcopy__(self, memo):
+        """A copy on its own (copied) ``MjData``, its views bound to that (:class:`stlc.sim.fork.PushFork`)."""
+        new = memo[id(self)] = object.__new__(type(self))
+        for k, v in self.__dict__.items():
+            if k not in self._VIEWS:
+                setattr(new, k, copy.deepcopy(v, memo))
+        new._bind_views()
+        return new
+
     def foot_points(self, side) -> np.ndarray:
-        return self._foot_points(self.m, self.d, self.idx, side)
+        """:func:`stlc.sim.cassie.foot_points` (the same operations) on the bound views."""
+        return self._foot_xpos[side] + self.idx.foot_ends_local[side] @ self._foot_R[side].T
 
     def foot_center(self, side):
         p = self.foot_points(side)
@@ -70,21 +94,42 @@ class CassiePlant:
         """
         c = self.foot_center(side)
         if self.pivot == "ankle":
-            c[:2] = self.d.xpos[self.idx.foot_body[side], :2]
+            c[:2] = self._foot_xpos[side][:2]
         return c
 
     def foot_normal_force(self, side) -> float:
         d = self.d
-        if d.ncon == 0:
+        ncon = d.ncon
+        if ncon == 0:
             return 0.0
         g = self.idx.foot_geom[side]
         tot = 0.0
         f6 = self._f6
-        for i, (g1, g2) in enumerate(d.contact.geom[: d.ncon].tolist()):
+        for i, (g1, g2) in enumerate(d.contact.geom[:ncon].tolist()):
             if g1 == g or g2 == g:
                 self.mj.mj_contactForce(self.m, d, i, f6)
                 tot += abs(float(f6[0]))
         return tot
+
+    def foot_normal_forces(self) -> tuple:
+        """(left, right) :meth:`foot_normal_force` in one scan of the contacts (the same sums, in the same order)."""
+        d = self.d
+        ncon = d.ncon
+        if ncon == 0:
+            return 0.0, 0.0
+        gl, gr = self.idx.foot_geom
+        left = right = 0.0
+        f6 = self._f6
+        for i, (g1, g2) in enumerate(d.contact.geom[:ncon].tolist()):
+            on_l, on_r = g1 == gl or g2 == gl, g1 == gr or g2 == gr
+            if on_l or on_r:
+                self.mj.mj_contactForce(self.m, d, i, f6)
+                fn = abs(float(f6[0]))
+                if on_l:
+                    left += fn
+                if on_r:
+                    right += fn
+        return left, right
 
     def com_vel(self) -> np.ndarray:
         self.mj.mj_subtreeVel(self.m, self.d)
@@ -105,17 +150,17 @@ class CassiePlant:
                                        mass=idx.mass)
 
     def tilt(self) -> float:
-        r22 = float(self.d.xmat[self.idx.pelvis, 8])
+        r22 = float(self._pelvis_xmat[8])
         return math.acos(max(-1.0, min(1.0, r22)))
 
     def fall_check(self, fall_height: float, fall_tilt: float, tilt: float) -> tuple:
         """(why it fell or "", leg-leg contacts now); raises :class:`SimulationUnstable`."""
-        m, d = self.m, self.d
-        if d.warning[self.bad_qacc].number > 0 or not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
+        m, d, qpos = self.m, self.d, self._qpos
+        if self._warn_qacc.number > 0 or not (math.isfinite(qpos.sum()) and math.isfinite(self._qvel.sum())):
             raise SimulationUnstable(f"the simulation became numerically unstable at t = {d.time:.3f} s "
                                      "(MuJoCo: bad accelerations); was an input extreme?")
-        if d.qpos[2] < fall_height:
-            return f"pelvis height {d.qpos[2]:.2f} m < {fall_height}", 0
+        if qpos[2] < fall_height:
+            return f"pelvis height {qpos[2]:.2f} m < {fall_height}", 0
         if tilt > fall_tilt:
             return f"pelvis tilt {math.degrees(tilt):.0f} deg", 0
         floor, feet, leg = self.floor_id, self.foot_geoms, self.geom_leg

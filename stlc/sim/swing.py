@@ -44,7 +44,9 @@ class SwingRef:
         self.z_end = z_end
         self.v_down = v_down
 
-    def __call__(self, t: float, T: float, target_ends: np.ndarray, path=None, t_abs: float = 0.0, rel=None):
+    def __call__(self, t: float, T: float, target_ends, path=None, t_abs: float = 0.0, rel=None):
+        """(position, velocity, acceleration) (2, 3) of the two end points at ``t`` into a step of ``T``;
+        ``target_ends`` (2, 3): where they land (an array or nested lists)."""
         # Python floats: called at 500 Hz on six numbers, where numpy's per-call cost dominates
         p0 = self._p0
         pos = [[0.0] * 3, [0.0] * 3]
@@ -64,10 +66,12 @@ class SwingRef:
         else:
             Th = 0.85 * T
             sh = min(max(t / Th, 0.0), 1.0)
-            b, db, ddb = minjerk(sh)
+            # minjerk(sh), inlined (the same expressions; this runs at 500 Hz)
+            b, db, ddb = (10 * sh**3 - 15 * sh**4 + 6 * sh**5, 30 * sh**2 - 60 * sh**3 + 30 * sh**4,
+                          60 * sh - 180 * sh**2 + 120 * sh**3)
             if sh >= 1.0:
                 db = ddb = 0.0
-            tg = target_ends.tolist()
+            tg = target_ends.tolist() if isinstance(target_ends, np.ndarray) else target_ends
             for e in (0, 1):
                 for j in (0, 1):
                     dxy = tg[e][j] - p0[e][j]
@@ -75,7 +79,8 @@ class SwingRef:
                     vel[e][j] = dxy * db / Th
                     acc[e][j] = dxy * ddb / (Th * Th)
         s = min(max(t / T, 0.0), 1.0)
-        bz, dbz, ddbz = minjerk(s)
+        bz, dbz, ddbz = (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
+                         60 * s - 180 * s**2 + 120 * s**3)  # minjerk(s), inlined
         h = self.h
         bump = 16 * s**2 * (1 - s) ** 2
         dbump = 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
@@ -89,4 +94,5 @@ class SwingRef:
             else:
                 pos[e][2] = self.z_end - self.v_down * (t - T)
                 vel[e][2] = -self.v_down
-        return np.array(pos), np.array(vel), np.array(acc)
+        pva = np.array((pos, vel, acc))  # one array (2, 3) views: a third of the conversions
+        return pva[0], pva[1], pva[2]
