@@ -108,7 +108,7 @@ class ClosedLoop(StartupPhases):
         self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
         self._rel_ends = [e.tolist() for e in plant.rel_ends]
-        self._td_plan, self._td_T = None, 0.0  # touchdown: the plan whose step time _td_T holds
+        self._td_plan, self._td_T, self._td_half = None, 0.0, 0.0  # touchdown: the plan whose step time _td_T holds
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
@@ -167,13 +167,14 @@ class ClosedLoop(StartupPhases):
     def walk_tick(self, k, t, build: bool):
         if self.swing_ref is None:
             self.start_walking(t)
-        if self.pending:
+        pending = self.pending
+        if pending and pending[0][0] <= t + 1e-12:  # _apply_pending's test, checked here: this runs every tick
             self._apply_pending(t)
         if self.replan_due or self.plan is None or (k % self.plan_every == 0 and not self.pending):
             self.replan(t)
-        plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
-        T = plan.step_durations[0]
         if build:
+            plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
+            T = plan.step_durations[0]
             cmd = self.cmd
             com = self.d.subtree_com[self.idx.pelvis]
             fx, fy = float(plan.footholds[0][0]), float(plan.footholds[0][1])
@@ -190,7 +191,7 @@ class ClosedLoop(StartupPhases):
             cmd.com_vel = np.zeros(3)
             cmd.com_xy_feedback = False
         if self.push_time is None and self.cfg.push is not None:
-            self.push_start(t, t_in, T)
+            self.push_start(t, t - self.t_td, self.plan.step_durations[0])
 
     def push_start(self, t, t_in, T):
         p = self.cfg.push
@@ -214,12 +215,13 @@ class ClosedLoop(StartupPhases):
         d, cfg, plan = self.d, self.cfg, self.plan
         t_in = d.time - self.t_td
         if plan is not self._td_plan:  # the planned step time, converted once per plan (this runs every tick)
-            self._td_plan, self._td_T = plan, float(plan.step_durations[0])
+            T_plan = float(plan.step_durations[0])
+            self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
         T_plan = self._td_T
         # contact force above the threshold after half the step; past the planned touchdown time
         # any real contact counts (a foot landing on its toe alone can stay under the threshold
         # while the reference keeps pushing it down)
-        if not t_in > 0.5 * T_plan:
+        if not t_in > self._td_half:  # (tick makes the same test before calling)
             return True
         swing = 1 - self.stance
         if not self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan else cfg.touchdown_force_late):
@@ -326,7 +328,9 @@ class ClosedLoop(StartupPhases):
             self.push(t)
         self._control(self.d, self.cmd)
         self._step2(self.m, self.d)
-        if self.swing_ref is not None and not self.touchdown():
+        # touchdown's first test (the first half of a step cannot end it) made here: it runs every tick
+        if self.swing_ref is not None and (self.plan is not self._td_plan or self.d.time - self.t_td > self._td_half) \
+                and not self.touchdown():
             return False
         if k % 10 == 0 and not self.check_fall(k):
             return False

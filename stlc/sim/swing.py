@@ -47,11 +47,11 @@ class SwingRef:
     def __call__(self, t: float, T: float, target_ends, path=None, t_abs: float = 0.0, rel=None):
         """(position, velocity, acceleration) (2, 3) of the two end points at ``t`` into a step of ``T``;
         ``target_ends`` (2, 3): where they land (an array or nested lists)."""
-        # Python floats: called at 500 Hz on six numbers, where numpy's per-call cost dominates
-        p0 = self._p0
-        pos = [[0.0] * 3, [0.0] * 3]
-        vel = [[0.0] * 3, [0.0] * 3]
-        acc = [[0.0] * 3, [0.0] * 3]
+        # Python floats, unrolled: called at 500 Hz on six numbers, where numpy's per-call cost and the
+        # interpreter's loop overhead dominate (every expression is the one of the docstring's formulas,
+        # evaluated in the same order)
+        (x0, y0, z0), (x1, y1, z1) = self._p0
+        ax0 = ay0 = ax1 = ay1 = 0.0
         if path is not None and len(path) >= 2 and t_abs < path[-1, 0]:
             # follow the plan's horizontal path (linear between its knots, as the planner's model moves)
             ts = path[:, 0]
@@ -59,40 +59,42 @@ class SwingRef:
             y = float(np.interp(t_abs, ts, path[:, 2]))
             i = min(max(int(np.searchsorted(ts, t_abs)) - 1, 0), len(ts) - 2)
             dtk = max(ts[i + 1] - ts[i], 1e-6)
-            vx = float(path[i + 1, 1] - path[i, 1]) / dtk
-            vy = float(path[i + 1, 2] - path[i, 2]) / dtk
-            for e, (rx, ry, _) in enumerate(rel.tolist()):
-                pos[e][0], pos[e][1], vel[e][0], vel[e][1] = x + rx, y + ry, vx, vy
+            vx0 = vx1 = float(path[i + 1, 1] - path[i, 1]) / dtk
+            vy0 = vy1 = float(path[i + 1, 2] - path[i, 2]) / dtk
+            (rx0, ry0, _), (rx1, ry1, _) = rel.tolist()
+            px0, py0, px1, py1 = x + rx0, y + ry0, x + rx1, y + ry1
         else:
             Th = 0.85 * T
             sh = min(max(t / Th, 0.0), 1.0)
-            # minjerk(sh), inlined (the same expressions; this runs at 500 Hz)
-            b, db, ddb = (10 * sh**3 - 15 * sh**4 + 6 * sh**5, 30 * sh**2 - 60 * sh**3 + 30 * sh**4,
-                          60 * sh - 180 * sh**2 + 120 * sh**3)
+            sh2, sh3, sh4 = sh**2, sh**3, sh**4
+            b = 10 * sh3 - 15 * sh4 + 6 * sh**5  # minjerk(sh)
             if sh >= 1.0:
                 db = ddb = 0.0
-            tg = target_ends.tolist() if isinstance(target_ends, np.ndarray) else target_ends
-            for e in (0, 1):
-                for j in (0, 1):
-                    dxy = tg[e][j] - p0[e][j]
-                    pos[e][j] = p0[e][j] + dxy * b
-                    vel[e][j] = dxy * db / Th
-                    acc[e][j] = dxy * ddb / (Th * Th)
-        s = min(max(t / T, 0.0), 1.0)
-        bz, dbz, ddbz = (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
-                         60 * s - 180 * s**2 + 120 * s**3)  # minjerk(s), inlined
-        h = self.h
-        bump = 16 * s**2 * (1 - s) ** 2
-        dbump = 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
-        ddbump = 32 * (1 - s) ** 2 - 128 * s * (1 - s) + 32 * s**2
-        for e in (0, 1):
-            if t < T:
-                dz = self.z_end - p0[e][2]
-                pos[e][2] = p0[e][2] + dz * bz + h * bump
-                vel[e][2] = (dz * dbz + h * dbump) / T
-                acc[e][2] = (dz * ddbz + h * ddbump) / (T * T)
             else:
-                pos[e][2] = self.z_end - self.v_down * (t - T)
-                vel[e][2] = -self.v_down
-        pva = np.array((pos, vel, acc))  # one array (2, 3) views: a third of the conversions
+                db, ddb = 30 * sh2 - 60 * sh3 + 30 * sh4, 60 * sh - 180 * sh2 + 120 * sh3
+            (tx0, ty0, *_), (tx1, ty1, *_) = target_ends.tolist() if isinstance(target_ends, np.ndarray) else target_ends
+            dx0, dy0, dx1, dy1 = tx0 - x0, ty0 - y0, tx1 - x1, ty1 - y1
+            px0, py0, px1, py1 = x0 + dx0 * b, y0 + dy0 * b, x1 + dx1 * b, y1 + dy1 * b
+            vx0, vy0, vx1, vy1 = dx0 * db / Th, dy0 * db / Th, dx1 * db / Th, dy1 * db / Th
+            Th2 = Th * Th
+            ax0, ay0, ax1, ay1 = dx0 * ddb / Th2, dy0 * ddb / Th2, dx1 * ddb / Th2, dy1 * ddb / Th2
+        if t < T:
+            s = min(max(t / T, 0.0), 1.0)
+            s2, s3, s4 = s**2, s**3, s**4
+            bz, dbz, ddbz = 10 * s3 - 15 * s4 + 6 * s**5, 30 * s2 - 60 * s3 + 30 * s4, 60 * s - 180 * s2 + 120 * s3
+            h, u = self.h, 1 - s
+            hb = h * (16 * s2 * u**2)  # the clearance bump and its derivatives
+            hdb = h * (32 * s * u**2 - 32 * s2 * u)
+            hddb = h * (32 * u**2 - 128 * s * u + 32 * s2)
+            dz0, dz1 = self.z_end - z0, self.z_end - z1
+            pz0, pz1 = z0 + dz0 * bz + hb, z1 + dz1 * bz + hb
+            vz0, vz1 = (dz0 * dbz + hdb) / T, (dz1 * dbz + hdb) / T
+            TT = T * T
+            az0, az1 = (dz0 * ddbz + hddb) / TT, (dz1 * ddbz + hddb) / TT
+        else:
+            pz0 = pz1 = self.z_end - self.v_down * (t - T)
+            vz0 = vz1 = -self.v_down
+            az0 = az1 = 0.0
+        pva = np.array((((px0, py0, pz0), (px1, py1, pz1)), ((vx0, vy0, vz0), (vx1, vy1, vz1)),
+                        ((ax0, ay0, az0), (ax1, ay1, az1))))  # one array, three (2, 3) views of it
         return pva[0], pva[1], pva[2]
