@@ -259,6 +259,7 @@ class PassivityController:
         self._par = np.zeros(N_PAR)
         assert PAR["yaw_cs"].start == 27 and PAR["stance_pts"].stop == 38, "the latch in _take_cmd follows PAR"
         self._i_tc = PAR["tc"].start
+        self._par_ref = self._par[:27]  # the 27 reference numbers (a view)
         self._st = np.zeros(4)
         self._st_out = np.zeros(4)
         self._tau = np.zeros(model.nu)
@@ -266,6 +267,7 @@ class PassivityController:
         self._forces = np.zeros(12)
         self._data = None
         self._feet = self._Jeq_flat = None  # views bound by _bind
+        self._par_mv = self._check_mv = self._st_mv = self._st_out_mv = None
         self._eval = None
         self._key = None
         self._proj_key = None
@@ -330,7 +332,7 @@ class PassivityController:
         switches; this runs at 500 Hz)."""
         p = self._par
         np.concatenate((cmd.com_pos, cmd.com_vel, cmd.com_acc, cmd.swing_pos, cmd.swing_vel, cmd.swing_acc),
-                       axis=None, out=p[:27])
+                       axis=None, out=self._par_ref)
         sw = cmd.swing_side
         stance = (bool(cmd.contact[0]), bool(cmd.contact[1]))
         mx = cmd.max_normal
@@ -357,6 +359,9 @@ class PassivityController:
         for i, a in enumerate((data.ctrl, self._tau, self._check, self._st_out, self._forces)):
             buf.set_res(i, memoryview(a))
         self._buf, self._eval, self._data = buf, ev, data  # the buffer holds pointers: keep the owners
+        # memoryviews of the per-tick scalars: an element read or write costs a third of numpy's
+        self._par_mv, self._check_mv = memoryview(self._par), memoryview(self._check)
+        self._st_mv, self._st_out_mv = memoryview(self._st), memoryview(self._st_out)
         for entry in self._maps.values():
             entry[1:] = [None, None]
         # the views _refresh reads and writes (an MjData field access costs ~1 us; these arrays live as
@@ -394,13 +399,16 @@ class PassivityController:
 
         new = memo[id(self)] = object.__new__(type(self))
         for k, v in self.__dict__.items():
-            if k in ("_buf", "_eval", "_data", "_feet", "_Jeq_flat"):  # views into the old arrays: rebound by _bind
+            if k in ("_buf", "_eval", "_data", "_feet", "_Jeq_flat", "_par_mv", "_check_mv", "_st_mv", "_st_out_mv",
+                     "_par_ref"):
+                # views of the old arrays: rebound by _bind on the copy's first tick (_par_ref below)
                 v = None
             elif k == "_maps":
                 v = {key: [entry[0], None, None] for key, entry in v.items()}
             elif k not in ("_law_fn", "_fns", "_fkey"):
                 v = copy.deepcopy(v, memo)
             setattr(new, k, v)
+        new._par_ref = new._par[:27]
         return new
 
     # ------------------------------------------------------------------ control
@@ -418,17 +426,17 @@ class PassivityController:
             if self._tick_law % self.proj_every == 0 or self._proj_key != self._key:
                 self._refresh(data, *self._key)
             self._tick_law += 1
-            self._par[self._i_tc] = data.time - self._t_cmd
+            self._par_mv[self._i_tc] = data.time - self._t_cmd
             self._mj.mj_subtreeVel(self.m, data)
             self._eval()  # the law: data.ctrl, tau, check, st_out, forces (stlc.sim.passivity_law)
-            ok = math.isfinite(self._check[0])  # a NaN or an infinity in any torque makes the sum non-finite
+            ok = math.isfinite(self._check_mv[0])  # a NaN or an infinity in any torque makes the sum non-finite
             if not ok:
                 self.last_status = "non-finite torque"
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             ok = False
             self.last_status = f"{type(exc).__name__}: {exc}"
         if ok:
-            np.copyto(self._st, self._st_out)
+            self._st_mv[:] = self._st_out_mv
             self.last_status = "ok"
         else:  # safe fallback: motor damping only, counted like the QP's failures
             self.n_fail += 1
