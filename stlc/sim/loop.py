@@ -37,6 +37,11 @@ from .trace import EXTRA_SIGNALS, check_trace, online_watch
 
 __all__ = ["ClosedLoop"]
 
+#: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
+_ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
+        "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z", "contact_left", "contact_right", "target_x", "target_y",
+        "push_fx", "push_fy", "pelvis_tilt", "swing_z")
+
 class ClosedLoop(StartupPhases):
     """One closed-loop run (module docstring): ``ClosedLoop(cfg, planner, model).run() -> RunResult``.
 
@@ -79,6 +84,7 @@ class ClosedLoop(StartupPhases):
 
         self.cmd = WbcCommand()
         self.trace = {k: [] for k in ("time",) + signal_names() + EXTRA_SIGNALS}
+        self._rec_cols = [(column, _ROW.index(name)) for name, column in self.trace.items()]  # record's columns
         self.steps = []
         self.stance = LEFT
         self.t_td = 0.0
@@ -282,18 +288,16 @@ class ClosedLoop(StartupPhases):
         # plan -> the foothold just planned (held): never NaN, so the CSV stays checkable
         tg = self.last_target if self.last_target is not None else (float(sw[0]), float(sw[1]))
         f_left, f_right = self.plant.foot_normal_forces()
-        row = {
-            "time": d.time, "com_x": com[0], "com_y": com[1], "com_z": com[2], "com_vx": vcom[0], "com_vy": vcom[1],
-            "foot_x": sf[0], "foot_y": sf[1], "stance": float(side_sign(self.stance)), "swing_x": sw[0],
-            "swing_y": sw[1], "t_step": d.time - self.t_td, "keyframe": 1.0 if self.keyframe_pending else 0.0,
-            "sigma_x": vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, "sigma_y": vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
-            "pelvis_z": d.qpos[2], "contact_left": float(f_left > 1.0),
-            "contact_right": float(f_right > 1.0), "target_x": tg[0], "target_y": tg[1],
-            "push_fx": float(d.xfrc_applied[idx.pelvis, 0]), "push_fy": float(d.xfrc_applied[idx.pelvis, 1]),
-            "pelvis_tilt": self.plant.tilt(), "swing_z": sw[2] - sf[2],
-        }
-        for name, column in tr.items():
-            column.append(row[name])
+        push = d.xfrc_applied[idx.pelvis]
+        t = d.time
+        # the values in the order of _ROW (one tuple, no dict: this runs at 100 Hz)
+        row = (t, com[0], com[1], com[2], vcom[0], vcom[1], sf[0], sf[1], float(side_sign(self.stance)), sw[0], sw[1],
+               t - self.t_td, 1.0 if self.keyframe_pending else 0.0,
+               vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
+               d.qpos[2], float(f_left > 1.0), float(f_right > 1.0), tg[0], tg[1], float(push[0]), float(push[1]),
+               self.plant.tilt(), sw[2] - sf[2])
+        for column, i in self._rec_cols:
+            column.append(row[i])
         self.keyframe_pending = False
         if self.watch is not None and self.violation is None:
             # Times are re-based on the trace's first sample: the spec's t = 0 is the start of walking.
