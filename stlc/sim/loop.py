@@ -182,7 +182,7 @@ class ClosedLoop(StartupPhases):
             plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
             T = plan.step_durations[0]
             cmd = self.cmd
-            com = self.d.subtree_com[self.idx.pelvis]
+            com = self.plant.com
             fx, fy = float(plan.footholds[0][0]), float(plan.footholds[0][1])
             tgt_ends = [[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]]  # lists: SwingRef reads floats
             sp, sv, sa = self.swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, self.plant.rel_ends[swing])
@@ -265,7 +265,7 @@ class ClosedLoop(StartupPhases):
         cfg = self.cfg
         tilt = self.plant.tilt()
         if k >= self.n_settle:
-            self.err_h.append(self.d.subtree_com[self.idx.pelvis][2] - self.H)
+            self.err_h.append(self.plant.com[2] - self.H)
             self.err_ori.append(tilt)
         reason, contacts = self.plant.fall_check(cfg.fall_height, cfg.fall_tilt, tilt)
         self.leg_contacts += contacts
@@ -278,7 +278,7 @@ class ClosedLoop(StartupPhases):
     def record(self) -> bool:
         """One trace sample; returns False to end the run at a sure violation of the online watch."""
         d, idx, tr = self.d, self.idx, self.trace
-        com = d.subtree_com[idx.pelvis]
+        com = self.plant.com
         vcom = self.plant.com_vel()
         sw = self.plant.foot_pivot(1 - self.stance)
         sf, w = self.stance_foot, self.w
@@ -309,23 +309,23 @@ class ClosedLoop(StartupPhases):
 
     def tick(self, k) -> bool:
         """One 2 kHz step; False when the run ends."""
-        cfg, dt = self.cfg, self.dt
-        t = k * dt
+        t = k * self.dt
         if self.walk_k is not None and k - self.walk_k >= self.n_walk:
             return False
         self._step1(self.m, self.d)
         build = self._will_solve() if self._will_solve is not None else True  # the command is only read on QP ticks
-        if self.phase == "settle" and k >= self.n_settle:
-            self.phase = "lean"
-        elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
-            self.phase, self.launch_k = "launch", k
-        if self.phase != "walk" and build:
-            if self.phase == "settle":
-                self.settle()
-            elif self.phase == "lean":
-                self.weight_shift(t)
-            else:
-                self.launch(k, t)
+        if self.phase != "walk":  # the start-up phases (walking is the common case: one test)
+            if self.phase == "settle" and k >= self.n_settle:
+                self.phase = "lean"
+            elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
+                self.phase, self.launch_k = "launch", k
+            if build:
+                if self.phase == "settle":
+                    self.settle()
+                elif self.phase == "lean":
+                    self.weight_shift(t)
+                else:
+                    self.launch(k, t)  # may start walking: then this tick walks already
         if self.phase == "walk":
             self.walk_tick(k, t, build)
         if self.push_time is not None:
@@ -339,6 +339,7 @@ class ClosedLoop(StartupPhases):
         if k % 10 == 0 and not self.check_fall(k):
             return False
         # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
+        cfg = self.cfg
         anchor = 0 if cfg.trace_from_start else (self.walk_k or 0)
         if (self.swing_ref is not None or cfg.trace_from_start) and (k - anchor) % self.trace_every == 0:
             if not self.record():

@@ -55,12 +55,13 @@ class CassiePlant:
         self.r = self.idx.foot_radius
         self._f6 = np.zeros(6)
 
-    _VIEWS = ("_qpos", "_qvel", "_warn_qacc", "_pelvis_xmat", "_foot_xpos", "_foot_R")
+    _VIEWS = ("com", "_qpos", "_qvel", "_warn_qacc", "_pelvis_xmat", "_foot_xpos", "_foot_R")
 
     def _bind_views(self):
         """Views of the ``MjData`` fields the per-tick checks read (an ``MjData`` field access costs ~1 us;
         these arrays and the warning record live as long as ``d``)."""
         d = self.d
+        self.com = d.subtree_com[self.idx.pelvis]  # the CoM (a view: current after every mj_step1 / mj_forward)
         self._qpos, self._qvel = d.qpos, d.qvel
         self._warn_qacc = d.warning[self.bad_qacc]
         self._pelvis_xmat = d.xmat[self.idx.pelvis]
@@ -139,7 +140,7 @@ class CassiePlant:
         """The planners' state: CoM, the stance foot, the swing foot, and the angular momentum about
         the stance contact point (the sole under the pivot)."""
         d, idx = self.d, self.idx
-        com = d.subtree_com[idx.pelvis]
+        com = self.com
         vcom = self.com_vel().copy()
         rel = com - stance_foot
         rel[2] = com[2] - (stance_foot[2] - self.r)

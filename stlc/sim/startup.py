@@ -48,7 +48,7 @@ class StartupPhases:
         w = self.w
         if self.shift_coef is None:
             half = 0.5 * abs(fl[1] - fr[1])
-            com = self.d.subtree_com[self.idx.pelvis]
+            com = self.plant.com
             v1 = half * w * math.tanh(w * self.cfg.period / 2.0)
             cop = fr[1] + 0.02  # centre of pressure a little inside the right foot
             d0 = mid[1] - cop
@@ -64,7 +64,7 @@ class StartupPhases:
         """Let the CoM fall toward the midline as a LIP about the right foot's CoP; walking starts when
         it reaches the orbit's lateral velocity or the midline."""
         _, fr, mid = self._double_support()
-        com = self.d.subtree_com[self.idx.pelvis]
+        com = self.plant.com
         vcom = self._last_vcom()
         cop = fr[1] + 0.02
         self.cmd.com_pos = np.array([self.shift_x, com[1], self.H])
