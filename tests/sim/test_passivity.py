@@ -340,3 +340,23 @@ def test_compiled_tick_equals_the_docstring_equations_in_numpy(standing_run):
     assert np.abs(tau - tau_ref).max() < 1e-6 * max(1.0, np.abs(tau_ref).max())
     assert np.allclose(d.ctrl, tau_ref / idx.gear, atol=1e-8)
     assert np.allclose(c.last_forces[:6], f.reshape(-1), rtol=1e-7, atol=1e-7) and not c.last_forces[6:].any()
+
+
+def test_compiled_law_and_maps_equal_the_virtual_machine_bit_for_bit(model):
+    """compiled=True (the default) runs the law and the walk's three contact-mode maps as C
+    (stlc.sim.passivity_law.compile_functions): the same operations as casadi's virtual machine, so the
+    same bits, on random inputs; and every controller on one model shares the built functions."""
+    from stlc.sim.passivity import PassivityController
+
+    c, v = PassivityController(model), PassivityController(model, compiled=False)
+    if not c._fns["law"].is_a("External"):
+        pytest.skip("no working C compiler: the controller runs the virtual machine")
+    assert PassivityController(model)._fns is c._fns  # built (and compiled) once per model and gains
+    assert set(c._fns) == set(v._fns) == {"law", ((True, True), -1), ((True, False), 1), ((False, True), 0)}
+    rng = np.random.default_rng(0)
+    for key, fv in v._fns.items():
+        fc = c._fns[key]
+        for _ in range(20):
+            args = [rng.standard_normal(fv.sparsity_in(i).shape) for i in range(fv.n_in())]
+            for a, b in zip(fc.call(args), fv.call(args)):
+                assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True), key
