@@ -212,6 +212,7 @@ class PassivityController:
         self._Jraw = np.zeros((12, nv))  # point Jacobians: left heel, left toe, right heel, right toe
         self._Jeq = np.zeros((12, nv))  # the loop-closure rows of efc_J
         self._pts = np.zeros((4, 3))
+        self._ax4 = np.zeros((4, 3))
         self.damping = np.tile(np.asarray(g.damping, dtype=float), 2)
         tau_max = idx.tau_max.copy()
         if np.any(model.actuator_forcelimited):  # forcerange where the model limits force
@@ -230,6 +231,8 @@ class PassivityController:
             heel_is_plus = np.allclose(model.geom_pos[gid] + axis, idx.foot_ends_local[s_][0])
             half_len.append(float(model.geom_size[gid, 1]) * (1.0 if heel_is_plus else -1.0))
         self._half_len = half_len
+        self._g4 = np.repeat(idx.foot_geom, 2)  # the geoms of the four end points (left heel, left toe, right ...)
+        self._hl4 = np.array([[half_len[0]], [-half_len[0]], [half_len[1]], [-half_len[1]]])
         self._Ic = self._centroidal_inertia(model)
         # the per-tick law (stlc.sim.passivity_law) and the buffers it reads and writes in place
         self._consts = {"half_len": half_len, "Ic": self._Ic, "tau_max": tau_max, "dt": float(model.opt.timestep),
@@ -368,9 +371,7 @@ class PassivityController:
         # long as ``data``): per foot, the capsule centre, its axis column, the axis buffer, then per end
         # point (heel, toe) its position and the three rows of its Jacobian
         Jr, pts = self._Jraw, self._pts
-        self._feet = [(data.geom_xpos[idx_g], data.geom_xmat[idx_g, 2::3], self._half_len[s], np.zeros(3),
-                       pts[2 * s], pts[2 * s + 1], Jr[6 * s:6 * s + 3], Jr[6 * s + 3:6 * s + 6], self.idx.foot_body[s])
-                      for s, idx_g in ((LEFT, self.idx.foot_geom[LEFT]), (RIGHT, self.idx.foot_geom[RIGHT]))]
+        self._feet = [(Jr[3 * i:3 * i + 3], pts[i], self.idx.foot_body[i // 2]) for i in range(4)]
         self._Jeq_flat = self._Jeq.reshape(-1)
 
     def _maps_eval(self, stance: tuple, sw: int):
@@ -455,12 +456,13 @@ class PassivityController:
         ``efc_J`` and the mass matrix into the buffers of :func:`~stlc.sim.passivity_law.build_maps`,
         which writes ``Mbig`` and ``B`` of the law in place."""
         mj, m = self._mj, self.m
-        for c, col, hl, ax, heel, toe, J_heel, J_toe, body in self._feet:  # the capsule end points, their Jacobians
-            np.multiply(col, hl, out=ax)
-            np.add(c, ax, out=heel)
-            np.subtract(c, ax, out=toe)
-            mj.mj_jac(m, data, J_heel, None, heel, body)
-            mj.mj_jac(m, data, J_toe, None, toe, body)
+        # the four capsule end points, centre +- half_len * axis (heel, toe of each foot: a negated product
+        # added is the subtraction, bit for bit), in two numpy operations on the rows of both feet
+        g4 = self._g4
+        np.multiply(data.geom_xmat[g4, 2::3], self._hl4, out=self._ax4)
+        np.add(data.geom_xpos[g4], self._ax4, out=self._pts)
+        for J, pt, body in self._feet:  # and their Jacobians
+            mj.mj_jac(m, data, J, None, pt, body)
         np.copyto(self._Jeq_flat, data.efc_J[: self._Jeq_flat.size])
         if sw >= 0:
             mj.mj_fullM(m, data, self._M)
