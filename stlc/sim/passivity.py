@@ -98,8 +98,9 @@ references at 500 Hz), and the law extrapolates the references in between (c_d +
 projection G, the point Jacobians of the four foot points through G, the force-distribution map
 B = W^-1 A^T (A W^-1 A^T + Lambda)^-1 (so f* = B w is one product per tick; the clamp is per tick), the
 hip axes, the swing feed-forward map M_ss J^+ -- are recomputed every ``proj_every`` ticks (default 8,
-4 ms) and at every change of the contact set (a second compiled function,
-:func:`~stlc.sim.passivity_law.build_maps`), and held in between; they are stacked into one motor map,
+4 ms) and at every change of the contact set (a second casadi function,
+:func:`~stlc.sim.passivity_law.build_maps`; both are compiled to C and built once per model, see
+:class:`PassivityController`), and held in between; they are stacked into one motor map,
 so that a tick is ``tau = M_big @ (h, qdot, f, M_p, F_s, xddot_s,d)`` with the damping terms (motor
 damping, swing-point damping on the measured point velocities) folded into its velocity block.
 

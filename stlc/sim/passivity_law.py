@@ -6,7 +6,9 @@ Why casadi: a tick of the law is a few hundred floating-point operations on 3-ve
 10 x (2 nv + 27) matrix-vector product.  Written in Python floats it cost ~90 us per tick (the
 interpreter, not the arithmetic); the same expressions as a casadi ``Function`` bound once to the
 ``MjData`` buffers (``Function.buffer``: inputs read in place, the command written straight into
-``data.ctrl``) cost a few microseconds.  The equations are exactly those of the module docstring of
+``data.ctrl``) cost a few microseconds: ~14 us in casadi's virtual machine, ~4 us compiled to C
+(:func:`compile_functions`, what :class:`~stlc.sim.passivity.PassivityController` runs by default: the
+same operations in the same order, bit for bit).  The equations are exactly those of the module docstring of
 :mod:`stlc.sim.passivity` (steps 1-3); nothing is linearised or held between ticks here: every
 state-dependent quantity below is read from ``data`` at the tick.
 
