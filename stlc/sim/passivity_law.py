@@ -328,6 +328,7 @@ def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
     """
     import hashlib
     import os
+    import platform
     import shutil
     import subprocess
     import sys
@@ -345,7 +346,9 @@ def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
             cg.add(f)
         cg.generate(tmp + os.sep)
         src = os.path.join(tmp, "pbc_law.c")
-        digest = hashlib.sha256(open(src, "rb").read() + " ".join(flags).encode()).hexdigest()[:16]
+        # the source, the flags and the platform (a shared cache directory may serve other machines)
+        digest = hashlib.sha256(open(src, "rb").read() + " ".join(flags).encode()
+                                + platform.machine().encode()).hexdigest()[:16]
         so = os.path.join(cache, f"pbc_law_{digest}.so")
         if not os.path.exists(so):
             try:
@@ -362,4 +365,9 @@ def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
                 print(f"stlc: compiling the passivity controller failed ({type(exc).__name__}); using the casadi "
                       "virtual machine (the same numbers, slower)", file=sys.stderr, flush=True)
                 return None
-    return [ca.external(f.name(), so) for f in functions]
+    try:
+        return [ca.external(f.name(), so) for f in functions]
+    except RuntimeError as exc:  # e.g. a damaged library in the cache: the virtual machine, said once
+        print(f"stlc: loading the compiled passivity controller {so} failed ({exc}); using the casadi virtual "
+              "machine", file=sys.stderr, flush=True)
+        return None
