@@ -37,6 +37,11 @@ from .trace import EXTRA_SIGNALS, check_trace, online_watch
 
 __all__ = ["ClosedLoop"]
 
+#: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
+_ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
+        "t_step", "keyframe", "sigma_x", "sigma_y", "pelvis_z", "contact_left", "contact_right", "target_x", "target_y",
+        "push_fx", "push_fy", "pelvis_tilt", "swing_z")
+
 class ClosedLoop(StartupPhases):
     """One closed-loop run (module docstring): ``ClosedLoop(cfg, planner, model).run() -> RunResult``.
 
@@ -79,6 +84,7 @@ class ClosedLoop(StartupPhases):
 
         self.cmd = WbcCommand()
         self.trace = {k: [] for k in ("time",) + signal_names() + EXTRA_SIGNALS}
+        self._rec_cols = [(column, _ROW.index(name)) for name, column in self.trace.items()]  # record's columns
         self.steps = []
         self.stance = LEFT
         self.t_td = 0.0
@@ -108,6 +114,7 @@ class ClosedLoop(StartupPhases):
         self._step1, self._step2 = plant.mj.mj_step1, plant.mj.mj_step2
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
         self._rel_ends = [e.tolist() for e in plant.rel_ends]
+        self._td_plan, self._td_T, self._td_half = None, 0.0, 0.0  # touchdown: the plan whose step time _td_T holds
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
@@ -166,16 +173,18 @@ class ClosedLoop(StartupPhases):
     def walk_tick(self, k, t, build: bool):
         if self.swing_ref is None:
             self.start_walking(t)
-        self._apply_pending(t)
+        pending = self.pending
+        if pending and pending[0][0] <= t + 1e-12:  # _apply_pending's test, checked here: this runs every tick
+            self._apply_pending(t)
         if self.replan_due or self.plan is None or (k % self.plan_every == 0 and not self.pending):
             self.replan(t)
-        plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
-        T = plan.step_durations[0]
         if build:
+            plan, swing, t_in = self.plan, 1 - self.stance, t - self.t_td
+            T = plan.step_durations[0]
             cmd = self.cmd
-            com = self.d.subtree_com[self.idx.pelvis]
+            com = self.plant.com
             fx, fy = float(plan.footholds[0][0]), float(plan.footholds[0][1])
-            tgt_ends = np.array([[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]])
+            tgt_ends = [[rx + fx, ry + fy, self.r] for rx, ry, _ in self._rel_ends[swing]]  # lists: SwingRef reads floats
             sp, sv, sa = self.swing_ref(t_in, T, tgt_ends, getattr(plan, "swing_path", None), t, self.plant.rel_ends[swing])
             cmd.contact = (self.stance == LEFT, self.stance == RIGHT)
             cmd.swing_side = swing
@@ -187,7 +196,8 @@ class ClosedLoop(StartupPhases):
             cmd.com_acc = np.array([w2 * (com[0] - sf[0]), w2 * (com[1] - sf[1]), 0.0])
             cmd.com_vel = np.zeros(3)
             cmd.com_xy_feedback = False
-        self.push_start(t, t_in, T)
+        if self.push_time is None and self.cfg.push is not None:
+            self.push_start(t, t - self.t_td, self.plan.step_durations[0])
 
     def push_start(self, t, t_in, T):
         p = self.cfg.push
@@ -210,13 +220,17 @@ class ClosedLoop(StartupPhases):
         (``steps_after`` touchdowns after the push)."""
         d, cfg, plan = self.d, self.cfg, self.plan
         t_in = d.time - self.t_td
-        swing = 1 - self.stance
-        T_plan = float(plan.step_durations[0])
+        if plan is not self._td_plan:  # the planned step time, converted once per plan (this runs every tick)
+            T_plan = float(plan.step_durations[0])
+            self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
+        T_plan = self._td_T
         # contact force above the threshold after half the step; past the planned touchdown time
         # any real contact counts (a foot landing on its toe alone can stay under the threshold
         # while the reference keeps pushing it down)
-        if not (t_in > 0.5 * T_plan and self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan
-                                                                        else cfg.touchdown_force_late)):
+        if not t_in > self._td_half:  # (tick makes the same test before calling)
+            return True
+        swing = 1 - self.stance
+        if not self.plant.foot_normal_force(swing) > (cfg.touchdown_force if t_in < T_plan else cfg.touchdown_force_late):
             return True
         new_c = self.plant.foot_pivot(swing)
         self.steps.append({"time": d.time, "side": "left" if swing == LEFT else "right",
@@ -251,7 +265,7 @@ class ClosedLoop(StartupPhases):
         cfg = self.cfg
         tilt = self.plant.tilt()
         if k >= self.n_settle:
-            self.err_h.append(self.d.subtree_com[self.idx.pelvis][2] - self.H)
+            self.err_h.append(self.plant.com[2] - self.H)
             self.err_ori.append(tilt)
         reason, contacts = self.plant.fall_check(cfg.fall_height, cfg.fall_tilt, tilt)
         self.leg_contacts += contacts
@@ -264,7 +278,7 @@ class ClosedLoop(StartupPhases):
     def record(self) -> bool:
         """One trace sample; returns False to end the run at a sure violation of the online watch."""
         d, idx, tr = self.d, self.idx, self.trace
-        com = d.subtree_com[idx.pelvis]
+        com = self.plant.com
         vcom = self.plant.com_vel()
         sw = self.plant.foot_pivot(1 - self.stance)
         sf, w = self.stance_foot, self.w
@@ -273,18 +287,17 @@ class ClosedLoop(StartupPhases):
         # no plan yet (standing) -> the swing foot itself; right after a touchdown, before the next
         # plan -> the foothold just planned (held): never NaN, so the CSV stays checkable
         tg = self.last_target if self.last_target is not None else (float(sw[0]), float(sw[1]))
-        row = {
-            "time": d.time, "com_x": com[0], "com_y": com[1], "com_z": com[2], "com_vx": vcom[0], "com_vy": vcom[1],
-            "foot_x": sf[0], "foot_y": sf[1], "stance": float(side_sign(self.stance)), "swing_x": sw[0],
-            "swing_y": sw[1], "t_step": d.time - self.t_td, "keyframe": 1.0 if self.keyframe_pending else 0.0,
-            "sigma_x": vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, "sigma_y": vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
-            "pelvis_z": d.qpos[2], "contact_left": float(self.plant.foot_normal_force(LEFT) > 1.0),
-            "contact_right": float(self.plant.foot_normal_force(RIGHT) > 1.0), "target_x": tg[0], "target_y": tg[1],
-            "push_fx": float(d.xfrc_applied[idx.pelvis, 0]), "push_fy": float(d.xfrc_applied[idx.pelvis, 1]),
-            "pelvis_tilt": self.plant.tilt(), "swing_z": sw[2] - sf[2],
-        }
-        for name, column in tr.items():
-            column.append(row[name])
+        f_left, f_right = self.plant.foot_normal_forces()
+        push = d.xfrc_applied[idx.pelvis]
+        t = d.time
+        # the values in the order of _ROW (one tuple, no dict: this runs at 100 Hz)
+        row = (t, com[0], com[1], com[2], vcom[0], vcom[1], sf[0], sf[1], float(side_sign(self.stance)), sw[0], sw[1],
+               t - self.t_td, 1.0 if self.keyframe_pending else 0.0,
+               vcom[0] ** 2 - w * w * (com[0] - sf[0]) ** 2, vcom[1] ** 2 - w * w * (com[1] - sf[1]) ** 2,
+               d.qpos[2], float(f_left > 1.0), float(f_right > 1.0), tg[0], tg[1], float(push[0]), float(push[1]),
+               self.plant.tilt(), sw[2] - sf[2])
+        for column, i in self._rec_cols:
+            column.append(row[i])
         self.keyframe_pending = False
         if self.watch is not None and self.violation is None:
             # Times are re-based on the trace's first sample: the spec's t = 0 is the start of walking.
@@ -296,34 +309,37 @@ class ClosedLoop(StartupPhases):
 
     def tick(self, k) -> bool:
         """One 2 kHz step; False when the run ends."""
-        cfg, dt = self.cfg, self.dt
-        t = k * dt
+        t = k * self.dt
         if self.walk_k is not None and k - self.walk_k >= self.n_walk:
             return False
         self._step1(self.m, self.d)
         build = self._will_solve() if self._will_solve is not None else True  # the command is only read on QP ticks
-        if self.phase == "settle" and k >= self.n_settle:
-            self.phase = "lean"
-        elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
-            self.phase, self.launch_k = "launch", k
-        if self.phase != "walk" and build:
-            if self.phase == "settle":
-                self.settle()
-            elif self.phase == "lean":
-                self.weight_shift(t)
-            else:
-                self.launch(k, t)
+        if self.phase != "walk":  # the start-up phases (walking is the common case: one test)
+            if self.phase == "settle" and k >= self.n_settle:
+                self.phase = "lean"
+            elif self.phase == "lean" and k >= self.n_settle + self.n_shift:
+                self.phase, self.launch_k = "launch", k
+            if build:
+                if self.phase == "settle":
+                    self.settle()
+                elif self.phase == "lean":
+                    self.weight_shift(t)
+                else:
+                    self.launch(k, t)  # may start walking: then this tick walks already
         if self.phase == "walk":
             self.walk_tick(k, t, build)
         if self.push_time is not None:
             self.push(t)
         self._control(self.d, self.cmd)
         self._step2(self.m, self.d)
-        if self.swing_ref is not None and not self.touchdown():
+        # touchdown's first test (the first half of a step cannot end it) made here: it runs every tick
+        if self.swing_ref is not None and (self.plan is not self._td_plan or self.d.time - self.t_td > self._td_half) \
+                and not self.touchdown():
             return False
         if k % 10 == 0 and not self.check_fall(k):
             return False
         # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
+        cfg = self.cfg
         anchor = 0 if cfg.trace_from_start else (self.walk_k or 0)
         if (self.swing_ref is not None or cfg.trace_from_start) and (k - anchor) % self.trace_every == 0:
             if not self.record():

@@ -98,8 +98,9 @@ references at 500 Hz), and the law extrapolates the references in between (c_d +
 projection G, the point Jacobians of the four foot points through G, the force-distribution map
 B = W^-1 A^T (A W^-1 A^T + Lambda)^-1 (so f* = B w is one product per tick; the clamp is per tick), the
 hip axes, the swing feed-forward map M_ss J^+ -- are recomputed every ``proj_every`` ticks (default 8,
-4 ms) and at every change of the contact set (a second compiled function,
-:func:`~stlc.sim.passivity_law.build_maps`), and held in between; they are stacked into one motor map,
+4 ms) and at every change of the contact set (a second casadi function,
+:func:`~stlc.sim.passivity_law.build_maps`; both are compiled to C and built once per model, see
+:class:`PassivityController`), and held in between; they are stacked into one motor map,
 so that a tick is ``tau = M_big @ (h, qdot, f, M_p, F_s, xddot_s,d)`` with the damping terms (motor
 damping, swing-point damping on the measured point velocities) folded into its velocity block.
 
@@ -124,15 +125,24 @@ rows of ``efc_J``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import weakref
+from dataclasses import astuple, dataclass
 from time import perf_counter as _perf_counter
 
 import numpy as np
 
 from .cassie import LEFT, RIGHT, SIDE_NAME, CassieIndex, WbcCommand
-from .passivity_law import N_PAR, N_Z, PAR, build_law, build_maps, distribute_wrench
+from .passivity_law import N_PAR, N_Z, PAR, build_law, build_maps, compile_functions, distribute_wrench
 
 __all__ = ["PassivityController", "PbcGains", "distribute_wrench"]
+
+#: model -> {(what, gains, constants): casadi Function(s)}: the law and the maps depend only on the model, the
+#: gains and the constants derived from them, and building them costs ~20-40 ms a contact mode (~80 ms a
+#: walk, paid inside the loop when a mode is first met), so every controller on the same model shares them
+_BUILT = weakref.WeakKeyDictionary()
+
+#: the contact modes of a walk, compiled with the law at construction (others are built when first met)
+_WALK_MODES = (((True, True), -1), ((True, False), RIGHT), ((False, True), LEFT))
 
 
 @dataclass
@@ -172,14 +182,16 @@ class PbcGains:
 class PassivityController:
     """The passivity-based whole-body controller of the module docstring (closed form, 2 kHz).
 
-    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=8, **ignored)``: ``gains`` a
-    :class:`PbcGains` (anything else, e.g. a :class:`~stlc.sim.wbc.WbcGains` meant for the QP, is
+    ``PassivityController(model, gains=None, qp_every=1, cmd_every=None, proj_every=8, compiled=True, **ignored)``:
+    ``gains`` a :class:`PbcGains` (anything else, e.g. a :class:`~stlc.sim.wbc.WbcGains` meant for the QP, is
     ignored and the defaults are used); ``qp_every`` is accepted for drop-in compatibility and sets
-    the default command-refresh period ``cmd_every``.
+    the default command-refresh period ``cmd_every``; ``compiled``: run the law and the walk's maps
+    compiled to C (:func:`~stlc.sim.passivity_law.compile_functions`, the same numbers bit for bit;
+    without a C compiler, or ``compiled=False``, the casadi virtual machine).
     """
 
     def __init__(self, model, gains=None, qp_every: int = 1, cmd_every: int | None = None,
-                 proj_every: int = 8, **ignored):
+                 proj_every: int = 8, compiled: bool = True, **ignored):
         import mujoco
 
         if model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE:
@@ -201,6 +213,7 @@ class PassivityController:
         self._Jraw = np.zeros((12, nv))  # point Jacobians: left heel, left toe, right heel, right toe
         self._Jeq = np.zeros((12, nv))  # the loop-closure rows of efc_J
         self._pts = np.zeros((4, 3))
+        self._ax4 = np.zeros((4, 3))
         self.damping = np.tile(np.asarray(g.damping, dtype=float), 2)
         tau_max = idx.tau_max.copy()
         if np.any(model.actuator_forcelimited):  # forcerange where the model limits force
@@ -219,11 +232,30 @@ class PassivityController:
             heel_is_plus = np.allclose(model.geom_pos[gid] + axis, idx.foot_ends_local[s_][0])
             half_len.append(float(model.geom_size[gid, 1]) * (1.0 if heel_is_plus else -1.0))
         self._half_len = half_len
+        self._g4 = np.repeat(idx.foot_geom, 2)  # the geoms of the four end points (left heel, left toe, right ...)
+        self._hl4 = np.array([[half_len[0]], [-half_len[0]], [half_len[1]], [-half_len[1]]])
         self._Ic = self._centroidal_inertia(model)
         # the per-tick law (stlc.sim.passivity_law) and the buffers it reads and writes in place
         self._consts = {"half_len": half_len, "Ic": self._Ic, "tau_max": tau_max, "dt": float(model.opt.timestep),
                         "dep": self._dep_used, "hip_jnt": self._hip_jnt}
-        self._law_fn = build_law(model, idx, g, self._consts)
+        # what the built functions depend on besides the model's dimensions and names (a changed model
+        # field that enters them gives another key)
+        self._fkey = (astuple(g), tuple(half_len), self._Ic.tobytes(), tau_max.tobytes(), float(model.opt.timestep),
+                      self._dep_used.tobytes(), tuple(h.tobytes() for h in self._hip_jnt), float(model.opt.gravity[2]),
+                      idx.mass, idx.gear.tobytes())
+        built = _BUILT.setdefault(model, {})
+        fns = built.get(("compiled", compiled) + self._fkey)
+        if fns is None:
+            fns = {"law": self._built("law", lambda: build_law(model, idx, g, self._consts))}
+            fns.update({mode: self._built(mode, lambda mode=mode: build_maps(model, idx, g, self._consts, *mode))
+                        for mode in _WALK_MODES})
+            if compiled:
+                c_fns = compile_functions(list(fns.values()))
+                if c_fns is not None:
+                    fns = dict(zip(fns, c_fns))
+            built[("compiled", compiled) + self._fkey] = fns
+        self._fns = fns
+        self._law_fn = fns["law"]
         self._maps = {}  # (stance, sw) -> [casadi function of the maps, its bound evaluator]
         self._ncol = 2 * nv + N_Z
         self._Mbig = np.zeros((10, self._ncol), order="F")
@@ -231,12 +263,16 @@ class PassivityController:
         self._par = np.zeros(N_PAR)
         assert PAR["yaw_cs"].start == 27 and PAR["stance_pts"].stop == 38, "the latch in _take_cmd follows PAR"
         self._i_tc = PAR["tc"].start
+        self._par_ref = self._par[:27]  # the 27 reference numbers (a view) and its six fields
+        self._par_views = self._ref_views(self._par)
         self._st = np.zeros(4)
         self._st_out = np.zeros(4)
         self._tau = np.zeros(model.nu)
         self._check = np.zeros(1)
         self._forces = np.zeros(12)
         self._data = None
+        self._feet = self._Jeq_flat = None  # views bound by _bind
+        self._par_mv = self._check_mv = self._st_mv = self._st_out_mv = None
         self._eval = None
         self._key = None
         self._proj_key = None
@@ -248,6 +284,14 @@ class PassivityController:
         self.last_status = "ok"
         self.last_tau = self._tau
         self.solve_times = None  # set to [] to record the wall time of every control tick [s]
+
+    def _built(self, what, make):
+        """The casadi function ``what`` of this model, gains and constants, made by ``make()`` once (:data:`_BUILT`)."""
+        built = _BUILT.setdefault(self.m, {})
+        fn = built.get((what,) + self._fkey)
+        if fn is None:
+            fn = built[(what,) + self._fkey] = make()
+        return fn
 
     @staticmethod
     def _centroidal_inertia(model) -> np.ndarray:
@@ -292,14 +336,24 @@ class PassivityController:
         (:data:`~stlc.sim.passivity_law.PAR`: one concatenation for the 27 references, one write for the
         switches; this runs at 500 Hz)."""
         p = self._par
-        np.concatenate((cmd.com_pos, cmd.com_vel, cmd.com_acc, cmd.swing_pos, cmd.swing_vel, cmd.swing_acc),
-                       axis=None, out=p[:27])
+        refs = (cmd.com_pos, cmd.com_vel, cmd.com_acc, cmd.swing_pos, cmd.swing_vel, cmd.swing_acc)
+        try:  # six copies into views of par: ~2/3 of a concatenate, which flattens each input first
+            for view, value in zip(self._par_views, refs):
+                view[...] = value
+        except ValueError:  # not the documented shapes (3,) and (2, 3): as long as they flatten to 27 numbers
+            np.concatenate(refs, axis=None, out=self._par_ref)
         sw = cmd.swing_side
         stance = (bool(cmd.contact[0]), bool(cmd.contact[1]))
         mx = cmd.max_normal
         p[27:38] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 1.0 if cmd.com_xy_feedback else 0.0,
                     sw == LEFT, sw == RIGHT, stance[0], stance[0], stance[1], stance[1])
         self._key = (stance, sw)
+
+    @staticmethod
+    def _ref_views(par):
+        """Views of ``par``'s six reference fields, shaped as :class:`WbcCommand` holds them."""
+        return tuple(par[PAR[k]].reshape(shape) for k, shape in (("com_pos", 3), ("com_vel", 3), ("com_acc", 3),
+                     ("swing_pos", (2, 3)), ("swing_vel", (2, 3)), ("swing_acc", (2, 3))))
 
     def will_solve(self) -> bool:
         """True on the ticks where the next :meth:`control` call wants a fresh :class:`WbcCommand`.
@@ -320,14 +374,26 @@ class PassivityController:
         for i, a in enumerate((data.ctrl, self._tau, self._check, self._st_out, self._forces)):
             buf.set_res(i, memoryview(a))
         self._buf, self._eval, self._data = buf, ev, data  # the buffer holds pointers: keep the owners
+        # memoryviews of the per-tick scalars: an element read or write costs a third of numpy's
+        self._par_mv, self._check_mv = memoryview(self._par), memoryview(self._check)
+        self._st_mv, self._st_out_mv = memoryview(self._st), memoryview(self._st_out)
         for entry in self._maps.values():
             entry[1:] = [None, None]
+        # the views _refresh reads and writes (an MjData field access costs ~1 us; these arrays live as
+        # long as ``data``): per foot, the capsule centre, its axis column, the axis buffer, then per end
+        # point (heel, toe) its position and the three rows of its Jacobian
+        Jr, pts = self._Jraw, self._pts
+        self._feet = [(Jr[3 * i:3 * i + 3], pts[i], self.idx.foot_body[i // 2]) for i in range(4)]
+        self._Jeq_flat = self._Jeq.reshape(-1)
 
     def _maps_eval(self, stance: tuple, sw: int):
         """The bound evaluator of this contact mode's maps (:func:`~stlc.sim.passivity_law.build_maps`)."""
         entry = self._maps.get((stance, sw))
         if entry is None:
-            entry = self._maps[(stance, sw)] = [build_maps(self.m, self.idx, self.g, self._consts, stance, sw), None, None]
+            fn = self._fns.get((stance, sw))
+            if fn is None:  # a mode a walk does not meet (e.g. flight): the virtual machine, built once
+                fn = self._built((stance, sw), lambda: build_maps(self.m, self.idx, self.g, self._consts, stance, sw))
+            entry = self._maps[(stance, sw)] = [fn, None, None]
         if entry[2] is None:
             d = self._data
             buf, ev = entry[0].buffer()
@@ -346,13 +412,16 @@ class PassivityController:
 
         new = memo[id(self)] = object.__new__(type(self))
         for k, v in self.__dict__.items():
-            if k in ("_buf", "_eval", "_data"):
+            if k in ("_buf", "_eval", "_data", "_feet", "_Jeq_flat", "_par_mv", "_check_mv", "_st_mv", "_st_out_mv",
+                     "_par_ref", "_par_views"):
+                # views of the old arrays: rebound by _bind on the copy's first tick (_par_ref below)
                 v = None
             elif k == "_maps":
                 v = {key: [entry[0], None, None] for key, entry in v.items()}
-            elif k != "_law_fn":
+            elif k not in ("_law_fn", "_fns", "_fkey"):
                 v = copy.deepcopy(v, memo)
             setattr(new, k, v)
+        new._par_ref, new._par_views = new._par[:27], new._ref_views(new._par)
         return new
 
     # ------------------------------------------------------------------ control
@@ -370,17 +439,17 @@ class PassivityController:
             if self._tick_law % self.proj_every == 0 or self._proj_key != self._key:
                 self._refresh(data, *self._key)
             self._tick_law += 1
-            self._par[self._i_tc] = data.time - self._t_cmd
+            self._par_mv[self._i_tc] = data.time - self._t_cmd
             self._mj.mj_subtreeVel(self.m, data)
             self._eval()  # the law: data.ctrl, tau, check, st_out, forces (stlc.sim.passivity_law)
-            ok = math.isfinite(self._check[0])  # a NaN or an infinity in any torque makes the sum non-finite
+            ok = math.isfinite(self._check_mv[0])  # a NaN or an infinity in any torque makes the sum non-finite
             if not ok:
                 self.last_status = "non-finite torque"
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             ok = False
             self.last_status = f"{type(exc).__name__}: {exc}"
         if ok:
-            self._st[:] = self._st_out
+            self._st_mv[:] = self._st_out_mv
             self.last_status = "ok"
         else:  # safe fallback: motor damping only, counted like the QP's failures
             self.n_fail += 1
@@ -398,16 +467,15 @@ class PassivityController:
         set (module docstring, "Rates"): the four foot points' Jacobians (``mj_jac``), the loop rows of
         ``efc_J`` and the mass matrix into the buffers of :func:`~stlc.sim.passivity_law.build_maps`,
         which writes ``Mbig`` and ``B`` of the law in place."""
-        mj, m, idx = self._mj, self.m, self.idx
-        Jr, pts = self._Jraw, self._pts
-        for s in (LEFT, RIGHT):  # the four capsule end points (heel, toe) and their Jacobians
-            gid = idx.foot_geom[s]
-            c, ax = data.geom_xpos[gid], self._half_len[s] * data.geom_xmat[gid, 2::3]
-            np.add(c, ax, out=pts[2 * s])
-            np.subtract(c, ax, out=pts[2 * s + 1])
-            for i in (2 * s, 2 * s + 1):
-                mj.mj_jac(m, data, Jr[3 * i:3 * i + 3], None, pts[i], idx.foot_body[s])
-        np.copyto(self._Jeq.reshape(-1), data.efc_J[: self._Jeq.size])
+        mj, m = self._mj, self.m
+        # the four capsule end points, centre +- half_len * axis (heel, toe of each foot: a negated product
+        # added is the subtraction, bit for bit), in two numpy operations on the rows of both feet
+        g4 = self._g4
+        np.multiply(data.geom_xmat[g4, 2::3], self._hl4, out=self._ax4)
+        np.add(data.geom_xpos[g4], self._ax4, out=self._pts)
+        for J, pt, body in self._feet:  # and their Jacobians
+            mj.mj_jac(m, data, J, None, pt, body)
+        np.copyto(self._Jeq_flat, data.efc_J[: self._Jeq_flat.size])
         if sw >= 0:
             mj.mj_fullM(m, data, self._M)
         self._maps_eval(stance, sw)()
