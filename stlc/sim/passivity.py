@@ -263,8 +263,7 @@ class PassivityController:
         self._par = np.zeros(N_PAR)
         assert PAR["yaw_cs"].start == 27 and PAR["stance_pts"].stop == 38, "the latch in _take_cmd follows PAR"
         self._i_tc = PAR["tc"].start
-        self._par_ref = self._par[:27]  # the 27 reference numbers (a view) and its six fields
-        self._par_views = self._ref_views(self._par)
+        self._par_ref = self._par[:27]  # the 27 reference numbers (a view)
         self._st = np.zeros(4)
         self._st_out = np.zeros(4)
         self._tau = np.zeros(model.nu)
@@ -336,24 +335,14 @@ class PassivityController:
         (:data:`~stlc.sim.passivity_law.PAR`: one concatenation for the 27 references, one write for the
         switches; this runs at 500 Hz)."""
         p = self._par
-        refs = (cmd.com_pos, cmd.com_vel, cmd.com_acc, cmd.swing_pos, cmd.swing_vel, cmd.swing_acc)
-        try:  # six copies into views of par: ~2/3 of a concatenate, which flattens each input first
-            for view, value in zip(self._par_views, refs):
-                view[...] = value
-        except ValueError:  # not the documented shapes (3,) and (2, 3): as long as they flatten to 27 numbers
-            np.concatenate(refs, axis=None, out=self._par_ref)
+        np.concatenate((cmd.com_pos, cmd.com_vel, cmd.com_acc, cmd.swing_pos, cmd.swing_vel, cmd.swing_acc),
+                       axis=None, out=self._par_ref)
         sw = cmd.swing_side
         stance = (bool(cmd.contact[0]), bool(cmd.contact[1]))
         mx = cmd.max_normal
         p[27:38] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 1.0 if cmd.com_xy_feedback else 0.0,
                     sw == LEFT, sw == RIGHT, stance[0], stance[0], stance[1], stance[1])
         self._key = (stance, sw)
-
-    @staticmethod
-    def _ref_views(par):
-        """Views of ``par``'s six reference fields, shaped as :class:`WbcCommand` holds them."""
-        return tuple(par[PAR[k]].reshape(shape) for k, shape in (("com_pos", 3), ("com_vel", 3), ("com_acc", 3),
-                     ("swing_pos", (2, 3)), ("swing_vel", (2, 3)), ("swing_acc", (2, 3))))
 
     def will_solve(self) -> bool:
         """True on the ticks where the next :meth:`control` call wants a fresh :class:`WbcCommand`.
@@ -413,7 +402,7 @@ class PassivityController:
         new = memo[id(self)] = object.__new__(type(self))
         for k, v in self.__dict__.items():
             if k in ("_buf", "_eval", "_data", "_feet", "_Jeq_flat", "_par_mv", "_check_mv", "_st_mv", "_st_out_mv",
-                     "_par_ref", "_par_views"):
+                     "_par_ref"):
                 # views of the old arrays: rebound by _bind on the copy's first tick (_par_ref below)
                 v = None
             elif k == "_maps":
@@ -421,7 +410,7 @@ class PassivityController:
             elif k not in ("_law_fn", "_fns", "_fkey"):
                 v = copy.deepcopy(v, memo)
             setattr(new, k, v)
-        new._par_ref, new._par_views = new._par[:27], new._ref_views(new._par)
+        new._par_ref = new._par[:27]
         return new
 
     # ------------------------------------------------------------------ control
