@@ -765,6 +765,7 @@ static PyObject *Kernel_many(Kernel *self, PyObject *args) {
         if (self->j++ >= LAT) {
             PyObject *pair = Py_BuildValue("(dd)", tk, top);
             if (pair == NULL) return NULL;
+            PyObject_GC_UnTrack(pair);   /* as in update */
             int e = PyList_Append(out, pair);
             Py_DECREF(pair);
             if (e < 0) return NULL;
@@ -796,6 +797,10 @@ static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t n
     if (pair == NULL) return NULL;
     PyTuple_SET_ITEM(pair, 0, PyFloat_FromDouble(tk));
     PyTuple_SET_ITEM(pair, 1, PyFloat_FromDouble(top));
+    /* two floats: never part of a cycle, so out of the collector's sight at once (CPython would untrack
+       it at its first collection; a stream that keeps its values otherwise pays ~0.4 us a sample of
+       collections walking them) */
+    PyObject_GC_UnTrack(pair);
     PyObject *out = PyList_New(1);
     if (out == NULL) { Py_DECREF(pair); return NULL; }
     PyList_SET_ITEM(out, 0, pair);
