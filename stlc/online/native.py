@@ -306,44 +306,56 @@ def load_kernel(source: str) -> tuple[Optional[object], str]:
     return module, ""
 
 
-def cells_of(closures) -> dict:
-    """name -> closure cell over every generated closure (they share one factory's cells)."""
-    cells = {}
-    for fn in closures:
-        for name, cell in zip(fn.__code__.co_freevars, fn.__closure__ or ()):
-            cells[name] = cell
-    return cells
+class _Plan:
+    """What attaching a kernel needs of one generated program (the same for every monitor whose
+    Python source it is, so computed once): the module, where each state name's cell sits among
+    the closures (``(closure, cell)`` positions), and the indices of the nodes the C runs."""
+
+    def __init__(self, module, prog: "NativeProgram", closures):
+        where = {}
+        for i, fn in enumerate(closures):
+            for k, name in enumerate(fn.__code__.co_freevars):
+                where.setdefault(name, (i, k))
+        self.module = module
+        self.main = tuple(where[name] for name in ("j", "t0", "t_prev", "halt", "closed"))
+        self.windows = tuple((n.index, tuple(where[f"_w{n.index}{s}"] for s in ("p", "r", "c", "q", "dp")))
+                             for n in prog.windows)
+        self.untils = tuple(n.index for n in prog.untils)
+        self.pushes = tuple(n.index for n in prog.pushes)
+        self.delays = tuple(name for _, name in prog.delays)
+        self.externs = tuple(prog.externs)
 
 
-_by_program: dict[str, object] = {}
+_by_program: dict[str, _Plan] = {}
 
 
 def attach(mon, comp, ns, closures, py_update, py_step, py_state):
-    """The native kernel of ``mon``'s program, or ``(None, why)``. The module is looked up by the
-    Python program's source (``mon._source``, which the C source is a function of), so a second monitor
-    of a spec neither writes nor hashes C."""
-    prog = NativeProgram(comp, mon.dt, mon.dt * _tolerance())
-    module = _by_program.get(mon._source)
-    if module is None:
+    """The native kernel of ``mon``'s program, or ``(None, why)``. The module and its plan are looked
+    up by the Python program's source (``mon._source``, which the C source is a function of), so a
+    second monitor of a spec neither writes nor hashes C (~0.1 ms to attach)."""
+    plan = _by_program.get(mon._source)
+    if plan is None:
+        prog = NativeProgram(comp, mon.dt, mon.dt * _tolerance())
         module, why = load_kernel(prog.source())
         if module is None:
             return None, why
-        _by_program[mon._source] = module
-    cells = cells_of(closures)
-    wins = [n.op for n in prog.windows]
-    win_cells = []
-    for n in prog.windows:
-        p = f"_w{n.index}"
-        win_cells.append(tuple(cells[p + s] for s in ("p", "r", "c", "q", "dp")))
-    kernel = module.Kernel(
+        plan = _by_program[mon._source] = _Plan(module, prog, closures)
+
+    def cell(at):
+        return closures[at[0]].__closure__[at[1]]
+
+    order = comp.order
+    wins = [order[i].op for i, _ in plan.windows]
+    kernel = plan.module.Kernel(
         py_update, py_step, py_state,
         tuple(comp.signals),
-        (cells["j"], cells["t0"], cells["t_prev"], cells["halt"], cells["closed"]),
-        tuple(win_cells), tuple(op.suf for op in wins), tuple(op.delay_ring for op in wins),
-        tuple(mon._delays[name] for _, name in prog.delays),
-        tuple(_until_cells(n.op.push) for n in prog.untils),
-        tuple(n.op.push for n in prog.pushes),
-        tuple(ns[name] for name in prog.externs))
+        tuple(cell(at) for at in plan.main),
+        tuple(tuple(cell(at) for at in ats) for _, ats in plan.windows),
+        tuple(op.suf for op in wins), tuple(op.delay_ring for op in wins),
+        tuple(mon._delays[name] for name in plan.delays),
+        tuple(_until_cells(order[i].op.push) for i in plan.untils),
+        tuple(order[i].op.push for i in plan.pushes),
+        tuple(ns[name] for name in plan.externs))
     return kernel, ""
 
 
