@@ -61,10 +61,10 @@ def test_the_value_function_differentiates_to_the_closed_forms(weights):
     np.testing.assert_allclose(np.asarray(H2), clearance_hessian_numpy(x0, weights), atol=1e-12)
 
 
-def test_structured_nlp_derivatives_equal_casadis_on_the_inlined_network(weights):
-    """A small NLP: 4 variables, queries nonlinear in them (as the LIPM flow makes them), two clearance
-    rows between ordinary rows, one of one point and one the soft-min of two. The assembled Jacobian
-    and Hessian of the Lagrangian equal casadi's automatic ones with the network inlined."""
+def _small_nlp():
+    """4 variables, 2 parameters, three queries nonlinear in them (as the LIPM flow makes them), an
+    objective, and rows: two ordinary ones and two clearance rows (``None``), one of one point and one
+    the soft-min of two (kappa soft enough that both points weigh in)."""
     z = ca.SX.sym("z", 4)
     P = ca.SX.sym("P", 2)
     q1 = ca.vertcat(ca.sin(z[0]) * P[0], z[1] * z[2], 0.05 + 0.1 * z[3] ** 2, ca.cosh(z[0]) - 1, -z[2], 0.95 + P[1])
@@ -72,7 +72,14 @@ def test_structured_nlp_derivatives_equal_casadis_on_the_inlined_network(weights
     q3 = ca.vertcat(0.1 * z[2], -0.1 + 0.2 * z[0] * z[1], 0.05, 0.0, 0.1 * ca.sin(z[3]), 1.0)
     f = ca.sumsqr(z) + ca.sin(z[0] * z[1])
     rows = [z[0] * z[3], None, ca.cos(z[2]), None]
-    kappa = 30.0     # soft enough that both points of the second row weigh in
+    return z, P, (q1, q2, q3), f, rows, 30.0
+
+
+def test_structured_nlp_derivatives_equal_casadis_on_the_inlined_network(weights):
+    """A small NLP: 4 variables, queries nonlinear in them (as the LIPM flow makes them), two clearance
+    rows between ordinary rows, one of one point and one the soft-min of two. The assembled Jacobian
+    and Hessian of the Lagrangian equal casadi's automatic ones with the network inlined."""
+    z, P, (q1, q2, q3), f, rows, kappa = _small_nlp()
     g, jac_g, hess_lag = structured_derivatives(z, P, f, rows, [[q1], [q2, q3]], kappa, weights)
     h = [clearance_casadi(q, weights) for q in (q1, q2, q3)]
     ref_g = ca.vertcat(rows[0], h[0], rows[2], -ca.log(ca.exp(-kappa * h[1]) + ca.exp(-kappa * h[2])) / kappa)
@@ -100,14 +107,7 @@ def test_gauss_newton_hessian_is_the_frozen_linearisation(weights):
     and as Hessian casadi's own Hessian of the Lagrangian in which each clearance row is replaced by
     sum_k w_k G_k . x_k(z), its soft-min weights w_k and the network's gradients G_k frozen at the
     point (numbers from the numpy network): the queries' curvature only."""
-    z = ca.SX.sym("z", 4)
-    P = ca.SX.sym("P", 2)
-    q1 = ca.vertcat(ca.sin(z[0]) * P[0], z[1] * z[2], 0.05 + 0.1 * z[3] ** 2, ca.cosh(z[0]) - 1, -z[2], 0.95 + P[1])
-    q2 = ca.vertcat(z[3] * z[0], ca.exp(-z[1]) - 0.8, 0.02 * z[2], 0.1 * z[1], z[0] * z[3] * P[0], 1.0)
-    q3 = ca.vertcat(0.1 * z[2], -0.1 + 0.2 * z[0] * z[1], 0.05, 0.0, 0.1 * ca.sin(z[3]), 1.0)
-    f = ca.sumsqr(z) + ca.sin(z[0] * z[1])
-    rows = [z[0] * z[3], None, ca.cos(z[2]), None]
-    kappa = 30.0
+    z, P, (q1, q2, q3), f, rows, kappa = _small_nlp()
     groups = [[q1], [q2, q3]]
     _, exact_jac, _ = structured_derivatives(z, P, f, rows, groups, kappa, weights)
     g, jac_g, hess_lag = structured_derivatives(z, P, f, rows, groups, kappa, weights, curvature=False)
