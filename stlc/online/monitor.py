@@ -49,8 +49,8 @@ class OnlineMonitor:
     document's values, as offline); ``functions`` implements externs on floats (default: the document's
     ``online`` implementations, else its ``numpy`` ones, called on floats). ``realtime=True`` bounds the
     cost of *every* update, not just the average (:mod:`stlc.online.realtime`: de-amortised windows and
-    until, 2-3x the average cost per temporal operator; the same values). ``native=True`` runs ``update``
-    and ``step`` as C compiled for this spec (:mod:`stlc.online.native`: the same values, 2.5-4x faster a
+    until, 2-3x the average cost per temporal operator; the same values). ``native=True`` runs ``update``,
+    ``step`` and ``update_many`` as C compiled for this spec (:mod:`stlc.online.native`: the same values, 2.5-4x faster a
     sample, ``since`` excepted; :attr:`native` says whether it could, a ``RuntimeWarning`` why not).
 
     The per-sample methods are generated closures (instance attributes), so ``update = mon.update`` in a
