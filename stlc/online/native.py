@@ -282,6 +282,9 @@ def load_kernel(source: str) -> tuple[Optional[object], str]:
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
     path = os.path.join(cache, modname + suffix)
     if not os.path.exists(path):
+        # on stderr (never stdout: --json output stays clean), as the other compiled parts say it
+        print(f"stlc: compiling an online monitor to C (native=True; first use of this spec, 1-2 s; cached "
+              f"in {cache}, STLC_CACHE_DIR)", file=sys.stderr, flush=True)
         try:
             os.makedirs(cache, exist_ok=True)
             with tempfile.TemporaryDirectory() as tmp:
