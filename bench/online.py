@@ -147,15 +147,15 @@ def rtamt_formula(f, params) -> str:
 
 # --------------------------------------------------------------------------- timing
 
-def time_stlc(doc, name, trace, repeats: int = 3, realtime: bool = False):
+def time_stlc(doc, name, trace, repeats: int = 3, realtime: bool = False, native: bool = False):
     n = len(next(iter(trace.values())))
-    mon = doc.online(name, DT, realtime=realtime)
+    mon = doc.online(name, DT, realtime=realtime, native=native)
     names = list(mon.signals)
     rows = [dict(zip(names, vals)) for vals in zip(*(trace[s].tolist() for s in names))]
     times = [i * DT for i in range(n)]
     best = math.inf
     for _ in range(repeats):
-        mon = doc.online(name, DT, realtime=realtime)
+        mon = doc.online(name, DT, realtime=realtime, native=native)
         update = mon.update
         t0 = CLOCK()
         for t, row in zip(times, rows):
@@ -374,6 +374,7 @@ def main(argv=None) -> int:
         trace = make(max(n, n_rt))
         mean, med, p95, step, mon = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()})
         rt_mean = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()}, repeats=1, realtime=True)[0]
+        nat_mean = time_stlc(doc, name, {k: v[:n] for k, v in trace.items()}, native=True)[0]
         formula = doc.discretised(name, DT)
         n_pred = sum(1 for x in _walk(formula) if isinstance(x, ir.Predicate))
         n_temp = sum(1 for x in _walk(formula) if isinstance(x, ir.Temporal))
@@ -384,7 +385,7 @@ def main(argv=None) -> int:
                 rt = time_rtamt(text, list(mon.signals), trace, n_rt)
             except Exception as exc:  # report, never hide: a formula rtamt cannot parse gets a note
                 print(f"rtamt failed on {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt_mean, rt))
+        rows.append((name, n_pred, n_temp, mon.latency, mean, med, p95, step, rt_mean, nat_mean, rt))
 
     clock = "wall-clock" if CLOCK is time.perf_counter else "CPU"
     print(machine_line())
@@ -392,13 +393,15 @@ def main(argv=None) -> int:
           f"{n} samples per formula for stlc, {n_rt} for rtamt; Python {sys.version.split()[0]}; means in "
           f"{clock} time (best of 3 for stlc), median/p95 of per-update wall-clock times (steady state)\n")
     print("| spec | predicates | temporal ops | latency (samples) | stlc update mean us/sample | median | p95 | "
-          "stlc step() mean | stlc realtime=True mean | rtamt mean us/sample | rtamt / stlc update |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, n_pred, n_temp, lat, mean, med, p95, step, rt_mean, rt in rows:
+          "stlc step() mean | stlc realtime=True mean | stlc native=True mean | rtamt mean us/sample | "
+          "rtamt / stlc update | rtamt / native |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, n_pred, n_temp, lat, mean, med, p95, step, rt_mean, nat_mean, rt in rows:
         rts = f"{rt * 1e6:.1f}" if rt is not None else "n/a"
         ratio = f"{rt / mean:.0f}x" if rt is not None else "n/a"
+        nat_ratio = f"{rt / nat_mean:.0f}x" if rt is not None else "n/a"
         print(f"| {name} | {n_pred} | {n_temp} | {lat} | {mean * 1e6:.2f} | {med * 1e6:.2f} | {p95 * 1e6:.2f} | "
-              f"{step * 1e6:.2f} | {rt_mean * 1e6:.2f} | {rts} | {ratio} |")
+              f"{step * 1e6:.2f} | {rt_mean * 1e6:.2f} | {nat_mean * 1e6:.2f} | {rts} | {ratio} | {nat_ratio} |")
     peers_table(n)
     print("\nphi_loco / phi_stable (unbounded always/eventually) online:")
     try:
