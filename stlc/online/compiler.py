@@ -24,6 +24,10 @@ INF = math.inf
 NAN = math.nan
 
 
+#: the term functions written inline (every other call is an extern's implementation, called)
+BUILTIN_CALLS = ("abs", "sqrt", "min", "max")
+
+
 class StreamNode:
     """One sub-formula of the monitored formula."""
 
@@ -183,7 +187,7 @@ class Compiler:
         else:  # pragma: no cover - every core term class is handled
             raise TypeError(f"no online rule for {type(node).__name__}")
         kids = [self.terms[c] for c in node.children() if c in self.terms]
-        if not isinstance(node, ir.Call) or node.func in ("abs", "sqrt", "min", "max"):
+        if not isinstance(node, ir.Call) or node.func in BUILTIN_CALLS:
             if all(is_literal(c) for c in kids):
                 # A sub-term of numbers and params: fold it now (the same float operations as per sample).
                 code = literal(eval(expr, dict(self.ns)))

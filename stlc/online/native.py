@@ -39,20 +39,20 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import os
-import shutil
-import subprocess
 import sys
 import sysconfig
 import tempfile
 from typing import Optional
 
 from .. import ir
+from ..ccache import CompileError, cached_library, c_compiler
+from .compiler import BUILTIN_CALLS
 from .terms import is_literal
 from .windows import InlineWindow
 
 __all__ = ["unsupported", "NativeProgram", "load_kernel", "attach"]
 
-_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-strict-aliasing")
+_CFLAGS = ("-O2", "-ffp-contract=off", "-fno-strict-aliasing")
 
 
 def unsupported(comp, intervals: bool) -> Optional[str]:
@@ -83,7 +83,7 @@ class NativeProgram:
         self.delays = list(comp.delay_names.items())      # ((child index, d), ring name)
         # the ns names of the extern callables, one per call site, in the order of the term lines
         self.externs = [f"_ext_{t.func}" for t, _ in comp.term_nodes
-                        if isinstance(t, ir.Call) and t.func not in ("abs", "sqrt", "min", "max")]
+                        if isinstance(t, ir.Call) and t.func not in BUILTIN_CALLS]
         self.doubles: set[str] = set()
         self._calls = 0
 
@@ -256,9 +256,9 @@ class NativeProgram:
 
 
 def _compiler() -> Optional[tuple[str, str]]:
-    cc = shutil.which(os.environ.get("CC", "") or sysconfig.get_config_var("CC").split()[0] or "cc") \
-        or shutil.which("cc") or shutil.which("gcc")
+    """(the C compiler, Python's include directory), or None without either."""
     include = sysconfig.get_paths().get("include")
+    cc = c_compiler()
     if cc is None or not include or not os.path.exists(os.path.join(include, "Python.h")):
         return None
     return cc, include
@@ -268,40 +268,25 @@ _loaded: dict[str, object] = {}
 
 
 def load_kernel(source: str) -> tuple[Optional[object], str]:
-    """Compile (or take from the cache) and import the module of ``source`` (:meth:`NativeProgram.source`);
-    returns ``(module, "")`` or ``(None, why)``."""
+    """Compile (or take from the cache, :func:`stlc.ccache.cached_library`) and import the module of
+    ``source`` (:meth:`NativeProgram.source`); returns ``(module, "")`` or ``(None, why)``."""
     found = _compiler()
     if found is None:
         return None, "no C compiler or Python headers (Python.h) on this machine"
-    cc, include = found
-    digest = hashlib.sha256((source + " ".join(_CFLAGS) + sys.version).encode()).hexdigest()[:16]
-    modname = f"_stlc_online_{digest}"
+    modname = "_stlc_online_" + hashlib.sha256(source.encode()).hexdigest()[:16]
     if modname in _loaded:
         return _loaded[modname], ""
-    cache = os.path.join(os.path.expanduser(os.environ.get("STLC_CACHE_DIR", "~/.cache/stlc")), "online")
-    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    path = os.path.join(cache, modname + suffix)
-    if not os.path.exists(path):
-        # on stderr (never stdout: --json output stays clean), as the other compiled parts say it
-        print(f"stlc: compiling an online monitor to C (native=True; first use of this spec, 1-2 s; cached "
-              f"in {cache}, STLC_CACHE_DIR)", file=sys.stderr, flush=True)
-        try:
-            os.makedirs(cache, exist_ok=True)
-            with tempfile.TemporaryDirectory() as tmp:
-                src = os.path.join(tmp, modname + ".c")
-                with open(src, "w") as fh:
-                    fh.write(source.replace("@MODNAME@", modname))
-                out = os.path.join(tmp, modname + suffix)
-                proc = subprocess.run([cc, *_CFLAGS, f"-I{include}", src, "-o", out, "-lm"],
-                                      capture_output=True, text=True, timeout=300)
-                if proc.returncode != 0:
-                    first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr[-300:])
-                    return None, f"the C compiler failed: {first.strip()}"
-                part = f"{path}.{os.getpid()}.part"     # atomic publish: processes may race
-                shutil.copyfile(out, part)
-                os.replace(part, path)
-        except (OSError, subprocess.SubprocessError) as exc:
-            return None, f"compiling the native monitor failed ({type(exc).__name__}: {exc})"
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            src = os.path.join(tmp, modname + ".c")
+            with open(src, "w") as fh:
+                fh.write(source.replace("@MODNAME@", modname))
+            path = cached_library(src, modname, (*_CFLAGS, f"-I{found[1]}"), sub="online",
+                                  suffix=importlib.machinery.EXTENSION_SUFFIXES[0], salt=sys.version,
+                                  announce="compiling an online monitor to C (native=True; first use of this "
+                                           "spec, 1-2 s)", timeout=300)
+    except (CompileError, OSError) as exc:
+        return None, f"compiling the native monitor failed ({exc})"
     spec = importlib.util.spec_from_file_location(modname, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

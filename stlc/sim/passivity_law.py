@@ -318,56 +318,35 @@ COMPILE_FLAGS = ("-O2", "-ffp-contract=off")
 def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
     """The casadi ``functions`` compiled to C in one shared library, loaded back as ``casadi.external``
     functions (same names, inputs and outputs), or None when no C compiler works or the cache is not
-    writable (the caller keeps the virtual machine).  Cached by the hash of the generated source under
-    ``$STLC_CACHE_DIR`` (default ``~/.cache/stlc``, as :func:`stlc.loco.codegen.compile_nlp`).
+    writable (the caller keeps the virtual machine).  Cached by the hash of the generated source
+    (:func:`stlc.ccache.cached_library`, as the STL-MPC's NLP).
 
     Why: the casadi VM interprets an MX graph node by node; compiled, the same operations in the same
     order (so the same bits: casadi emits the routines its VM calls, e.g. ``casadi_mtimes``,
     ``casadi_ldl``) run without the interpreter: the law of a tick ~14 -> ~4 us, a map refresh ~62 ->
     ~40 us on a 2 GHz Xeon.  A cold compile takes a few seconds (said on stderr), once per model and gains.
     """
-    import hashlib
     import os
-    import platform
-    import shutil
-    import subprocess
-    import sys
     import tempfile
 
     import casadi as ca
 
-    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if cc is None:
-        return None
-    cache = os.path.expanduser(os.environ.get("STLC_CACHE_DIR", "~/.cache/stlc"))
+    from ..ccache import CompileError, cached_library, say
+
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("pbc_law.c", {"with_header": False})
         for f in functions:
             cg.add(f)
         cg.generate(tmp + os.sep)
-        src = os.path.join(tmp, "pbc_law.c")
-        # the source, the flags and the platform (a shared cache directory may serve other machines)
-        digest = hashlib.sha256(open(src, "rb").read() + " ".join(flags).encode()
-                                + platform.machine().encode()).hexdigest()[:16]
-        so = os.path.join(cache, f"pbc_law_{digest}.so")
-        if not os.path.exists(so):
-            try:
-                os.makedirs(cache, exist_ok=True)
-                print(f"stlc: compiling the passivity controller's law and maps to C (first run only, a few "
-                      f"seconds; cached in {cache}, STLC_CACHE_DIR)", file=sys.stderr, flush=True)
-                tmp_so = os.path.join(tmp, "out.so")
-                subprocess.run([cc, *flags, "-fPIC", "-shared", src, "-o", tmp_so, "-lm"], check=True,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=600)
-                part = so + f".{os.getpid()}.part"  # atomic publish: concurrent workers may compile the same one
-                shutil.copyfile(tmp_so, part)
-                os.replace(part, so)
-            except (OSError, subprocess.SubprocessError) as exc:
-                print(f"stlc: compiling the passivity controller failed ({type(exc).__name__}); using the casadi "
-                      "virtual machine (the same numbers, slower)", file=sys.stderr, flush=True)
-                return None
+        try:
+            so = cached_library(os.path.join(tmp, "pbc_law.c"), "pbc_law", flags, announce=(
+                "compiling the passivity controller's law and maps to C (first run only, a few seconds)"))
+        except CompileError as exc:
+            say(f"compiling the passivity controller failed ({exc}); using the casadi virtual machine (the "
+                "same numbers, slower)")
+            return None
     try:
         return [ca.external(f.name(), so) for f in functions]
     except RuntimeError as exc:  # e.g. a damaged library in the cache: the virtual machine, said once
-        print(f"stlc: loading the compiled passivity controller {so} failed ({exc}); using the casadi virtual "
-              "machine", file=sys.stderr, flush=True)
+        say(f"loading the compiled passivity controller {so} failed ({exc}); using the casadi virtual machine")
         return None
