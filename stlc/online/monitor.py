@@ -176,6 +176,12 @@ class OnlineMonitor:
         as ``(time, robustness)`` pairs. Further updates are an error (E605)."""
         if self._finished:
             return []
+        if self._native is not None:
+            out = self._native.finish()   # None: the Python program's finish is needed (a Python operator)
+            if out is not None:
+                self._finished = True
+                self._close()
+                return out
         with self._python_state():
             return self._finish()
 

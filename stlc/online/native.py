@@ -222,6 +222,76 @@ class NativeProgram:
                   "}"]
         return lines
 
+    # ---- the end of the trace (OnlineMonitor._finish on the kernel's arrays)
+    def finish(self) -> tuple[list[str], int]:
+        """(C lines, arena size in doubles) of ``finish``: :meth:`OnlineMonitor._finish` node by node.
+
+        With ``n`` samples fed, node ``v`` owes the values of samples ``max(0, n - latency_v) .. n - 1``
+        (``min(n, latency_v)`` of them). Its aligned inputs are a child's owed values, preceded by the
+        ones still in its delay ring (pushed at updates ``n - held .. n - 1``); a window pushes them and
+        then clips at the end, a connective combines them elementwise. Every buffer is a slice of one
+        arena whose size is fixed by the latencies (not by ``n``)."""
+        comp = self.comp
+        if self.pushes:   # a Python operator's tail is Python: the kernel's finish hands over at once
+            return [], 0
+        ring_index = {key: i for i, (key, _) in enumerate(self.delays)}
+        win_index = {n.index: i for i, n in enumerate(self.windows)}
+        until_index = {n.index: i for i, n in enumerate(self.untils)}
+        rest: dict[int, tuple[str, str]] = {}
+        lines, size = [], 0
+
+        def buffer(name: str, cap: int) -> None:
+            nonlocal size
+            lines.append(f"double *{name} = A + {size}; long long {name}n = 0;")
+            size += cap + 1
+
+        for node in comp.order:
+            if node.kind in ("pred", "const"):
+                rest[node.index] = ("A", "0")
+                continue
+            lin, v = node.in_latency, f"r{node.index}"
+            ins = []
+            for k, c in enumerate(node.children):
+                d = lin - c.latency
+                ptr, cnt = rest[c.index]
+                if d:
+                    g = f"g{node.index}_{k}"
+                    buffer(g, lin)
+                    held = f"(POS(n - {c.latency}) - POS(n - {lin}))"
+                    lines.append(f"{g}n = gather(self->dl[{ring_index[(c.index, d)]}], {d}, n - {held}, n, "
+                                 f"{ptr}, {cnt}, {g});")
+                    ptr, cnt = g, f"{g}n"
+                ins.append((ptr, cnt))
+            buffer(v, node.latency)
+            m = ins[0][1]
+            if node.kind in ("not", "and", "or", "iff"):
+                lines.append(f"{v}n = {m};")
+            if node.kind == "not":
+                lines.append(f"for (long long i = 0; i < {m}; i++) {v}[i] = -{ins[0][0]}[i];")
+            elif node.kind in ("and", "or"):   # the update body's comparisons, in its order
+                cmp = "<" if node.kind == "and" else ">"
+                body = [f"double x = {ins[0][0]}[i];"] + [f"if ({p}[i] {cmp} x) x = {p}[i];" for p, _ in ins[1:]]
+                lines.append(f"for (long long i = 0; i < {m}; i++) {{ {' '.join(body)} {v}[i] = x; }}")
+            elif node.kind == "iff":
+                x, y = ins[0][0] + "[i]", ins[1][0] + "[i]"
+                lines.append(f"for (long long i = 0; i < {m}; i++) {v}[i] = ({x} == {y}) ? 0.0 : -fabs({x} - {y});")
+            elif node.index in win_index:
+                op = node.op
+                scratch = f"w{node.index}"
+                buffer(scratch, 2 * op.L + 1)
+                lines.append(f"{v}n = window_finish(&self->win[{win_index[node.index]}], {ins[0][0]}, {m}, "
+                             f"POS(n - {lin}), {op.a}, {op.b}, {op.L}, {int(op.is_min)}, {int(op.future)}, "
+                             f"{int(bool(op.delay_ring))}, {v}, {scratch});")
+            else:   # a C until (a Python op makes finish return None before this runs)
+                lines.append(f"{v}n = until_finish(&self->until[{until_index[node.index]}], {ins[0][0]}, "
+                             f"{ins[1][0]}, {m}, {v});")
+            lines.append(f"if ({v}n > {node.latency}) goto bad;")
+            rest[node.index] = (v, f"{v}n")
+        top = comp.top
+        ptr, cnt = rest[top.index]
+        lines.append(f"values = {ptr}; count = {cnt};")
+        return lines, size
+
     # ---- the module
     def source(self) -> str:
         """The module's C source, its name left as ``@MODNAME@`` (the name is the source's hash)."""
@@ -241,6 +311,7 @@ class NativeProgram:
         rsizes = ", ".join(str(d) for (_, d), _ in self.delays) or "0"
         grid = f"tv - tk - {latdt}" if lat else "tv - tk"
         sample = ["    " + ln for ln in [*declare, *loads, *pure, *state]]
+        fin, arena = self.finish()
         values = {
             "NW": str(len(self.windows)), "ND": str(len(self.delays)),
             "NU": str(len(self.untils)), "USIZES": ", ".join(str(n.op.bound) for n in self.untils) or "0",
@@ -248,6 +319,7 @@ class NativeProgram:
             "WSIZES": sizes, "WDELAYS": dsizes, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
             "OFF": self.off, "GRID": grid, "TOP": top,
             "SAMPLE": "\n".join(sample),
+            "FINISH": "\n".join("    " + ln for ln in fin), "ARENA": str(arena),
         }
         src = _TEMPLATE
         for k, v in values.items():
@@ -490,6 +562,78 @@ static void until_push(Until *u, double f, double g, double *out) {
 static inline void swap_blocks(Window *w) {
     double *t = w->c; w->c = w->q; w->q = t;
     PyObject *o = w->lc; w->lc = w->lq; w->lq = o;
+}
+
+/* ---- finish: the values still owed at the end of the trace (OnlineMonitor._finish, in C) */
+#define POS(x) ((x) > 0 ? (x) : 0)
+
+/* the ring's entries written at updates lo .. hi-1 (slot i mod d), then rest[0 .. nrest-1], into out */
+static long long gather(const double *ring, long long d, long long lo, long long hi, const double *rest,
+                        long long nrest, double *out) {
+    long long k = 0;
+    for (long long i = lo; i < hi; i++) out[k++] = ring[i % d];
+    for (long long i = 0; i < nrest; i++) out[k++] = rest[i];
+    return k;
+}
+
+/* InlineWindow.push_many then InlineWindow.finish on the window's C state: push xs (count inputs
+   pushed before; a future window's first b inputs complete no output), then a future window's last
+   min(b, count') outputs, output k the extremum of inputs [k+a, count'-1] (the identity if empty) */
+static long long window_finish(Window *w, const double *xs, long long m, long long count, long long a,
+                               long long b, long long L, int is_min, int future, int ring, double *out,
+                               double *tail) {
+    const double ident = is_min ? INFINITY : -INFINITY;
+    long long skip = future ? POS(b - count) : 0, k = 0;
+    for (long long i = 0; i < m; i++) {
+        double x = xs[i], v;
+        if (ring) { double held = w->D[w->dp]; w->D[w->dp] = x; w->dp += 1; if (w->dp == a) w->dp = 0; x = held; }
+        w->c[w->p] = x;
+        if (is_min ? x < w->r : x > w->r) w->r = x;
+        w->p += 1;
+        if (w->p == L) {
+            w->p = 0; w->r = ident; swap_blocks(w);
+            suffix(w->q, w->s, L, is_min);
+            v = w->s[0];
+        } else {
+            v = w->s[w->p];
+            if (is_min ? w->r < v : w->r > v) v = w->r;
+        }
+        if (skip) skip--; else out[k++] = v;
+    }
+    if (!future) return k;
+    long long total = count + m, nraw = L + w->p, first = total - nraw;
+    memcpy(tail, w->q, (size_t)L * sizeof(double));            /* the previous block, then the current */
+    memcpy(tail + L, w->c, (size_t)w->p * sizeof(double));
+    suffix(tail, tail, nraw, is_min);
+    tail[nraw] = ident;
+    long long start = POS(total - b) + a - first, cnt = total < b ? total : b;
+    for (long long i = 0; i < cnt; i++) out[k++] = start + i <= nraw ? tail[start + i] : ident;
+    return k;
+}
+
+/* until_window: push the pairs, then its finish (the previous block's rest, the current block closed) */
+static long long until_finish(Until *u, const double *fs, const double *gs, long long m, double *out) {
+    long long k = 0;
+    for (long long i = 0; i < m; i++) {
+        double v;
+        until_push(u, fs[i], gs[i], &v);
+        if (v == v) out[k++] = v;                                 /* NaN: no block complete yet */
+    }
+    if (u->have_prev)
+        for (long long p = u->pos; p < u->L; p++) {
+            double t = u->pf[p];
+            if (u->P < t) t = u->P;
+            double sp = u->ps[p];
+            out[k++] = sp > t ? sp : t;
+        }
+    double sv = -INFINITY;
+    for (long long i = u->n - 1; i >= 0; i--) {
+        double fi = u->cf[i], gi = u->cg[i];
+        double t = fi < sv ? fi : sv;
+        sv = gi > t ? gi : t;
+        out[k + i] = sv;
+    }
+    return k + u->n;
 }
 
 /* a number as a double, as the offline monitor reads it (float(v)): floats, ints and numpy's scalars;
@@ -822,6 +966,39 @@ python:
     return python_sample(self, self->py_step, args, (size_t)nargs, kwnames);
 }
 
+/* OnlineMonitor.finish: the owed values as (t_k, robustness) pairs, and the monitor closed; None (nothing
+   done) where the Python program must do it: a Python operator in the spec, or the state not the C side's */
+static PyObject *Kernel_finish(Kernel *self, PyObject *unused) {
+    if (NP > 0 || self->halt || self->depth) Py_RETURN_NONE;
+    const long long n = self->j;
+    double *A = PyMem_Malloc((size_t)(@ARENA@ + 1) * sizeof(double)), *values = NULL;
+    long long count = 0;
+    if (A == NULL) return PyErr_NoMemory();
+    (void)n;
+@FINISH@
+    if (count < 0) goto bad;
+    self->closed = self->halt = 1;
+    self->dirty = 1;
+    PyObject *list = PyList_New(count);
+    if (list == NULL) { PyMem_Free(A); return NULL; }
+    const double t0 = self->t0 == self->t0 ? self->t0 : 0.0;
+    const long long k0 = POS(n - LAT);
+    for (long long i = 0; i < count; i++) {
+        PyObject *pair = PyTuple_New(2);
+        if (pair == NULL) { Py_DECREF(list); PyMem_Free(A); return NULL; }
+        PyTuple_SET_ITEM(pair, 0, PyFloat_FromDouble(t0 + (double)(k0 + i) * @DT@));
+        PyTuple_SET_ITEM(pair, 1, PyFloat_FromDouble(values[i]));
+        PyObject_GC_UnTrack(pair);   /* as in update */
+        PyList_SET_ITEM(list, i, pair);
+    }
+    PyMem_Free(A);
+    return list;
+bad:
+    PyMem_Free(A);
+    PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: finish owed more values than the latency");
+    return NULL;
+}
+
 static PyObject *Kernel_to_py(Kernel *self, PyObject *unused) {
     if (to_py(self) < 0) return NULL;
     Py_RETURN_NONE;
@@ -924,6 +1101,8 @@ static PyMethodDef Kernel_methods[] = {
      "step(values) -> robustness | None: OnlineMonitor.step, natively"},
     {"many", (PyCFunction)Kernel_many, METH_VARARGS,
      "many(times, columns, out, start) -> index: update_many's loop, natively, up to the first hand-over"},
+    {"finish", (PyCFunction)Kernel_finish, METH_NOARGS,
+     "finish() -> [(t_k, robustness)] | None: OnlineMonitor.finish, natively (None: not in C)"},
     {"to_py", (PyCFunction)Kernel_to_py, METH_NOARGS, "write the state into the Python program"},
     {"from_py", (PyCFunction)Kernel_from_py, METH_NOARGS, "take the state from the Python program"},
     {"state", (PyCFunction)Kernel_state, METH_NOARGS, "(samples, t0, t_prev, closed)"},

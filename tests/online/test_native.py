@@ -45,6 +45,7 @@ DT = 0.5
 def _doc():
     doc = stlc.loads(SPECS)
     doc.register("sq", lambda u: u * u, backend="online")
+    doc.register("sq", lambda u: u * u, backend="numpy")   # for the offline values
     return doc
 
 
@@ -151,6 +152,34 @@ def test_native_stream_equals_the_offline_values(doc, name):
     # the whole-trace path (stream_signal) through the native monitor's Python hand-over
     from stlc.online import stream_signal
     np.testing.assert_array_equal(stream_signal(doc, name, trace, DT, check_horizon=False, native=True), offline)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_native_finish_runs_in_c_unless_a_python_operator_is_in_the_spec(doc, name):
+    """``finish`` is the kernel's own (no hand-over) for a spec of C windows, untils and connectives:
+    it returns the pairs and closes the monitor (E605 after it); a spec with an operator the C calls
+    (since, until[a > 0, b], an unbounded past window) hands over (``None``), and Python finishes. Both
+    give the offline values, which the sessions above compare with the Python program's."""
+    mon = doc.online(name, DT, native=True)
+    rng = np.random.default_rng(2)
+    n = 50
+    trace = {"x": rng.normal(size=n), "y": rng.normal(size=n)}
+    got = []
+    for j in range(n):
+        got += mon.update(j * DT, {"x": float(trace["x"][j]), "y": float(trace["y"][j])})
+    in_c = not any(k in name for k in ("untl", "snc", "past")) or name in ("untl0", "untl_nested")
+    tail = mon._native.finish()
+    assert (tail is not None) == in_c
+    if tail is None:
+        tail = mon.finish()
+    else:
+        mon._finished = True
+        mon._close()
+    np.testing.assert_array_equal([v for _, v in got + tail], doc.robustness(name, trace, DT, check_horizon=False))
+    assert [t for t, _ in got + tail] == pytest.approx(np.arange(n) * DT, abs=1e-12)
+    assert mon.finish() == []
+    with pytest.raises(TraceError, match="E605"):
+        mon.update(n * DT, {"x": 0.0, "y": 0.0})
 
 
 def test_native_realtime_windows_are_called_from_c(doc):
