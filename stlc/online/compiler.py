@@ -264,10 +264,10 @@ class Compiler:
 
 def compiler_for(compiled, semantics: Semantics, params: Mapping[str, float],
                  functions: Mapping[str, Callable], diags: Collector, realtime: bool = False) -> Compiler:
-    """The :class:`Compiler` of one monitor: the first of a spec (and semantics, param values,
-    extern implementations, realtime) is built and kept on ``compiled``; later ones are its
-    :meth:`~Compiler.renew` (measured: 0.3 ms of a ~0.4 ms construction for f1 of bench/online.py).
-    A compile that reported errors is not kept."""
+    """The :class:`Compiler` of a spec (and semantics, param values, extern implementations,
+    realtime), built once and kept on ``compiled`` (measured: 0.3 ms of a ~0.4 ms construction for f1
+    of bench/online.py). It is shared: its operators are never fed, a monitor runs on its own
+    :meth:`~Compiler.renew`. A compile that reported errors is not kept."""
     try:
         key = (semantics, tuple(sorted(params.items())), tuple(sorted(functions.items())), bool(realtime))
         hash(key)
@@ -275,7 +275,7 @@ def compiler_for(compiled, semantics: Semantics, params: Mapping[str, float],
         key = None
     kept = compiled._online.get(key) if key is not None else None
     if kept is not None:
-        return kept.renew()
+        return kept
     comp = Compiler(compiled, semantics, params, functions, diags, realtime)
     if key is not None and not diags:
         kept = compiled._online

@@ -86,6 +86,28 @@ class OnlineMonitor:
         self._comp = comp
         self.signals: tuple[str, ...] = tuple(comp.signals)
         self.latency: int = comp.top.latency
+        self.intervals = bool(intervals)
+        self._leaves = leaves_of(comp.top) if intervals else []
+        self._record: deque = deque(maxlen=record_length(comp.top) if intervals else 1)
+        self._rosi = PendingIntervals(self.formula, self._leaves, self._record.maxlen) if intervals else None
+        self._decided: set = set()
+        record = tuple(leaf.var for leaf in self._leaves)
+        self._source = comp.sources.get((self.dt, record))   # shared by a spec's renewed compilers
+        if self._source is None:
+            self._source = comp.sources[self.dt, record] = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
+                                                                   record).source()
+        self._finished = False
+        #: whether update/step run the compiled C program (:mod:`stlc.online.native`)
+        self.native = False
+        self._native = None
+        if not (native and self._go_native(comp, intervals)):
+            self._program()
+
+    def _program(self):
+        """Build the generated Python program on this monitor's operators: ``(ns, closures)``. A native
+        monitor builds it when it first hands a sample over (or never: :func:`stlc.online.native.attach`);
+        its update, step and state stay the kernel's."""
+        comp = self._comp = self._comp.renew()   # this monitor's own operators (the kept compile's are never fed)
         ns = dict(comp.ns)
         # the generated code's error paths reach the monitor through a weak reference: a bound method
         # in its globals would make monitor -> closures -> globals -> monitor a cycle, and every
@@ -101,46 +123,49 @@ class OnlineMonitor:
                 ns[f"_push{n.index}"] = n.op.push
         self._delays = {name: [0.0] * d for (_, d), name in comp.delay_names.items()}
         ns.update(self._delays)
-        self.intervals = bool(intervals)
-        self._leaves = leaves_of(comp.top) if intervals else []
-        self._record: deque = deque(maxlen=record_length(comp.top) if intervals else 1)
-        self._rosi = PendingIntervals(self.formula, self._leaves, self._record.maxlen) if intervals else None
-        self._decided: set = set()
         ns["_rec"] = self._record.append
-        record = tuple(leaf.var for leaf in self._leaves)
-        self._source = comp.sources.get((self.dt, record))   # shared by a spec's renewed compilers
-        if self._source is None:
-            self._source = comp.sources[self.dt, record] = Program(comp, self.dt, self.dt * TIME_TOLERANCE,
-                                                                   record).source()
-        exec(code_object(self._source, f"<stlc.online {name}>"), ns)
+        exec(code_object(self._source, f"<stlc.online {self.name}>"), ns)
         closures = ns.pop("_factory")()   # popped: ns -> _factory -> its globals ns would be a cycle
-        (self.update, self.step, self._run, self._many, self._state, self._set_time, self._close,
-         self._sync, load) = closures
+        update, step, self._run, self._many, state, self._set_time, self._close, self._sync, load = closures
+        if self._native is None:
+            self.update, self.step, self._state = update, step, state
+            self.update.__doc__ = _UPDATE_DOC
+            self.step.__doc__ = _STEP_DOC
         self._kernel = BlockKernel(comp, ns, self._delays, load) if vectorisable(comp) else None
         if self._kernel is not None:
             self._kernel.leaves = tuple(self._leaves)
-        self.update.__doc__ = _UPDATE_DOC
-        self.step.__doc__ = _STEP_DOC
-        self._finished = False
-        #: whether update/step run the compiled C program (:mod:`stlc.online.native`)
-        self.native = False
-        self._native = None
-        if native:
-            self._go_native(comp, ns, closures, intervals)
+        return ns, closures
 
-    def _go_native(self, comp, ns, closures, intervals: bool) -> None:
+    def _bind_program(self) -> None:
+        """The native kernel's ``binder``: build the Python program and attach it to the kernel."""
+        from .native import bind
+
+        bind(self._native, self, *self._program())
+
+    def _go_native(self, comp, intervals: bool) -> bool:
         from .native import attach, unsupported
 
         why = unsupported(comp, intervals)
         kernel = None
         if why is None:
-            kernel, why = attach(self, comp, ns, closures, self.update, self.step, self._state)
+            kernel, why = attach(self, self._program, _weak_method(weakref.ref(self), "_bind_program"))
         if kernel is None:
             warnings.warn(f"stlc: the native online monitor of '{self.name}' is not available ({why}); "
                           "it runs the Python program", RuntimeWarning, stacklevel=4)
-            return
+            return False
         self._native, self.native = kernel, True
         self.update, self.step, self._state = kernel.update, kernel.step, kernel.state
+        return True
+
+    #: what the Python program defines (:meth:`_program`), built on first use by a native monitor
+    _PROGRAM = frozenset({"_run", "_many", "_set_time", "_close", "_sync", "_kernel", "_delays"})
+
+    def __getattr__(self, name):
+        if name in OnlineMonitor._PROGRAM and self.__dict__.get("_native") is not None:
+            self._native.to_py()    # builds and binds the program (the kernel's binder), state copied in
+            self._native.from_py()
+            return self.__dict__[name]
+        raise AttributeError(f"'OnlineMonitor' object has no attribute '{name}'")
 
     @contextmanager
     def _python_state(self):
@@ -178,9 +203,8 @@ class OnlineMonitor:
             return []
         if self._native is not None:
             out = self._native.finish()   # None: the Python program's finish is needed (a Python operator)
-            if out is not None:
+            if out is not None:   # closed in C (the Python program, if built later, is told so)
                 self._finished = True
-                self._close()
                 return out
         with self._python_state():
             return self._finish()
@@ -343,9 +367,10 @@ class OnlineMonitor:
         from ..printer import print_formula
 
         out = []
-        for n in self._comp.order:
-            if n.op is not None:
-                out.append((print_formula(n.formula), n.op.sizes(), n.op.bound))
+        with self._python_state():   # a native monitor's operators hold its state only once copied
+            for n in self._comp.order:
+                if n.op is not None:
+                    out.append((print_formula(n.formula), n.op.sizes(), n.op.bound))
         for ci, d in self._comp.delay_names:
             held = min(d, max(0, self.samples - self._comp.order[ci].latency))
             out.append((f"delay line of {print_formula(self._comp.order[ci].formula)} by {d}", [held], d))

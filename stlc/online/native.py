@@ -308,16 +308,17 @@ class NativeProgram:
         declare = [f"double {', '.join(d + ' = 0.0' for d in decl)};"] if decl else []
         sizes = ", ".join(str(n.op.L) for n in self.windows) or "0"
         dsizes = ", ".join(str(n.op.a if n.op.delay_ring else 0) for n in self.windows) or "0"
+        wmins = ", ".join(str(int(n.op.is_min)) for n in self.windows) or "0"
         rsizes = ", ".join(str(d) for (_, d), _ in self.delays) or "0"
-        grid = f"tv - tk - {latdt}" if lat else "tv - tk"
+        grid = f"tv - tk_ - {latdt}" if lat else "tv - tk_"
         sample = ["    " + ln for ln in [*declare, *loads, *pure, *state]]
         fin, arena = self.finish()
         values = {
             "NW": str(len(self.windows)), "ND": str(len(self.delays)),
             "NU": str(len(self.untils)), "USIZES": ", ".join(str(n.op.bound) for n in self.untils) or "0",
             "NP": str(len(self.pushes)), "NE": str(len(self.externs)), "NS": str(len(sv)),
-            "WSIZES": sizes, "WDELAYS": dsizes, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
-            "OFF": self.off, "GRID": grid, "TOP": top,
+            "WSIZES": sizes, "WDELAYS": dsizes, "WMINS": wmins, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
+            "OFF": self.off, "GRIDK": grid, "TOP": top,
             "SAMPLE": "\n".join(sample),
             "FINISH": "\n".join("    " + ln for ln in fin), "ARENA": str(arena),
         }
@@ -389,34 +390,53 @@ class _Plan:
 _by_program: dict[str, _Plan] = {}
 
 
-def attach(mon, comp, ns, closures, py_update, py_step, py_state):
-    """The native kernel of ``mon``'s program, or ``(None, why)``. The module and its plan are looked
-    up by the Python program's source (``mon._source``, which the C source is a function of), so a
-    second monitor of a spec neither writes nor hashes C (~0.1 ms to attach)."""
+def attach(mon, program, binder):
+    """The native kernel of ``mon``, or ``(None, why)``. ``program()`` builds the monitor's Python
+    program (its ``(ns, closures)``). The module and its plan are looked up by the program's source
+    (``mon._source``, which the C source is a function of), so a second monitor of a spec neither writes
+    nor hashes C. Where the C calls no Python operator, the kernel starts from its own fresh state and
+    the Python program is built only when first needed (``binder()``, which calls :func:`bind`: a
+    hand-over, a Python ``finish``), so a monitor that never hands over never builds it (~20 us to
+    attach instead of ~0.1-0.2 ms)."""
     plan = _by_program.get(mon._source)
+    built = None
+    comp = mon._comp
     if plan is None:
+        built = program()   # the first monitor of a spec: its closures say where each state cell is
+        comp = mon._comp
         prog = NativeProgram(comp, mon.dt, mon.dt * _tolerance())
         module, why = load_kernel(prog.source())
         if module is None:
             return None, why
-        plan = _by_program[mon._source] = _Plan(module, prog, closures)
+        plan = _by_program[mon._source] = _Plan(module, prog, built[1])
+    lazy = built is None and not plan.pushes
+    kernel = plan.module.Kernel(tuple(comp.signals), tuple(comp.ns[name] for name in plan.externs),
+                                binder if lazy else None)
+    if not lazy:
+        bind(kernel, mon, *(built or program()))
+    return kernel, ""
+
+
+def bind(kernel, mon, ns, closures) -> None:
+    """Attach the Python program ``(ns, closures)`` of ``mon`` (on its operators, ``mon._comp``) to its
+    ``kernel``: the cells and lists the state is copied through, and the Python operators the C calls."""
+    plan = _by_program[mon._source]
+    comp = mon._comp
 
     def cell(at):
         return closures[at[0]].__closure__[at[1]]
 
     order = comp.order
     wins = [order[i].op for i, _ in plan.windows]
-    kernel = plan.module.Kernel(
-        py_update, py_step, py_state,
-        tuple(comp.signals),
+    update, step, state = closures[0], closures[1], closures[4]
+    kernel.bind(
+        update, step, state,
         tuple(cell(at) for at in plan.main),
         tuple(tuple(cell(at) for at in ats) for _, ats in plan.windows),
         tuple(op.suf for op in wins), tuple(op.delay_ring for op in wins),
         tuple(mon._delays[name] for name in plan.delays),
         tuple(_until_cells(order[i].op.push) for i in plan.untils),
-        tuple(order[i].op.push for i in plan.pushes),
-        tuple(ns[name] for name in plan.externs))
-    return kernel, ""
+        tuple(order[i].op.push for i in plan.pushes))
 
 
 _UNTIL_STATE = ("P", "Fp", "prev_s", "prev_f", "pos", "cur_f", "cur_g")
@@ -457,6 +477,7 @@ _TEMPLATE = r"""
 
 static const long long WSIZE[] = {@WSIZES@};
 static const long long WDELAY[] = {@WDELAYS@};
+static const int WMIN[] = {@WMINS@};
 static const long long RSIZE[] = {@RSIZES@};
 static const long long USIZE[] = {@USIZES@};
 
@@ -485,6 +506,8 @@ typedef struct {
     PyObject *t_prev;
     int halt, closed, dirty;
     int depth;                          /* > 0: the Python program holds the state (to_py .. from_py) */
+    int bound;                          /* the Python program exists (bind), else binder() builds it */
+    PyObject *binder;
     PyObject *py_update, *py_step, *py_state;
     PyObject *key[NS > 0 ? NS : 1];
     PyObject *cell[5];                  /* j, t0, t_prev, halt, closed */
@@ -746,7 +769,10 @@ static int get_d(PyObject *cell, double *out) {
 static int copy_to_py(Kernel *self) {
     if (!self->dirty) return 0;
     if (set_cell(self->cell[0], PyLong_FromLongLong(self->j)) < 0) return -1;
+    if (set_cell(self->cell[1], PyFloat_FromDouble(self->t0)) < 0) return -1;   /* the first stamp is C's too */
     if (PyCell_Set(self->cell[2], self->t_prev ? self->t_prev : Py_None) < 0) return -1;
+    if (PyCell_Set(self->cell[3], self->halt ? Py_True : Py_False) < 0) return -1;   /* finish closes in C */
+    if (PyCell_Set(self->cell[4], self->closed ? Py_True : Py_False) < 0) return -1;
     for (int i = 0; i < NW; i++) {
         Window *w = &self->win[i];
         long long L = WSIZE[i];
@@ -821,6 +847,13 @@ static int copy_from_py(Kernel *self) {
 /* the Python program holds the state from the outermost to_py to its from_py */
 static int to_py(Kernel *self) {
     if (self->depth++ > 0) return 0;
+    if (!self->bound) {   /* build the Python program now (the monitor's _program calls bind) */
+        PyObject *r = self->binder ? PyObject_CallNoArgs(self->binder) : NULL;
+        Py_XDECREF(r);
+        if (r != NULL && !self->bound)
+            PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: the program was not bound");
+        if (!self->bound) { self->depth--; return -1; }
+    }
     if (copy_to_py(self) < 0) { self->depth--; return -1; }
     return 0;
 }
@@ -830,11 +863,11 @@ static int from_py(Kernel *self) {
 }
 
 /* the Python program runs this sample: state across, call, state back (keeping fn's error first) */
-static PyObject *python_sample(Kernel *self, PyObject *fn, PyObject *const *args, size_t nargsf,
+static PyObject *python_sample(Kernel *self, int step, PyObject *const *args, size_t nargsf,
                                PyObject *kwnames) {
-    if (self->depth > 0) return PyObject_Vectorcall(fn, args, nargsf, kwnames);
-    if (to_py(self) < 0) return NULL;
-    PyObject *res = PyObject_Vectorcall(fn, args, nargsf, kwnames);
+    if (self->depth > 0) return PyObject_Vectorcall(step ? self->py_step : self->py_update, args, nargsf, kwnames);
+    if (to_py(self) < 0) return NULL;   /* binds the program first if it is not built yet */
+    PyObject *res = PyObject_Vectorcall(step ? self->py_step : self->py_update, args, nargsf, kwnames);
     PyObject *et, *ev, *tb;
     PyErr_Fetch(&et, &ev, &tb);
     if (from_py(self) < 0) {
@@ -867,6 +900,29 @@ static inline int sample(Kernel *self, PyObject *vals, double *result) {
     return formula(self, in, result);
 }
 
+/* the codegen's time check: *tk = t_0 + (j - LAT) dt for a stamp t on the grid (or t = None); the first
+   stamp (no t_prev: the Python program's _retime) gives t_0 = t - j dt, into *t0, kept only if the
+   sample succeeds (a failed one forgets it, as there). -1: off the grid, not finite, not a float or an
+   int (a numpy scalar does its own arithmetic in Python): the Python program decides */
+static inline int stamp(Kernel *self, PyObject *t, double *tk, double *t0) {
+    *tk = self->t0 + (double)(self->j - LAT) * @DT@;
+    if (t == Py_None) {
+        if (*tk != *tk) *tk = (double)(self->j - LAT) * @DT@;
+        return 0;
+    }
+    double tv;
+    if (as_double(t, &tv) < 0) return -1;
+    {
+        double tk_ = *tk;
+        double g = @GRIDK@;
+        if (-@OFF@ <= g && g <= @OFF@) return 0;
+    }
+    if (self->t_prev != NULL || !isfinite(tv) || !(PyFloat_CheckExact(t) || PyLong_CheckExact(t))) return -1;
+    *t0 = tv - (double)self->j * @DT@;
+    *tk = *t0 + (double)(self->j - LAT) * @DT@;
+    return 0;
+}
+
 /* update_many's per-sample loop: the samples start.. of `times` (a list: stamps or Nones) and `cols`
    (a list per signal) through the fast path, (t_k, value) appended to `out`; returns the index of the
    first sample the fast path does not take (the caller feeds that one to update), or the length */
@@ -887,15 +943,8 @@ static PyObject *Kernel_many(Kernel *self, PyObject *args) {
     for (i = start < 0 ? 0 : start; i < n; i++) {
         if (self->halt || self->depth) break;
         PyObject *t = PyList_GET_ITEM(times, i);
-        double tk = self->t0 + (double)(self->j - LAT) * @DT@;
-        if (t != Py_None) {
-            double tv;
-            if (as_double(t, &tv) < 0) break;
-            double g = @GRID@;
-            if (!(-@OFF@ <= g && g <= @OFF@)) break;
-        } else if (tk != tk) {
-            tk = (double)(self->j - LAT) * @DT@;
-        }
+        double tk, t0 = self->t0;
+        if (stamp(self, t, &tk, &t0) < 0) break;
         double in[NS > 0 ? NS : 1], top;
         int bad = 0;
         for (int k = 0; k < NS; k++)
@@ -904,6 +953,7 @@ static PyObject *Kernel_many(Kernel *self, PyObject *args) {
         int r = formula(self, in, &top);
         if (r < 0) return NULL;
         if (r > 0) break;
+        self->t0 = t0;
         if (t != Py_None) { Py_INCREF(t); Py_XSETREF(self->t_prev, t); }
         self->dirty = 1;
         if (self->j++ >= LAT) {
@@ -921,19 +971,13 @@ static PyObject *Kernel_many(Kernel *self, PyObject *args) {
 static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
     if (nargs != 2 || kwnames != NULL || self->halt || self->depth) goto python;
     PyObject *t = args[0];
-    double tk = self->t0 + (double)(self->j - LAT) * @DT@;
-    if (t != Py_None) {
-        double tv;
-        if (as_double(t, &tv) < 0) goto python;
-        double g = @GRID@;
-        if (!(-@OFF@ <= g && g <= @OFF@)) goto python;
-    } else if (tk != tk) {
-        tk = (double)(self->j - LAT) * @DT@;
-    }
+    double tk, t0 = self->t0;
+    if (stamp(self, t, &tk, &t0) < 0) goto python;
     double top;
     int r = sample(self, args[1], &top);
     if (r < 0) return NULL;
     if (r > 0) goto python;
+    self->t0 = t0;
     if (t != Py_None) { Py_INCREF(t); Py_XSETREF(self->t_prev, t); }
     self->dirty = 1;
     if (self->j++ < LAT) return PyList_New(0);
@@ -950,7 +994,7 @@ static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t n
     PyList_SET_ITEM(out, 0, pair);
     return out;
 python:
-    return python_sample(self, self->py_update, args, (size_t)nargs, kwnames);
+    return python_sample(self, 0, args, (size_t)nargs, kwnames);
 }
 
 static PyObject *Kernel_step(Kernel *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames) {
@@ -963,7 +1007,7 @@ static PyObject *Kernel_step(Kernel *self, PyObject *const *args, Py_ssize_t nar
     if (self->j++ < LAT) Py_RETURN_NONE;
     return PyFloat_FromDouble(top);
 python:
-    return python_sample(self, self->py_step, args, (size_t)nargs, kwnames);
+    return python_sample(self, 1, args, (size_t)nargs, kwnames);
 }
 
 /* OnlineMonitor.finish: the owed values as (t_k, robustness) pairs, and the monitor closed; None (nothing
@@ -1015,54 +1059,88 @@ static PyObject *Kernel_state(Kernel *self, PyObject *unused) {   /* the Python 
 
 static int take(PyObject **slot, PyObject *o) { Py_XINCREF(o); *slot = o; return 0; }
 
+/* Kernel(keys, externs, binder): the state of a fresh monitor in C (what the Python program's factory
+   starts from: windows and past delay rings at the identity, delay lines at 0, untils empty, no stamp),
+   without the Python program, which bind() attaches (binder() is called to build it when first needed) */
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kw) {
-    PyObject *upd, *stp, *sta, *keys, *cells, *wcells, *sufs, *rings, *dls, *ucells, *pushes, *exts;
-    if (!PyArg_ParseTuple(args, "OOOO!O!O!O!O!O!O!O!O!", &upd, &stp, &sta, &PyTuple_Type, &keys, &PyTuple_Type, &cells,
-                          &PyTuple_Type, &wcells, &PyTuple_Type, &sufs, &PyTuple_Type, &rings, &PyTuple_Type,
-                          &dls, &PyTuple_Type, &ucells, &PyTuple_Type, &pushes, &PyTuple_Type, &exts))
-        return -1;
-    if (PyTuple_GET_SIZE(keys) != NS || PyTuple_GET_SIZE(cells) != 5 || PyTuple_GET_SIZE(wcells) != NW
-        || PyTuple_GET_SIZE(dls) != ND || PyTuple_GET_SIZE(ucells) != NU || PyTuple_GET_SIZE(pushes) != NP || PyTuple_GET_SIZE(exts) != NE) {
+    PyObject *keys, *exts, *binder;
+    if (!PyArg_ParseTuple(args, "O!O!O", &PyTuple_Type, &keys, &PyTuple_Type, &exts, &binder)) return -1;
+    if (PyTuple_GET_SIZE(keys) != NS || PyTuple_GET_SIZE(exts) != NE) {
         PyErr_SetString(PyExc_ValueError, "stlc native monitor: the program's shape differs from the module's");
         return -1;
     }
-    take(&self->py_update, upd); take(&self->py_step, stp); take(&self->py_state, sta);
     for (int i = 0; i < NS; i++) take(&self->key[i], PyTuple_GET_ITEM(keys, i));
-    for (int i = 0; i < 5; i++) take(&self->cell[i], PyTuple_GET_ITEM(cells, i));
+    for (int k = 0; k < NE; k++) take(&self->ext[k], PyTuple_GET_ITEM(exts, k));
+    if (binder != Py_None) take(&self->binder, binder);
+    self->j = 0; self->t0 = NAN; self->halt = self->closed = self->dirty = self->depth = self->bound = 0;
     for (int i = 0; i < NW; i++) {
         Window *w = &self->win[i];
-        long long L = WSIZE[i];
-        PyObject *wc = PyTuple_GET_ITEM(wcells, i);
-        for (int k = 0; k < 5; k++) take(&w->cell[k], PyTuple_GET_ITEM(wc, k));
-        take(&w->ls, PyTuple_GET_ITEM(sufs, i));
-        take(&w->lD, PyTuple_GET_ITEM(rings, i));
-        w->A = PyMem_Calloc((size_t)(3 * L + 1 + WDELAY[i]), sizeof(double));
+        long long L = WSIZE[i], n = 3 * L + 1 + WDELAY[i];
+        const double ident = WMIN[i] ? INFINITY : -INFINITY;
+        w->A = PyMem_Malloc((size_t)n * sizeof(double));
         if (w->A == NULL) { PyErr_NoMemory(); return -1; }
+        for (long long k = 0; k < n; k++) w->A[k] = ident;
         w->B = w->A + L; w->s = w->B + L; w->D = w->s + L + 1;
+        w->c = w->A; w->q = w->B;
+        w->p = w->dp = 0; w->r = ident;
     }
     for (int k = 0; k < ND; k++) {
-        take(&self->ldl[k], PyTuple_GET_ITEM(dls, k));
         self->dl[k] = PyMem_Calloc((size_t)RSIZE[k], sizeof(double));
         if (self->dl[k] == NULL) { PyErr_NoMemory(); return -1; }
     }
     for (int i = 0; i < NU; i++) {
         Until *u = &self->until[i];
-        PyObject *uc = PyTuple_GET_ITEM(ucells, i);
-        for (int k = 0; k < 7; k++) take(&u->cell[k], PyTuple_GET_ITEM(uc, k));
         u->L = USIZE[i];
         u->cf = PyMem_Calloc((size_t)(4 * u->L), sizeof(double));
         if (u->cf == NULL) { PyErr_NoMemory(); return -1; }
         u->cg = u->cf + u->L; u->ps = u->cg + u->L; u->pf = u->ps + u->L;
+        u->n = u->pos = 0; u->have_prev = 0; u->P = -INFINITY; u->Fp = INFINITY;
+    }
+    return 0;
+}
+
+/* bind(update, step, state, cells, window cells, suffix lists, delay rings, delay lines, until cells,
+   pushes): the Python program the state is copied into (to_py) and from (from_py); the C state is the
+   one that counts (copied at the next to_py) */
+static PyObject *Kernel_bind(Kernel *self, PyObject *args) {
+    PyObject *upd, *stp, *sta, *cells, *wcells, *sufs, *rings, *dls, *ucells, *pushes;
+    if (self->bound) { PyErr_SetString(PyExc_RuntimeError, "stlc native monitor: bound twice"); return NULL; }
+    if (!PyArg_ParseTuple(args, "OOOO!O!O!O!O!O!O!", &upd, &stp, &sta, &PyTuple_Type, &cells, &PyTuple_Type,
+                          &wcells, &PyTuple_Type, &sufs, &PyTuple_Type, &rings, &PyTuple_Type, &dls, &PyTuple_Type,
+                          &ucells, &PyTuple_Type, &pushes))
+        return NULL;
+    if (PyTuple_GET_SIZE(cells) != 5 || PyTuple_GET_SIZE(wcells) != NW || PyTuple_GET_SIZE(dls) != ND
+        || PyTuple_GET_SIZE(ucells) != NU || PyTuple_GET_SIZE(pushes) != NP) {
+        PyErr_SetString(PyExc_ValueError, "stlc native monitor: the program's shape differs from the module's");
+        return NULL;
+    }
+    take(&self->py_update, upd); take(&self->py_step, stp); take(&self->py_state, sta);
+    for (int i = 0; i < 5; i++) take(&self->cell[i], PyTuple_GET_ITEM(cells, i));
+    for (int i = 0; i < NW; i++) {
+        Window *w = &self->win[i];
+        PyObject *wc = PyTuple_GET_ITEM(wcells, i);
+        for (int k = 0; k < 5; k++) take(&w->cell[k], PyTuple_GET_ITEM(wc, k));
+        /* the program's cur/prev lists stand for C's c/q blocks, whichever buffer those are now */
+        take(&w->lc, PyCell_GET(w->cell[2]));
+        take(&w->lq, PyCell_GET(w->cell[3]));
+        take(&w->ls, PyTuple_GET_ITEM(sufs, i));
+        take(&w->lD, PyTuple_GET_ITEM(rings, i));
+    }
+    for (int k = 0; k < ND; k++) take(&self->ldl[k], PyTuple_GET_ITEM(dls, k));
+    for (int i = 0; i < NU; i++) {
+        PyObject *uc = PyTuple_GET_ITEM(ucells, i);
+        for (int k = 0; k < 7; k++) take(&self->until[i].cell[k], PyTuple_GET_ITEM(uc, k));
     }
     for (int k = 0; k < NP; k++) take(&self->push[k], PyTuple_GET_ITEM(pushes, k));
-    for (int k = 0; k < NE; k++) take(&self->ext[k], PyTuple_GET_ITEM(exts, k));
-    return copy_from_py(self);
+    self->bound = 1;
+    self->dirty = 1;
+    Py_RETURN_NONE;
 }
 
 /* the kernel holds the Python program's closures, whose globals hold the monitor, which holds the
    kernel: a cycle, so the type takes part in the garbage collector (else every monitor leaks) */
 #define KERNEL_OBJECTS(DO) \
-    DO(self->py_update); DO(self->py_step); DO(self->py_state); DO(self->t_prev); \
+    DO(self->binder); DO(self->py_update); DO(self->py_step); DO(self->py_state); DO(self->t_prev); \
     for (int i = 0; i < NS; i++) DO(self->key[i]); \
     for (int i = 0; i < 5; i++) DO(self->cell[i]); \
     for (int i = 0; i < NW; i++) { \
@@ -1103,6 +1181,7 @@ static PyMethodDef Kernel_methods[] = {
      "many(times, columns, out, start) -> index: update_many's loop, natively, up to the first hand-over"},
     {"finish", (PyCFunction)Kernel_finish, METH_NOARGS,
      "finish() -> [(t_k, robustness)] | None: OnlineMonitor.finish, natively (None: not in C)"},
+    {"bind", (PyCFunction)Kernel_bind, METH_VARARGS, "attach the Python program (see Kernel_bind)"},
     {"to_py", (PyCFunction)Kernel_to_py, METH_NOARGS, "write the state into the Python program"},
     {"from_py", (PyCFunction)Kernel_from_py, METH_NOARGS, "take the state from the Python program"},
     {"state", (PyCFunction)Kernel_state, METH_NOARGS, "(samples, t0, t_prev, closed)"},
