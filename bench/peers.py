@@ -17,7 +17,10 @@ column "stlc api"), sentil ``Monitor(..., Config(TimeMode.Discrete)).robustness_
 run), tidystl ``robustness`` on a prepared ``Signal``, rtamt ``StlDiscreteTimeSpecification.evaluate``.
 "hand" is a hand-vectorised numpy/scipy evaluation of the same signal (``scipy.ndimage`` filters for
 the windows; for until the doubling scan in a few lines of numpy). Online: one ``update`` per sample
-(stlc, sentil, mstlo), and stlc's ``update_many`` over the whole trace; per sample = a run's time / N.
+(stlc, sentil, mstlo), and stlc's ``update_many`` over the whole trace; per sample = a run's time / N
+(the monitor's construction and stlc's ``finish()`` included). Times are process CPU time over
+interleaved rounds (:func:`interleaved`): on this shared machine, wall-clock blocks of one tool's runs
+moved medians by up to 2x between runs.
 
 Every value is compared with stlc's before timing; where a peer's semantics differ only the samples
 where both are defined are compared, as printed per cell: mstlo's delayed monitor emits only samples
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import platform
 import signal as unix_signal
 import sys
@@ -186,7 +190,8 @@ def agreement(theirs, ours):
 
 
 def offline_table(sizes, repeat, limit):
-    print(f"\n### Offline: whole robustness signal, median / p95 over up to {repeat} runs\n")
+    print(f"\n### Offline: whole robustness signal, CPU time, median / p95 over {repeat} interleaved rounds "
+          f"(a peer slower than 0.5 s a run: fewer runs, on its own)\n")
     print("| formula | N | stlc median | stlc p95 | stlc api | hand numpy/scipy | stlc / hand | peer | peer median "
           "| peer p95 | peer / stlc | samples equal |")
     print("|" + "---|" * 12)
@@ -200,33 +205,53 @@ def offline_table(sizes, repeat, limit):
             assert np.array_equal(ours, doc.robustness("phi", sig, 1.0, check_horizon=False))
             hand = HAND[name](sig["x"], sig["y"])
             assert np.array_equal(ours, hand), f"hand {name} N={n}"
-            st = median_p95(timed(partial(ev, sig, check_horizon=False), repeat))
-            api = median_p95(timed(partial(doc.robustness, "phi", sig, 1.0, check_horizon=False), repeat))
-            ht = median_p95(timed(partial(HAND[name], sig["x"], sig["y"]), repeat))
-            rows = []
+            fast = {"stlc": (partial(ev, sig, check_horizon=False),),
+                    "api": (partial(doc.robustness, "phi", sig, 1.0, check_horizon=False),),
+                    "hand": (partial(HAND[name], sig["x"], sig["y"]),)}
+            rows, slow, equal, order = {}, {}, {}, []
             for peer, (run, compare) in offline_runners(name, sig, n).items():
+                order.append(peer)
                 key = (peer, name)
                 if key in per_sample and per_sample[key] * n > limit:
-                    rows.append(f"{peer} | skipped (projected {per_sample[key] * n:.0f} s) | — | — | —")
+                    rows[peer] = f"{peer} | skipped (projected {per_sample[key] * n:.0f} s) | — | — | —"
                     continue
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 try:
                     with deadline(limit):
                         theirs = run()
                 except TimeoutError:
                     per_sample[key] = np.inf
-                    rows.append(f"{peer} | > {limit:.0f} s (stopped) | — | > {limit / st[0]:.0f} | —")
+                    rows[peer] = None   # filled below, against stlc's median
                     continue
-                first = time.perf_counter() - t0
-                equal = agreement(*compare(theirs, ours))
-                more = max(0, min(repeat, int(2.0 / max(first, 1e-9)))) - 1
-                pt = median_p95([first, *timed(run, more)])
-                per_sample[key] = pt[0] / n
-                rows.append(f"{peer} | {fmt_time(pt[0])} | {fmt_time(pt[1])} | {pt[0] / st[0]:.2f} | {equal}")
-            for i, row in enumerate(rows or ["— | — | — | — | —"]):
+                first = time.process_time() - t0
+                equal[peer] = agreement(*compare(theirs, ours))
+                if first < 0.5:
+                    fast[peer] = (run,)
+                else:
+                    slow[peer] = [first] + [t for t in _cpu_times(run, max(0, min(repeat, int(2.0 / first)) - 1))]
+            times = {**interleaved(fast, repeat), **slow}
+            st, api, ht = (median_p95(times[k]) for k in ("stlc", "api", "hand"))
+            for peer in order:
+                if peer in times:
+                    pt = median_p95(times[peer])
+                    per_sample[(peer, name)] = pt[0] / n
+                    rows[peer] = f"{peer} | {fmt_time(pt[0])} | {fmt_time(pt[1])} | {pt[0] / st[0]:.2f} | {equal[peer]}"
+                elif rows[peer] is None:
+                    rows[peer] = f"{peer} | > {limit:.0f} s (stopped) | — | > {limit / st[0]:.0f} | —"
+            for i, row in enumerate([rows[p] for p in order] or ["— | — | — | — | —"]):
                 head = (f"| {name} | {n:.0e} | {fmt_time(st[0])} | {fmt_time(st[1])} | {fmt_time(api[0])} "
                         f"| {fmt_time(ht[0])} | {st[0] / ht[0]:.2f} | ") if i == 0 else "| | | | | | | | "
                 print(head + row + " |", flush=True)
+
+
+def _cpu_times(run, k):
+    """``k`` CPU times of ``run`` in a row (a slow peer: its first run was the warm-up)."""
+    out = []
+    for _ in range(k):
+        t = time.process_time()
+        run()
+        out.append(time.process_time() - t)
+    return out
 
 
 def hand_table(sizes, repeat):
@@ -344,24 +369,49 @@ def online_runners(name, sig, n):
     return out, offline
 
 
+def interleaved(runners, rounds):
+    """``{tool: [CPU seconds per run]}``: ``rounds`` rounds, each tool once a round in a rotated order.
+    A round starts with a collection; each timed run follows an untimed one of the same tool (warm
+    caches, as in a loop of calls: a run right after another tool's, or after the collection's walk of
+    the heap, measured 2-5x slower at N = 1e3) and runs with the collector off (no tool pays for
+    another's garbage). Process CPU time: what this shared machine gives to other processes is not
+    counted (every peer here runs on one thread: its CPU time is its wall time, alone)."""
+    tools = list(runners)
+    times = {tool: [] for tool in tools}
+    for r in range(rounds):
+        gc.collect()
+        for tool in tools[r % len(tools):] + tools[:r % len(tools)]:
+            run = runners[tool][0]
+            run()
+            gc.disable()
+            try:
+                t = time.process_time()
+                run()
+                times[tool].append(time.process_time() - t)
+            finally:
+                gc.enable()
+    return times
+
+
 def online_table(sizes, repeat):
-    print(f"\n### Online: mean time per sample of a run, median / p95 over {repeat} runs\n")
+    print(f"\n### Online: CPU time per sample of a whole run (monitor built, every sample fed, finished), "
+          f"median / p95 over interleaved rounds ({repeat} at N = 1e5, more at smaller N)\n")
     print("| formula | N | tool | per sample median | p95 | tool / stlc update | tool / stlc native | samples equal |")
     print("|" + "---|" * 8)
     for name in FORMULAS:
         for n in sizes:
             sig = signals(n)
             runners, offline = online_runners(name, sig, n)
-            base = native = None
-            for tool, (run, values) in runners.items():
-                equal = agreement(*values(run(), offline))
-                times = [t / n for t in timed(run, repeat)]
-                med, p95 = median_p95(times)
-                base = med if base is None else base
-                native = med if tool == "stlc update, native" else native
-                label = f"{name} (body)" if name == "b" else name
-                print(f"| {label} | {n:.0e} | {tool} | {med * 1e6:.2f} µs | {p95 * 1e6:.2f} µs | {med / base:.2f} "
-                      f"| {f'{med / native:.2f}' if native else '-'} | {equal} |", flush=True)
+            equal = {tool: agreement(*values(run(), offline)) for tool, (run, values) in runners.items()}
+            rounds = max(repeat, int(repeat * 100_000 / n) // 4)   # ~ the same total time at every N
+            times = interleaved(runners, rounds)
+            base = median_p95(times["stlc update"])[0]
+            native = median_p95(times["stlc update, native"])[0]
+            label = f"{name} (body)" if name == "b" else name
+            for tool in runners:
+                med, p95 = (t / n for t in median_p95(times[tool]))
+                print(f"| {label} | {n:.0e} | {tool} | {med * 1e6:.2f} µs | {p95 * 1e6:.2f} µs | {med * n / base:.2f} "
+                      f"| {med * n / native:.2f} | {equal[tool]} |", flush=True)
 
 
 def main(argv=None) -> int:
@@ -369,7 +419,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sizes", type=int, nargs="*", default=[1_000, 10_000, 100_000])
     parser.add_argument("--hand-sizes", type=int, nargs="*", default=[100_000, 1_000_000])
     parser.add_argument("--repeat", type=int, default=21)
-    parser.add_argument("--online-repeat", type=int, default=3)
+    parser.add_argument("--online-repeat", type=int, default=7, help="rounds at N = 1e5 (more at smaller N)")
     parser.add_argument("--limit", type=float, default=20.0, help="skip a peer above this projected time per run (s)")
     parser.add_argument("--skip-online", action="store_true")
     parser.add_argument("--online-only", action="store_true", help="only the online table")

@@ -90,8 +90,8 @@ signal, E411 a non-numeric value, E412 a non-finite value, E402 a term undefined
 
 Compiled to C: ``OnlineMonitor(..., native=True)`` (:mod:`stlc.online.native`) runs ``update``,
 ``step`` and ``update_many`` as a CPython extension generated from the same nodes, with the same float
-operations (the same bits); the first time stamp, every error and every other method hand the state to
-the Python program and take it back. It needs a C compiler and Python's headers (else a warning and the Python program); the
+operations (the same bits), and ``finish`` for a spec of windows, ``until[0, b]`` and connectives;
+every error and every other method hand the state to the Python program (built then) and take it back. It needs a C compiler and Python's headers (else a warning and the Python program); the
 first monitor of a spec compiles it (about a second, cached on disk).
 
 Blocks of samples: :meth:`OnlineMonitor.update_many` feeds ``n`` samples at once and returns exactly

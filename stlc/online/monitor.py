@@ -296,7 +296,7 @@ class OnlineMonitor:
             if self._native is None:
                 self._many(stamps, cols, out)
                 return out
-            # the C loop; a sample it hands over (the first stamp, an error) is fed to update
+            # the C loop; a sample it hands over (an error, a numpy first stamp) is fed to update
             i = self._native.many(stamps, cols, out, 0)
             while i < n:
                 out += self.update(stamps[i], {s: c[i] for s, c in zip(self.signals, cols)})

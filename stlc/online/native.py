@@ -15,14 +15,23 @@ Windows, delay lines and connectives run in C on C arrays, ``f until[0, b] g`` (
 called from C (their state lives in those objects).
 
 ``update_many`` runs the same fast path in one C loop over the block (no numpy blocks, no call per
-sample), feeding a sample it hands over to ``update``. Only the *fast path* is C: a sample on the time grid (or ``t = None``), every signal a finite number
-(below), no predicate NaN, the monitor not finished and its lists not left lazy by a numpy block.
-Anything else -- the first time stamp, every error, a lazy block -- copies the state into the Python
-program (:c:func:`to_py`), runs the Python ``update`` on the sample, and takes the state back
-(:c:func:`from_py`), so errors, messages and corner cases are the Python program's own. The C side owns
-the state while it runs: the Python closures' cells and lists are a copy, written when the C side has
-moved (``dirty``) and before any Python code of the monitor reads them (:meth:`OnlineMonitor.finish`,
-``update_many``, whole-trace runs).
+sample), feeding a sample it hands over to ``update``. ``finish`` is C too (:meth:`NativeProgram.finish`:
+each node's owed tail from the kernel's arrays, as :meth:`OnlineMonitor._finish` computes it) unless
+the spec has an operator the C calls. Only the *fast path* is C: a sample on the time grid (or
+``t = None``; the first stamp sets ``t_0`` in C when it is a float or an int), every signal a finite
+number (below), no predicate NaN, the monitor not finished. Anything else -- every error, a numpy
+scalar as the first stamp -- copies the state into the Python program (:c:func:`to_py`), runs the
+Python ``update`` on the sample, and takes the state back (:c:func:`from_py`), so errors, messages and
+corner cases are the Python program's own. The C side owns the state while it runs: the Python
+closures' cells and lists are a copy, written when the C side has moved (``dirty``) and before any
+Python code of the monitor reads them (a Python ``finish``, whole-trace runs, ``buffer_sizes``).
+
+A monitor starts from the kernel's own fresh state (``Kernel(keys, externs, binder)``: what the Python
+program's factory starts from). The Python program (closures, operator objects, the cells the state is
+copied through) is built only when first needed -- the kernel calls ``binder``, which builds it and
+attaches it with ``Kernel.bind`` -- so a stream that never hands a sample over never builds it: a
+monitor costs ~20 us to construct (~0.1 ms with the program). A spec whose C calls Python operators
+(``since``, ``until[a > 0, b]``, realtime windows) builds and binds it at once.
 
 Values (and time stamps) are read as C doubles, ``float(v)``, as the offline monitor reads a trace:
 ``float``, ``int`` and numpy's scalars (so a ``numpy.float32`` signal is float64 arithmetic here, float32

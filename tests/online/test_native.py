@@ -182,6 +182,31 @@ def test_native_finish_runs_in_c_unless_a_python_operator_is_in_the_spec(doc, na
         mon.update(n * DT, {"x": 0.0, "y": 0.0})
 
 
+def test_a_clean_native_stream_never_builds_the_python_program(doc):
+    """The first stamp sets t_0 in C and finish is C: a monitor fed clean samples from its first stamp to
+    its end builds no Python program (the kernel's fresh state is the program's start); the first error
+    builds it, with the state copied in, and the stream goes on with the same values as the Python
+    program's (the sessions above compare every other path)."""
+    rng = np.random.default_rng(4)
+    n = 40
+    rows = [{"x": float(v), "y": float(w)} for v, w in rng.normal(size=(n, 2))]
+    clean, python = doc.online("wide", DT, native=True), doc.online("wide", DT)
+    got = [clean.update(0.25 + j * DT, row) for j, row in enumerate(rows)] + [clean.finish()]
+    assert "_run" not in vars(clean)
+    assert got == [python.update(0.25 + j * DT, row) for j, row in enumerate(rows)] + [python.finish()]
+    broken, python = doc.online("wide", DT, native=True), doc.online("wide", DT)
+    for mon in (broken, python):
+        mon.update(1.0, rows[0])
+        with pytest.raises(TraceError, match="E602"):
+            mon.update(1.2, rows[1])
+    assert "_run" in vars(broken)
+    assert [broken.update(1.0 + j * DT, r) for j, r in enumerate(rows[1:], 1)] + [broken.finish()] == \
+        [python.update(1.0 + j * DT, r) for j, r in enumerate(rows[1:], 1)] + [python.finish()]
+    numpy_stamp = doc.online("wide", DT, native=True)   # numpy's arithmetic decides t_0: the Python program
+    assert numpy_stamp.update(np.float64(0.25), rows[0]) == [] and "_run" in vars(numpy_stamp)
+    assert numpy_stamp.time_of(0) == 0.25
+
+
 def test_native_realtime_windows_are_called_from_c(doc):
     rng = np.random.default_rng(3)
     ops = session(rng, 120)
