@@ -181,9 +181,19 @@ class Evaluator:
         # a signal to copy away): only its shape is checked
         self._fresh_root = any(i == self._root and kernel and isinstance(node, (ir.And, ir.Or, *WINDOWS))
                                for (i, _, node, _), kernel in zip(self._steps, kernels))
-        self._steps = [(i, kernel or _chain(apply, node), kids, node in maybe,
-                        tuple(k for k in set(kids) if last_use[k] == s and k not in keep))
-                       for s, ((i, apply, node, kids), kernel) in enumerate(zip(self._steps, kernels))]
+        # a two-operand and/or writes into its first operand where that is a fresh array of this call
+        # (the value of an arithmetic, negation or and/or kernel, which always allocates) read by no
+        # later step: one allocation less, its page faults at N = 1e5-1e6 ~a third of a pass
+        fresh = {i for (i, _, node, _), kernel in zip(self._steps, kernels)
+                 if kernel and isinstance(node, (ir.BinOp, ir.Neg, ir.Not, ir.And, ir.Or))}
+        steps = []
+        for s, ((i, apply, node, kids), kernel) in enumerate(zip(self._steps, kernels)):
+            done = tuple(k for k in set(kids) if last_use[k] == s and k not in keep)
+            if kernel and isinstance(node, (ir.And, ir.Or)) and len(kids) == 2 and kids[0] in fresh \
+                    and kids[0] in done and kids.count(kids[0]) == 1:
+                kernel = _into_first(np.minimum if isinstance(node, ir.And) else np.maximum)
+            steps.append((i, kernel or _chain(apply, node), kids, node in maybe, done))
+        self._steps = steps
         self._check_output = type(semantics) is not Standard   # Standard: no NaN but from a term
         self._normalise_zero = self._check_output or spec.formula in may_be_negative_zero(spec.nodes, self.params)
         self._min_length = spec.horizon + 1 if math.isfinite(spec.horizon) else 0   # E403 below it
@@ -330,6 +340,17 @@ def standard_kernel(node: ir.Node, apply: Callable):
     if kind is not None:
         return _window_kernel(node, apply, kind)
     return None
+
+
+def _into_first(ufunc):
+    """``ufunc(a, b)`` written into ``a`` when ``a`` is a float64 array that ``b`` broadcasts into
+    (the caller owns ``a``); else a fresh result, as the plain kernel."""
+    def run(lowering, a, b):
+        if type(a) is np.ndarray and a.dtype == _F64 and \
+                (type(b) is float or (type(b) is np.ndarray and b.shape == a.shape)):
+            return ufunc(a, b, out=a)
+        return ufunc(a, b)
+    return run
 
 
 def _fold(ufunc, args):

@@ -33,7 +33,12 @@ SPECS = "signal x, y, z\n" + "".join(
 spec many = (x > 0) and (y < 0.5) and not (z > 1) and eventually[1, 3] (x + y > 0)
 spec anyof = (x > 0) or (-y > 0.5) or always[2, 4] (z * x < 1) or (x > y)
 spec nested = always[0, 4] (eventually[2, 6] (x > 0) or historically[1, 3] (y < 0)) and once[0, 2] (z > -1)
+spec pair = (x - y > 0) and (z < 1)
+spec pairs = ((x > y) or (z * x < 1)) and ((y + z > 0) or not (x > 0.5))
+spec shared = (x - y > 0) and ((x - y > 0) or (z < 0))
+spec scalar = (x - 1 > 0) or (2 > 1)
 """
+IN_PLACE = ["pair", "pairs", "shared", "scalar"]   # a two-operand and/or written into a fresh first operand
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +103,7 @@ def test_windows_equal_their_definition(no_chain):
                 np.testing.assert_array_equal(rows[i], by_slices(term, kind, lo, hi), err_msg=f"{name} n={n} row {i}")
 
 
-@pytest.mark.parametrize("name", [*WINDOWS, "many", "anyof", "nested"])
+@pytest.mark.parametrize("name", [*WINDOWS, "many", "anyof", "nested", *IN_PLACE])
 def test_bits_equal_the_lowering_walk(doc, name):
     ev = doc.compiled(name, DT).evaluator()
     for n, batch in [(1, ()), (6, ()), (13, (2,)), (57, ())]:
@@ -123,6 +128,21 @@ def test_a_result_never_aliases_a_signal(doc):
         out = other.compiled(name, DT).evaluator()(sig)
         assert not any(np.shares_memory(out, v) for v in sig.values())
     np.testing.assert_array_equal(other.compiled("r", DT).evaluator()(sig), [1.0, 3.0, 0.0])
+
+
+@pytest.mark.parametrize("name", IN_PLACE)
+def test_an_and_written_in_place_leaves_the_signals_alone(doc, name):
+    """The in-place and/or writes only into an array the call allocated: the signals (1-D and
+    batched, and a 1-D one beside batched ones) are unchanged, and a second call gives the same bits."""
+    ev = doc.compiled(name, DT).evaluator()
+    assert any("_into_first" in step[1].__qualname__ for step in ev._steps)   # planned in place
+    for sig in (trace(40, 5), trace(40, 6, (3,)), {**trace(40, 7, (3,)), "z": trace(40, 8)["z"]}):
+        before = {k: v.copy() for k, v in sig.items()}
+        first = ev(sig, check_horizon=False)
+        for k, v in sig.items():
+            np.testing.assert_array_equal(v, before[k])
+        np.testing.assert_array_equal(ev(sig, check_horizon=False), first)
+        np.testing.assert_array_equal(first, walk(doc, name, sig))
 
 
 def test_other_semantics_keep_the_chain(doc):
