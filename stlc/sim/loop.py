@@ -17,6 +17,7 @@ trace every ``trace_dt`` from the start of walking (the signals of ``specs/loco/
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from collections import deque
 from typing import Optional
@@ -32,10 +33,16 @@ from .planner import GRAVITY
 from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
+from .fastloop import DONE, TAIL, walk_kernel
+from .passivity import _WALK_MODES
 from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
 
 __all__ = ["ClosedLoop"]
+
+#: the passivity controller's walking contact modes and their numbers in the kernel
+_WALK_KEYS = tuple(_WALK_MODES)
+_KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -115,6 +122,8 @@ class ClosedLoop(StartupPhases):
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
         self._rel_ends = [e.tolist() for e in plant.rel_ends]
         self._td_plan, self._td_T, self._td_half = None, 0.0, 0.0  # touchdown: the plan whose step time _td_T holds
+        # walking ticks in C where the controller allows (stlc.sim.fastloop; the same numbers; STLC_SIM_KERNEL=0: Python)
+        self.fast = os.environ.get("STLC_SIM_KERNEL", "1") != "0"
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
@@ -332,6 +341,10 @@ class ClosedLoop(StartupPhases):
             self.push(t)
         self._control(self.d, self.cmd)
         self._step2(self.m, self.d)
+        return self._tail(k)
+
+    def _tail(self, k) -> bool:
+        """The part of tick ``k`` after the physics step: touchdown, fall check, trace, frames."""
         # touchdown's first test (the first half of a step cannot end it) made here: it runs every tick
         if self.swing_ref is not None and (self.plan is not self._td_plan or self.d.time - self.t_td > self._td_half) \
                 and not self.touchdown():
@@ -350,6 +363,55 @@ class ClosedLoop(StartupPhases):
             self.render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
         return True
 
+    def _kernel_ready(self) -> bool:
+        """Whether the walking kernel can take the next tick: walking, a plan, no replan due, the controller
+        bound to this ``MjData`` in a walking contact mode."""
+        wbc = self.wbc
+        return (self.swing_ref is not None and self.plan is not None and not self.replan_due
+                and wbc._data is self.d and wbc._key in _KEYS and (wbc._proj_key is None or wbc._proj_key in _KEYS))
+
+    def _kernel_run(self, kernel, k, k1, stop_every, pbar_every):
+        """Ticks ``k`` .. in the kernel; returns (next tick, event) (:mod:`stlc.sim.fastloop`)."""
+        wbc, plan, cfg = self.wbc, self.plan, self.cfg
+        if plan is not self._td_plan:  # touchdown()'s conversion of the planned step time, made here
+            T_plan = float(plan.step_durations[0])
+            self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
+        I, D = kernel.I, kernel.D
+        stance = self.stance
+        swing = 1 - stance
+        push = cfg.push
+        push_armed = push is not None and self.push_time is None
+        ref = self.swing_ref
+        rel = self._rel_ends[swing]
+        f0 = plan.footholds[0]
+        sf = self.stance_foot
+        pend = self.pending
+        I[1:] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], -1 if wbc._proj_key is None else _KEYS[wbc._proj_key],
+                 wbc.n_fail, 1, stance, 1 if pend else 0, 0, getattr(plan, "swing_path", None) is not None,
+                 push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
+                 self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every, self.trace_every,
+                 0 if cfg.trace_from_start else self.walk_k, stop_every, pbar_every, wbc.solve_times is not None, 0)
+        D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
+                float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
+                push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0], *ref._p0[1],
+                ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], 0.0, 0.0, 0.0, 0.0, self.r,
+                cfg.touchdown_force, cfg.touchdown_force_late)
+        cmd = self.cmd
+        mx = cmd.max_normal
+        kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
+                              swing == LEFT, swing == RIGHT, stance == LEFT, stance == LEFT, stance == RIGHT,
+                              stance == RIGHT)
+        k_next = kernel._run(*kernel._args, k, k1)
+        wbc._tick, wbc._tick_law = int(I[1]), int(I[2])
+        wbc._key = _WALK_KEYS[int(I[3])]
+        wbc._proj_key = None if I[4] < 0 else _WALK_KEYS[int(I[4])]
+        wbc.n_fail = int(I[5])
+        wbc.last_status = "ok" if I[6] else "non-finite torque"
+        wbc._t_cmd = float(D[0])
+        if I[23]:
+            wbc.solve_times.extend(kernel.times[:I[23]].tolist())
+        return k_next, int(I[0])
+
     def run(self, start: int = 0, stop=None, stop_every: int = 500) -> RunResult:
         """Ticks ``start`` .. the end (``start`` > 0: a loop copied after tick ``start - 1``, see
         :class:`stlc.sim.fork.PushFork`; wall and CPU time, and so the real-time factor, cover only
@@ -366,15 +428,34 @@ class ClosedLoop(StartupPhases):
             except ImportError:
                 pbar = None
         wall0, cpu0, sim0 = _time.perf_counter(), _time.process_time(), self.d.time
+        n_total, kernel = self.n_total, walk_kernel(self) if self.fast else None
         try:
-            for k in range(start, self.n_total):
-                if not self.tick(k):
+            k = start
+            while k < n_total:
+                if kernel is not None and self.phase == "walk" and self._kernel_ready():
+                    # walking ticks in C (stlc.sim.fastloop) until one needs Python: its head (the whole
+                    # tick here) or its tail (after the kernel's physics step)
+                    k_next, event = self._kernel_run(kernel, k, n_total, stop_every if stop is not None else 0,
+                                                     2000 if pbar is not None else 0)
+                    if event == DONE:
+                        k = k_next
+                        continue
+                    if event == TAIL:
+                        k = k_next - 1
+                        more = self._tail(k)
+                    else:
+                        k = k_next
+                        more = self.tick(k)
+                else:
+                    more = self.tick(k)
+                if not more:
                     break
                 if stop is not None and k % stop_every == 0 and stop(self):
                     self.stopped_at = self.d.time
                     break
                 if pbar is not None and k % 2000 == 0 and k:
                     pbar.update(1.0)
+                k += 1
             wall = _time.perf_counter() - wall0 - self.render_time
             cpu = _time.process_time() - cpu0 - self.render_time
             if self.remote is not None:  # the child's solve times and stats, and its CPU time

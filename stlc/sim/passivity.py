@@ -249,12 +249,16 @@ class PassivityController:
             fns = {"law": self._built("law", lambda: build_law(model, idx, g, self._consts))}
             fns.update({mode: self._built(mode, lambda mode=mode: build_maps(model, idx, g, self._consts, *mode))
                         for mode in _WALK_MODES})
+            so = None
             if compiled:
-                c_fns = compile_functions(list(fns.values()))
+                c_fns, so = compile_functions(list(fns.values()), with_path=True)
                 if c_fns is not None:
                     fns = dict(zip(fns, c_fns))
             built[("compiled", compiled) + self._fkey] = fns
+            built[("library", compiled) + self._fkey] = so
         self._fns = fns
+        # the compiled law's and maps' library (None: the virtual machine), for stlc.sim.fastloop's kernel
+        self._fns_library = built.get(("library", compiled) + self._fkey)
         self._law_fn = fns["law"]
         self._maps = {}  # (stance, sw) -> [casadi function of the maps, its bound evaluator]
         self._ncol = 2 * nv + N_Z

@@ -315,10 +315,11 @@ def build_maps(model, idx, gains, consts: dict, stance: tuple, sw: int):
 COMPILE_FLAGS = ("-O2", "-ffp-contract=off")
 
 
-def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
+def compile_functions(functions, flags: tuple = COMPILE_FLAGS, with_path: bool = False):
     """The casadi ``functions`` compiled to C in one shared library, loaded back as ``casadi.external``
     functions (same names, inputs and outputs), or None when no C compiler works or the cache is not
-    writable (the caller keeps the virtual machine).  Cached by the hash of the generated source
+    writable (the caller keeps the virtual machine); ``with_path``: (functions, the library's path) or
+    (None, None).  Cached by the hash of the generated source
     (:func:`stlc.ccache.cached_library`, as the STL-MPC's NLP).
 
     Why: the casadi VM interprets an MX graph node by node; compiled, the same operations in the same
@@ -344,9 +345,10 @@ def compile_functions(functions, flags: tuple = COMPILE_FLAGS):
         except CompileError as exc:
             say(f"compiling the passivity controller failed ({exc}); using the casadi virtual machine (the "
                 "same numbers, slower)")
-            return None
+            return (None, None) if with_path else None
     try:
-        return [ca.external(f.name(), so) for f in functions]
+        fns = [ca.external(f.name(), so) for f in functions]
     except RuntimeError as exc:  # e.g. a damaged library in the cache: the virtual machine, said once
         say(f"loading the compiled passivity controller {so} failed ({exc}); using the casadi virtual machine")
-        return None
+        return (None, None) if with_path else None
+    return (fns, so) if with_path else fns
