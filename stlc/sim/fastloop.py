@@ -33,18 +33,21 @@ HEAD, TAIL, DONE = 1, 2, 3
 #: the kernel's integer state and inputs (one int64 array), in order
 _I = ("event", "tick", "tick_law", "key", "proj_key", "n_fail", "last_ok", "stance", "has_pending",
       "replan_due", "path", "push_armed", "push_after_ok", "push_started", "push_on", "walk_k", "n_walk",
-      "plan_every", "trace_every", "anchor", "stop_every", "pbar_every", "timing", "n_times")
+      "plan_every", "trace_every", "anchor", "stop_every", "pbar_every", "timing", "n_times", "startup",
+      "phase_end", "trace", "fall_done", "n_err", "leg_contacts", "n_settle")
 #: the double inputs (one float64 array)
 _D = ("t_cmd", "t_td", "next_pending", "T", "td_half", "fx", "fy", "com_height", "sf0", "sf1", "w2",
       "push_phaseT", "push_end", "x0", "y0", "z0", "x1", "y1", "z1", "h", "z_end", "v_down",
-      "rx00", "ry00", "rx01", "ry01", "rx10", "ry10", "rx11", "ry11", "r", "td_force", "td_force_late")
+      "rx00", "ry00", "rx01", "ry01", "rx10", "ry10", "rx11", "ry11", "r", "td_force", "td_force_late",
+      "fall_height", "fall_tilt", "H")
 #: the constants bound once (a second float64 array) and the pointers (an array of addresses)
 _C = ("dt", "hl0", "hl1", "hl2", "hl3", "damp0", "tmax0", "gear0")  # damp, tmax, gear: 10 each from their offset
 _P = ("m", "d", "step1", "step2", "subtree_vel", "jac", "full_m", "contact_force", "law", "maps0", "maps1", "maps2",
-      "par", "st", "st_out", "check", "tau", "Jraw", "Jeq", "M", "pts", "ax4", "Mbig", "B", "times", "ints")
+      "par", "st", "st_out", "check", "tau", "Jraw", "Jeq", "M", "pts", "ax4", "Mbig", "B", "times", "err_h", "err_ori", "geom_leg",
+      "is_foot")
 #: small integer constants (a third, int64 array)
 _K = ("nv", "cmd_every", "proj_every", "i_tc", "g0", "g1", "g2", "g3", "body0", "body1", "geom_l", "geom_r",
-      "act0")  # act: 10 dof indices from act0
+      "floor", "pelvis", "act0")  # act: 10 dof indices from act0
 
 IX = {n: i for i, n in enumerate(_I)}
 DX = {n: i for i, n in enumerate(_D)}
@@ -82,6 +85,26 @@ static double foot_force(const mjModel* m, const mjData* d, cforce_t cf, int g) 
     }
   }
   return tot;
+}
+
+/* CassiePlant.fall_check where it finds nothing (1, the leg-leg contacts in *n), else 0 (Python's tail
+   redoes it: it raises or declares the fall); tilt is CassiePlant.tilt */
+static int fall_ok(const mjModel* m, const mjData* d, const double* D, const long long* leg, const long long* is_foot,
+                   int floor, double tilt, long long* n) {
+  if (d->warning[mjWARN_BADQACC].number > 0) return 0;
+  for (int i = 0; i < m->nq; i++) if (!(fabs(d->qpos[i]) <= 1e300)) return 0;  /* Python sums them: no doubt */
+  for (int i = 0; i < m->nv; i++) if (!(fabs(d->qvel[i]) <= 1e300)) return 0;
+  if (d->qpos[2] < D[X_fall_height]) return 0;
+  if (tilt > D[X_fall_tilt]) return 0;
+  long long c = 0;
+  for (int i = 0; i < d->ncon; i++) {
+    int g1 = d->contact[i].geom[0], g2 = d->contact[i].geom[1];
+    if (g1 < 0 || g2 < 0) return 0;
+    if ((g1 == floor && !is_foot[g2]) || (g2 == floor && !is_foot[g1])) return 0;
+    if (leg[g1] >= 0 && leg[g2] >= 0 && leg[g1] != leg[g2]) c++;
+  }
+  *n = c;
+  return 1;
 }
 
 /* SwingRef.__call__ without a swing path, then the command and the latch (_take_cmd) into par[0:27] */
@@ -162,8 +185,14 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
   for (k = k0; k < k1; k++) {
     double t = (double)k * dt;
     int is_build = tick % cmd_every == 0;
-    /* the head: what tick() and walk_tick() would do in Python before the step */
-    if (k - I[I_walk_k] >= I[I_n_walk]
+    /* the head: what tick() and walk_tick() would do in Python before the step; in the start-up phases
+       (settle, lean, launch) every command build and the phase changes are Python's */
+    if (I[I_startup]) {
+      if (is_build || k >= I[I_phase_end]) {
+        I[I_event] = HEAD;
+        break;
+      }
+    } else if (k - I[I_walk_k] >= I[I_n_walk]
         || (I[I_has_pending] && D[X_next_pending] <= t + 1e-12)
         || I[I_replan_due] || (k % I[I_plan_every] == 0 && !I[I_has_pending])
         || (is_build && I[I_path])
@@ -223,11 +252,27 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
     /* the tail: touchdown's force test, then the ticks that Python's tail must see */
     int tail = 0;
     double t_in = d->time - D[X_t_td];
-    if (t_in > D[X_td_half]) {
+    if (!I[I_startup] && t_in > D[X_td_half]) {
       double f = foot_force(m, d, cforce, swing_geom);
       if (f > ((t_in < D[X_T]) ? D[X_td_force] : D[X_td_force_late])) tail = 1;
     }
-    if (k % 10 == 0 || (k - I[I_anchor]) % I[I_trace_every] == 0
+    I[I_fall_done] = 0;
+    if (!tail && k % 10 == 0) {  /* ClosedLoop.check_fall */
+      double r22 = d->xmat[9 * K[K_pelvis] + 8];
+      double m1 = (r22 < 1.0) ? r22 : 1.0;  /* math.acos(max(-1.0, min(1.0, r22))) */
+      double tilt = acos((m1 > -1.0) ? m1 : -1.0);
+      long long n = 0;
+      if (fall_ok(m, d, D, (const long long*)P[P_geom_leg], (const long long*)P[P_is_foot], (int)K[K_floor], tilt, &n)) {
+        if (k >= I[I_n_settle]) {
+          ((double*)P[P_err_h])[I[I_n_err]] = d->subtree_com[3 * K[K_pelvis] + 2] - D[X_H];
+          ((double*)P[P_err_ori])[I[I_n_err]] = tilt;
+          I[I_n_err]++;
+        }
+        I[I_leg_contacts] += n;
+        I[I_fall_done] = 1;
+      } else tail = 1;
+    }
+    if ((I[I_trace] && (k - I[I_anchor]) % I[I_trace_every] == 0)
         || (I[I_stop_every] && k % I[I_stop_every] == 0) || (I[I_pbar_every] && k % I[I_pbar_every] == 0))
       tail = 1;
     if (tail) {
@@ -355,13 +400,17 @@ class WalkKernel:
         self.C[5:15] = wbc.damping
         self.C[15:25] = wbc._tau_max
         self.C[25:35] = idx.gear
+        plant = loop.plant
         self.K = np.array([m.nv, wbc.cmd_every, wbc.proj_every, wbc._i_tc, *wbc._g4, *idx.foot_body, *idx.foot_geom,
-                           *idx.act_dof], dtype=np.int64)
+                           plant.floor_id, plant.idx.pelvis, *idx.act_dof], dtype=np.int64)
+        self.err_h, self.err_ori = np.zeros(n // 10 + 2), np.zeros(n // 10 + 2)
+        self.geom_leg = np.ascontiguousarray(plant.geom_leg, dtype=np.int64)
+        self.is_foot = np.array([g in plant.foot_geoms for g in range(m.ngeom)], dtype=np.int64)
         ptrs = [m._address, d._address, addr("mj_step1"), addr("mj_step2"), addr("mj_subtreeVel"), addr("mj_jac"),
                 addr("mj_fullM"), addr("mj_contactForce"), law.address, *(c.address for c in maps)]
         ptrs += [a.ctypes.data for a in (wbc._par, wbc._st, wbc._st_out, wbc._check, wbc._tau, wbc._Jraw, wbc._Jeq,
-                                         wbc._M, wbc._pts, wbc._ax4, wbc._Mbig, wbc._B, self.times)]
-        ptrs.append(0)
+                                         wbc._M, wbc._pts, wbc._ax4, wbc._Mbig, wbc._B, self.times, self.err_h,
+                                         self.err_ori, self.geom_leg, self.is_foot)]
         self.P = (ctypes.c_void_p * len(ptrs))(*ptrs)
         self._args = (ctypes.addressof(self.P), self.C.ctypes.data, self.K.ctypes.data, self.I.ctypes.data,
                       self.D.ctypes.data, self.sw_block.ctypes.data, 3 * int(idx.pelvis))

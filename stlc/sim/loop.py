@@ -33,7 +33,7 @@ from .planner import GRAVITY
 from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
-from .fastloop import DONE, TAIL, walk_kernel
+from .fastloop import DONE, IX, TAIL, walk_kernel
 from .passivity import _WALK_MODES
 from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
@@ -43,6 +43,7 @@ __all__ = ["ClosedLoop"]
 #: the passivity controller's walking contact modes and their numbers in the kernel
 _WALK_KEYS = tuple(_WALK_MODES)
 _KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
+_FALL_DONE, _N_ERR = IX["fall_done"], IX["n_err"]
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -343,13 +344,14 @@ class ClosedLoop(StartupPhases):
         self._step2(self.m, self.d)
         return self._tail(k)
 
-    def _tail(self, k) -> bool:
-        """The part of tick ``k`` after the physics step: touchdown, fall check, trace, frames."""
+    def _tail(self, k, fall_done=False) -> bool:
+        """The part of tick ``k`` after the physics step: touchdown, fall check (unless ``fall_done``: the
+        walking kernel's found nothing), trace, frames."""
         # touchdown's first test (the first half of a step cannot end it) made here: it runs every tick
         if self.swing_ref is not None and (self.plan is not self._td_plan or self.d.time - self.t_td > self._td_half) \
                 and not self.touchdown():
             return False
-        if k % 10 == 0 and not self.check_fall(k):
+        if k % 10 == 0 and not fall_done and not self.check_fall(k):
             return False
         # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
         cfg = self.cfg
@@ -367,40 +369,53 @@ class ClosedLoop(StartupPhases):
         """Whether the walking kernel can take the next tick: walking, a plan, no replan due, the controller
         bound to this ``MjData`` in a walking contact mode."""
         wbc = self.wbc
-        return (self.swing_ref is not None and self.plan is not None and not self.replan_due
-                and wbc._data is self.d and wbc._key in _KEYS and (wbc._proj_key is None or wbc._proj_key in _KEYS))
+        if self.phase == "walk" and (self.swing_ref is None or self.plan is None or self.replan_due):
+            return False
+        return wbc._data is self.d and wbc._key in _KEYS and (wbc._proj_key is None or wbc._proj_key in _KEYS)
 
     def _kernel_run(self, kernel, k, k1, stop_every, pbar_every):
         """Ticks ``k`` .. in the kernel; returns (next tick, event) (:mod:`stlc.sim.fastloop`)."""
         wbc, plan, cfg = self.wbc, self.plan, self.cfg
-        if plan is not self._td_plan:  # touchdown()'s conversion of the planned step time, made here
-            T_plan = float(plan.step_durations[0])
-            self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
         I, D = kernel.I, kernel.D
-        stance = self.stance
-        swing = 1 - stance
-        push = cfg.push
-        push_armed = push is not None and self.push_time is None
-        ref = self.swing_ref
-        rel = self._rel_ends[swing]
-        f0 = plan.footholds[0]
-        sf = self.stance_foot
-        pend = self.pending
-        I[1:] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], -1 if wbc._proj_key is None else _KEYS[wbc._proj_key],
-                 wbc.n_fail, 1, stance, 1 if pend else 0, 0, getattr(plan, "swing_path", None) is not None,
-                 push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
-                 self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every, self.trace_every,
-                 0 if cfg.trace_from_start else self.walk_k, stop_every, pbar_every, wbc.solve_times is not None, 0)
-        D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
-                float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
-                push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0], *ref._p0[1],
-                ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], 0.0, 0.0, 0.0, 0.0, self.r,
-                cfg.touchdown_force, cfg.touchdown_force_late)
-        cmd = self.cmd
-        mx = cmd.max_normal
-        kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
-                              swing == LEFT, swing == RIGHT, stance == LEFT, stance == LEFT, stance == RIGHT,
-                              stance == RIGHT)
+        proj = -1 if wbc._proj_key is None else _KEYS[wbc._proj_key]
+        if self.phase != "walk":  # settle, lean, launch: the kernel takes the ticks between command builds
+            end = self.n_settle if self.phase == "settle" else (
+                self.n_settle + self.n_shift if self.phase == "lean" else 1 << 62)
+            I[1:7] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1)
+            I[18:] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
+                      cfg.trace_from_start, 0, 0, 0, self.n_settle)
+            D[0] = wbc._t_cmd
+            D[-3:] = (cfg.fall_height, cfg.fall_tilt, self.H)
+        else:
+            if plan is not self._td_plan:  # touchdown()'s conversion of the planned step time, made here
+                T_plan = float(plan.step_durations[0])
+                self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
+            stance = self.stance
+            swing = 1 - stance
+            push = cfg.push
+            push_armed = push is not None and self.push_time is None
+            ref = self.swing_ref
+            rel = self._rel_ends[swing]
+            f0 = plan.footholds[0]
+            sf = self.stance_foot
+            pend = self.pending
+            I[1:] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
+                     getattr(plan, "swing_path", None) is not None,
+                     push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
+                     self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every,
+                     self.trace_every, 0 if cfg.trace_from_start else self.walk_k, stop_every, pbar_every,
+                     wbc.solve_times is not None, 0, 0, 0, 1, 0, 0, 0, self.n_settle)
+            D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
+                    float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
+                    push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0],
+                    *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], 0.0, 0.0,
+                    0.0, 0.0, self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
+                    self.H)
+            cmd = self.cmd
+            mx = cmd.max_normal
+            kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
+                                  swing == LEFT, swing == RIGHT, stance == LEFT, stance == LEFT, stance == RIGHT,
+                                  stance == RIGHT)
         k_next = kernel._run(*kernel._args, k, k1)
         wbc._tick, wbc._tick_law = int(I[1]), int(I[2])
         wbc._key = _WALK_KEYS[int(I[3])]
@@ -410,6 +425,11 @@ class ClosedLoop(StartupPhases):
         wbc._t_cmd = float(D[0])
         if I[23]:
             wbc.solve_times.extend(kernel.times[:I[23]].tolist())
+        n_err = int(I[_N_ERR])
+        if n_err:  # the fall checks the kernel made
+            self.err_h.extend(kernel.err_h[:n_err].tolist())
+            self.err_ori.extend(kernel.err_ori[:n_err].tolist())
+        self.leg_contacts += int(I[_N_ERR + 1])
         return k_next, int(I[0])
 
     def run(self, start: int = 0, stop=None, stop_every: int = 500) -> RunResult:
@@ -432,7 +452,7 @@ class ClosedLoop(StartupPhases):
         try:
             k = start
             while k < n_total:
-                if kernel is not None and self.phase == "walk" and self._kernel_ready():
+                if kernel is not None and self._kernel_ready():
                     # walking ticks in C (stlc.sim.fastloop) until one needs Python: its head (the whole
                     # tick here) or its tail (after the kernel's physics step)
                     k_next, event = self._kernel_run(kernel, k, n_total, stop_every if stop is not None else 0,
@@ -442,7 +462,7 @@ class ClosedLoop(StartupPhases):
                         continue
                     if event == TAIL:
                         k = k_next - 1
-                        more = self._tail(k)
+                        more = self._tail(k, kernel.I[_FALL_DONE])
                     else:
                         k = k_next
                         more = self.tick(k)
