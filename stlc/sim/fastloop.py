@@ -34,7 +34,8 @@ HEAD, TAIL, DONE = 1, 2, 3
 _I = ("event", "tick", "tick_law", "key", "proj_key", "n_fail", "last_ok", "stance", "has_pending",
       "replan_due", "path", "push_armed", "push_after_ok", "push_started", "push_on", "walk_k", "n_walk",
       "plan_every", "trace_every", "anchor", "stop_every", "pbar_every", "timing", "n_times", "startup",
-      "phase_end", "trace", "fall_done", "n_err", "leg_contacts", "n_settle")
+      "phase_end", "trace", "fall_done", "n_err", "leg_contacts", "n_settle",
+      "resume")
 #: the double inputs (one float64 array)
 _D = ("t_cmd", "t_td", "next_pending", "T", "td_half", "fx", "fy", "com_height", "sf0", "sf1", "w2",
       "push_phaseT", "push_end", "x0", "y0", "z0", "x1", "y1", "z1", "h", "z_end", "v_down",
@@ -185,6 +186,11 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
   for (k = k0; k < k1; k++) {
     double t = (double)k * dt;
     int is_build = tick % cmd_every == 0;
+    double t0 = 0.0;
+    if (k == k0 && I[I_resume]) {  /* Python made this tick's head and latch */
+      if (I[I_timing]) t0 = now();
+      goto resumed;
+    }
     /* the head: what tick() and walk_tick() would do in Python before the step; in the start-up phases
        (settle, lean, launch) every command build and the phase changes are Python's */
     if (I[I_startup]) {
@@ -203,12 +209,13 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
     }
     step1(m, d);
     if (is_build) build(D, d, (int)pelvis_off, t, par);  /* the 500 Hz command (walk_tick) */
-    double t0 = I[I_timing] ? now() : 0.0;
+    if (I[I_timing]) t0 = now();
     if (is_build) {  /* its latch (PassivityController._take_cmd) */
       memcpy(par + 27, sw_block, 11 * sizeof(double));
       key = mode;
       t_cmd = d->time;
     }
+  resumed:
     tick++;
     if (tick_law % proj_every == 0 || proj_key != key) {  /* the map refresh (PassivityController._refresh) */
       for (int i = 0; i < 4; i++) {

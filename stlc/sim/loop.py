@@ -43,7 +43,7 @@ __all__ = ["ClosedLoop"]
 #: the passivity controller's walking contact modes and their numbers in the kernel
 _WALK_KEYS = tuple(_WALK_MODES)
 _KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
-_FALL_DONE, _N_ERR = IX["fall_done"], IX["n_err"]
+_FALL_DONE, _N_ERR, _RESUME = IX["fall_done"], IX["n_err"], IX["resume"]
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -319,6 +319,15 @@ class ClosedLoop(StartupPhases):
 
     def tick(self, k) -> bool:
         """One 2 kHz step; False when the run ends."""
+        if not self._head(k):
+            return False
+        self._control(self.d, self.cmd)
+        self._step2(self.m, self.d)
+        return self._tail(k)
+
+    def _head(self, k) -> bool:
+        """The part of tick ``k`` before the controller: the end of walking (False), ``mj_step1``, the phases,
+        the planner and the command, the push."""
         t = k * self.dt
         if self.walk_k is not None and k - self.walk_k >= self.n_walk:
             return False
@@ -340,9 +349,7 @@ class ClosedLoop(StartupPhases):
             self.walk_tick(k, t, build)
         if self.push_time is not None:
             self.push(t)
-        self._control(self.d, self.cmd)
-        self._step2(self.m, self.d)
-        return self._tail(k)
+        return True
 
     def _tail(self, k, fall_done=False) -> bool:
         """The part of tick ``k`` after the physics step: touchdown, fall check (unless ``fall_done``: the
@@ -373,7 +380,7 @@ class ClosedLoop(StartupPhases):
             return False
         return wbc._data is self.d and wbc._key in _KEYS and (wbc._proj_key is None or wbc._proj_key in _KEYS)
 
-    def _kernel_run(self, kernel, k, k1, stop_every, pbar_every):
+    def _kernel_run(self, kernel, k, k1, stop_every, pbar_every, resume=False):
         """Ticks ``k`` .. in the kernel; returns (next tick, event) (:mod:`stlc.sim.fastloop`)."""
         wbc, plan, cfg = self.wbc, self.plan, self.cfg
         I, D = kernel.I, kernel.D
@@ -382,7 +389,7 @@ class ClosedLoop(StartupPhases):
             end = self.n_settle if self.phase == "settle" else (
                 self.n_settle + self.n_shift if self.phase == "lean" else 1 << 62)
             I[1:7] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1)
-            I[18:] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
+            I[18:31] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
                       cfg.trace_from_start, 0, 0, 0, self.n_settle)
             D[0] = wbc._t_cmd
             D[-3:] = (cfg.fall_height, cfg.fall_tilt, self.H)
@@ -399,7 +406,7 @@ class ClosedLoop(StartupPhases):
             f0 = plan.footholds[0]
             sf = self.stance_foot
             pend = self.pending
-            I[1:] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
+            I[1:31] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
                      getattr(plan, "swing_path", None) is not None,
                      push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
                      self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every,
@@ -416,6 +423,7 @@ class ClosedLoop(StartupPhases):
             kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
                                   swing == LEFT, swing == RIGHT, stance == LEFT, stance == LEFT, stance == RIGHT,
                                   stance == RIGHT)
+        I[_RESUME] = resume
         k_next = kernel._run(*kernel._args, k, k1)
         wbc._tick, wbc._tick_law = int(I[1]), int(I[2])
         wbc._key = _WALK_KEYS[int(I[3])]
@@ -450,13 +458,14 @@ class ClosedLoop(StartupPhases):
         wall0, cpu0, sim0 = _time.perf_counter(), _time.process_time(), self.d.time
         n_total, kernel = self.n_total, walk_kernel(self) if self.fast else None
         try:
-            k = start
+            k, resume = start, False
             while k < n_total:
-                if kernel is not None and self._kernel_ready():
-                    # walking ticks in C (stlc.sim.fastloop) until one needs Python: its head (the whole
-                    # tick here) or its tail (after the kernel's physics step)
+                if kernel is not None and (resume or self._kernel_ready()):
+                    # ticks in C (stlc.sim.fastloop) until one needs Python: its head (here; the kernel then
+                    # resumes the tick after the latch) or its tail (after the kernel's physics step)
                     k_next, event = self._kernel_run(kernel, k, n_total, stop_every if stop is not None else 0,
-                                                     2000 if pbar is not None else 0)
+                                                     2000 if pbar is not None else 0, resume)
+                    resume = False
                     if event == DONE:
                         k = k_next
                         continue
@@ -465,7 +474,15 @@ class ClosedLoop(StartupPhases):
                         more = self._tail(k, kernel.I[_FALL_DONE])
                     else:
                         k = k_next
-                        more = self.tick(k)
+                        more = self._head(k)
+                        if more:
+                            self.wbc.latch(self.d, self.cmd)
+                            if self._kernel_ready():
+                                resume = True
+                                continue
+                            self.wbc.control_latched(self.d)
+                            self._step2(self.m, self.d)
+                            more = self._tail(k)
                 else:
                     more = self.tick(k)
                 if not more:

@@ -424,6 +424,19 @@ class PassivityController:
         if self._tick % self.cmd_every == 0:
             self._t_cmd = data.time
             self._take_cmd(cmd)
+        return self.control_latched(data, t0)
+
+    def latch(self, data, cmd: WbcCommand) -> None:
+        """The first part of :meth:`control`: latch ``cmd`` on the ticks that take a fresh command (the rest
+        is :meth:`control_latched`, or the walking kernel of :mod:`stlc.sim.fastloop`)."""
+        if self._tick % self.cmd_every == 0:
+            self._t_cmd = data.time
+            self._take_cmd(cmd)
+
+    def control_latched(self, data, t0=None) -> np.ndarray:
+        """:meth:`control` after its latch (:meth:`latch`)."""
+        if t0 is None:
+            t0 = _perf_counter() if self.solve_times is not None else 0.0
         self._tick += 1
         if data is not self._data:
             self._bind(data)
