@@ -35,12 +35,12 @@ _I = ("event", "tick", "tick_law", "key", "proj_key", "n_fail", "last_ok", "stan
       "replan_due", "path", "push_armed", "push_after_ok", "push_started", "push_on", "walk_k", "n_walk",
       "plan_every", "trace_every", "anchor", "stop_every", "pbar_every", "timing", "n_times", "startup",
       "phase_end", "trace", "fall_done", "n_err", "leg_contacts", "n_settle",
-      "resume")
+      "resume", "lean_c")
 #: the double inputs (one float64 array)
 _D = ("t_cmd", "t_td", "next_pending", "T", "td_half", "fx", "fy", "com_height", "sf0", "sf1", "w2",
       "push_phaseT", "push_end", "x0", "y0", "z0", "x1", "y1", "z1", "h", "z_end", "v_down",
       "rx00", "ry00", "rx01", "ry01", "rx10", "ry10", "rx11", "ry11", "r", "td_force", "td_force_late",
-      "fall_height", "fall_tilt", "H")
+      "fall_height", "fall_tilt", "H", "c0", "c1", "c2", "c3", "c4", "c5", "shift_x")
 #: the constants bound once (a second float64 array) and the pointers (an array of addresses)
 _C = ("dt", "hl0", "hl1", "hl2", "hl3", "damp0", "tmax0", "gear0")  # damp, tmax, gear: 10 each from their offset
 _P = ("m", "d", "step1", "step2", "subtree_vel", "jac", "full_m", "contact_force", "law", "maps0", "maps1", "maps2",
@@ -157,6 +157,20 @@ static void build(const double* D, const mjData* d, int pelvis_off, double t, do
   par[21] = ax0; par[22] = ay0; par[23] = az0; par[24] = ax1; par[25] = ay1; par[26] = az1;
 }
 
+/* StartupPhases.weight_shift once its quintic is known (the foot points it also computes are then unused),
+   then the latch into par[0:9] (par[9:27], the swing references, stay those of the last latch: the same
+   command's) */
+static void lean_build(const double* D, double t, double t_settle, double* par) {
+  double tt = t - t_settle, p = 0.0, v = 0.0, a = 0.0;
+  const double* c = D + X_c0;
+  for (int i = 0; i < 6; i++) p = p + c[i] * pow(tt, (double)i);  /* poly_eval: sum(...) from 0 */
+  for (int i = 1; i < 6; i++) v = v + ((double)i * c[i]) * pow(tt, (double)(i - 1));
+  for (int i = 2; i < 6; i++) a = a + ((double)(i * (i - 1)) * c[i]) * pow(tt, (double)(i - 2));
+  par[0] = D[X_shift_x]; par[1] = p; par[2] = D[X_H];
+  par[3] = 0.0; par[4] = v; par[5] = 0.0;
+  par[6] = 0.0; par[7] = a; par[8] = 0.0;
+}
+
 /* ticks k0 .. k1 - 1 while none needs Python (module docstring); returns the next tick */
 long walk_run(void** P, const double* C, const long long* K, long long* I, const double* D,
               const double* sw_block, long long pelvis_off, long long k0, long long k1) {
@@ -194,7 +208,7 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
     /* the head: what tick() and walk_tick() would do in Python before the step; in the start-up phases
        (settle, lean, launch) every command build and the phase changes are Python's */
     if (I[I_startup]) {
-      if (is_build || k >= I[I_phase_end]) {
+      if ((is_build && !I[I_lean_c]) || k >= I[I_phase_end]) {
         I[I_event] = HEAD;
         break;
       }
@@ -208,11 +222,14 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
       break;
     }
     step1(m, d);
-    if (is_build) build(D, d, (int)pelvis_off, t, par);  /* the 500 Hz command (walk_tick) */
+    if (is_build) {  /* the 500 Hz command (walk_tick, or the lean's) */
+      if (I[I_startup]) lean_build(D, t, (double)I[I_n_settle] * dt, par);
+      else build(D, d, (int)pelvis_off, t, par);
+    }
     if (I[I_timing]) t0 = now();
     if (is_build) {  /* its latch (PassivityController._take_cmd) */
       memcpy(par + 27, sw_block, 11 * sizeof(double));
-      key = mode;
+      key = I[I_startup] ? 0 : mode;
       t_cmd = d->time;
     }
   resumed:

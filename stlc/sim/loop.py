@@ -33,7 +33,7 @@ from .planner import GRAVITY
 from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
-from .fastloop import DONE, IX, TAIL, walk_kernel
+from .fastloop import DONE, DX, IX, TAIL, walk_kernel
 from .passivity import _WALK_MODES
 from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
@@ -43,7 +43,8 @@ __all__ = ["ClosedLoop"]
 #: the passivity controller's walking contact modes and their numbers in the kernel
 _WALK_KEYS = tuple(_WALK_MODES)
 _KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
-_FALL_DONE, _N_ERR, _RESUME = IX["fall_done"], IX["n_err"], IX["resume"]
+_FALL_DONE, _N_ERR, _RESUME, _LEAN_C = IX["fall_done"], IX["n_err"], IX["resume"], IX["lean_c"]
+_FALL_HEIGHT = DX["fall_height"]
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -389,10 +390,18 @@ class ClosedLoop(StartupPhases):
             end = self.n_settle if self.phase == "settle" else (
                 self.n_settle + self.n_shift if self.phase == "lean" else 1 << 62)
             I[1:7] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1)
+            lean_c = self.phase == "lean" and self.shift_coef is not None  # the lean's builds in C too
             I[18:31] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
-                      cfg.trace_from_start, 0, 0, 0, self.n_settle)
+                        cfg.trace_from_start, 0, 0, 0, self.n_settle)
+            I[_LEAN_C] = lean_c
             D[0] = wbc._t_cmd
-            D[-3:] = (cfg.fall_height, cfg.fall_tilt, self.H)
+            D[_FALL_HEIGHT:_FALL_HEIGHT + 3] = (cfg.fall_height, cfg.fall_tilt, self.H)
+            if lean_c:
+                D[_FALL_HEIGHT + 3:] = (*self.shift_coef.tolist(), self.shift_x)
+                cmd = self.cmd
+                mx = cmd.max_normal
+                kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 1.0,
+                                      False, False, True, True, True, True)
         else:
             if plan is not self._td_plan:  # touchdown()'s conversion of the planned step time, made here
                 T_plan = float(plan.step_durations[0])
@@ -406,6 +415,7 @@ class ClosedLoop(StartupPhases):
             f0 = plan.footholds[0]
             sf = self.stance_foot
             pend = self.pending
+            I[_LEAN_C] = 0
             I[1:31] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
                      getattr(plan, "swing_path", None) is not None,
                      push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
@@ -417,7 +427,7 @@ class ClosedLoop(StartupPhases):
                     push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0],
                     *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], 0.0, 0.0,
                     0.0, 0.0, self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
-                    self.H)
+                    self.H, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             cmd = self.cmd
             mx = cmd.max_normal
             kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
