@@ -13,6 +13,11 @@ Falls (``check_fall``, :meth:`stlc.sim.plant.CassiePlant.fall_check`): pelvis be
 above ``fall_tilt``, or a non-foot geom on the floor; leg-leg contacts are counted. ``record`` samples the
 trace every ``trace_dt`` from the start of walking (the signals of ``specs/loco/signals.stl``, then
 :data:`stlc.sim.trace.EXTRA_SIGNALS`); ``finish`` builds the :class:`~stlc.sim.config.RunResult`.
+
+Speed: with the compiled passivity controller, ``run`` hands the ticks that need no Python to the walking
+kernel of :mod:`stlc.sim.fastloop` (the same operations in C, bit for bit), and runs the parts of a tick
+that need Python (``_head`` before the controller, ``_tail`` after the physics step) here;
+``STLC_SIM_KERNEL=0`` or ``loop.fast = False`` runs every tick in Python.
 """
 from __future__ import annotations
 
