@@ -20,7 +20,6 @@ progress bar is due.  The loop then does that part in Python, with the state the
 from __future__ import annotations
 
 import ctypes
-import math
 import os
 import tempfile
 
@@ -39,7 +38,7 @@ _I = ("event", "tick", "tick_law", "key", "proj_key", "n_fail", "last_ok", "stan
 #: the double inputs (one float64 array)
 _D = ("t_cmd", "t_td", "next_pending", "T", "td_half", "fx", "fy", "com_height", "sf0", "sf1", "w2",
       "push_phaseT", "push_end", "x0", "y0", "z0", "x1", "y1", "z1", "h", "z_end", "v_down",
-      "rx00", "ry00", "rx01", "ry01", "rx10", "ry10", "rx11", "ry11", "r", "td_force", "td_force_late",
+      "rx00", "ry00", "rx01", "ry01", "r", "td_force", "td_force_late",
       "fall_height", "fall_tilt", "H", "c0", "c1", "c2", "c3", "c4", "c5", "shift_x")
 #: the constants bound once (a second float64 array) and the pointers (an array of addresses)
 _C = ("dt", "hl0", "hl1", "hl2", "hl3", "damp0", "tmax0", "gear0")  # damp, tmax, gear: 10 each from their offset
@@ -356,11 +355,12 @@ def _library():
 
 
 def _mujoco_lib():
+    """The libmujoco the ``mujoco`` package loaded (its own copy next to it), or None."""
     import mujoco
 
     d = os.path.dirname(mujoco.__file__)
-    name = next(f for f in os.listdir(d) if f.startswith("libmujoco.so"))
-    return ctypes.CDLL(os.path.join(d, name))
+    names = [f for f in os.listdir(d) if f.startswith("libmujoco.so")]
+    return ctypes.CDLL(os.path.join(d, names[0])) if len(names) == 1 else None
 
 
 class _CasadiCall:
@@ -394,13 +394,11 @@ class _CasadiCall:
 class WalkKernel:
     """The bound kernel of one loop (its plant's ``MjData``) and its passivity controller."""
 
-    def __init__(self, lib, loop, wbc):
-        import mujoco
-
+    def __init__(self, lib, mjlib, loop, wbc):
         m, d = loop.m, loop.d
         self.lib, self.d, self.wbc = lib, d, wbc
         so = ctypes.CDLL(wbc._fns_library)
-        mjl = _mujoco_lib()
+        mjl = mjlib
         addr = lambda f: ctypes.cast(getattr(mjl, f), ctypes.c_void_p).value
         law = _CasadiCall(so, wbc._fns["law"].name(), [
             d.qfrc_bias, d.qfrc_passive, d.qvel, d.qpos, d.subtree_com, d.subtree_linvel, d.xquat, d.xmat,
@@ -439,8 +437,6 @@ class WalkKernel:
         self._args = (ctypes.addressof(self.P), self.C.ctypes.data, self.K.ctypes.data, self.I.ctypes.data,
                       self.D.ctypes.data, self.sw_block.ctypes.data, 3 * int(idx.pelvis))
         self._run = lib.walk_run
-        self._mujoco = mujoco
-        self.keys = _WALK_MODES
 
 
 def walk_kernel(loop):
@@ -450,6 +446,7 @@ def walk_kernel(loop):
     if getattr(wbc, "_fns_library", None) is None or loop.cfg.record_frames is not None:
         return None
     lib = _library()
-    if lib is None:
+    mjlib = _mujoco_lib() if lib is not None else None
+    if mjlib is None:
         return None
-    return WalkKernel(lib, loop, wbc)
+    return WalkKernel(lib, mjlib, loop, wbc)

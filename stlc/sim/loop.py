@@ -430,8 +430,7 @@ class ClosedLoop(StartupPhases):
             D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
                     float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
                     push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0],
-                    *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], 0.0, 0.0,
-                    0.0, 0.0, self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
+                    *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
                     self.H, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             cmd = self.cmd
             mx = cmd.max_normal
