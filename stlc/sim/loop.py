@@ -13,10 +13,16 @@ Falls (``check_fall``, :meth:`stlc.sim.plant.CassiePlant.fall_check`): pelvis be
 above ``fall_tilt``, or a non-foot geom on the floor; leg-leg contacts are counted. ``record`` samples the
 trace every ``trace_dt`` from the start of walking (the signals of ``specs/loco/signals.stl``, then
 :data:`stlc.sim.trace.EXTRA_SIGNALS`); ``finish`` builds the :class:`~stlc.sim.config.RunResult`.
+
+Speed: with the compiled passivity controller, ``run`` hands the ticks that need no Python to the walking
+kernel of :mod:`stlc.sim.fastloop` (the same operations in C, bit for bit), and runs the parts of a tick
+that need Python (``_head`` before the controller, ``_tail`` after the physics step) here;
+``STLC_SIM_KERNEL=0`` or ``loop.fast = False`` runs every tick in Python.
 """
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from collections import deque
 from typing import Optional
@@ -32,10 +38,18 @@ from .planner import GRAVITY
 from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
+from .fastloop import DONE, DX, IX, TAIL, walk_kernel
+from .passivity import _WALK_MODES
 from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
 
 __all__ = ["ClosedLoop"]
+
+#: the passivity controller's walking contact modes and their numbers in the kernel
+_WALK_KEYS = tuple(_WALK_MODES)
+_KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
+_FALL_DONE, _N_ERR, _RESUME, _LEAN_C = IX["fall_done"], IX["n_err"], IX["resume"], IX["lean_c"]
+_FALL_HEIGHT = DX["fall_height"]
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -115,6 +129,8 @@ class ClosedLoop(StartupPhases):
         self._control, self._will_solve = self.wbc.control, getattr(self.wbc, "will_solve", None)
         self._rel_ends = [e.tolist() for e in plant.rel_ends]
         self._td_plan, self._td_T, self._td_half = None, 0.0, 0.0  # touchdown: the plan whose step time _td_T holds
+        # walking ticks in C where the controller allows (stlc.sim.fastloop; the same numbers; STLC_SIM_KERNEL=0: Python)
+        self.fast = os.environ.get("STLC_SIM_KERNEL", "1") != "0"
 
     def _new_swing_ref(self, side) -> SwingRef:
         return SwingRef(self.plant.foot_points(side), self.cfg.swing_height, self.r - 0.006)
@@ -309,6 +325,15 @@ class ClosedLoop(StartupPhases):
 
     def tick(self, k) -> bool:
         """One 2 kHz step; False when the run ends."""
+        if not self._head(k):
+            return False
+        self._control(self.d, self.cmd)
+        self._step2(self.m, self.d)
+        return self._tail(k)
+
+    def _head(self, k) -> bool:
+        """The part of tick ``k`` before the controller: the end of walking (False), ``mj_step1``, the phases,
+        the planner and the command, the push."""
         t = k * self.dt
         if self.walk_k is not None and k - self.walk_k >= self.n_walk:
             return False
@@ -330,13 +355,16 @@ class ClosedLoop(StartupPhases):
             self.walk_tick(k, t, build)
         if self.push_time is not None:
             self.push(t)
-        self._control(self.d, self.cmd)
-        self._step2(self.m, self.d)
+        return True
+
+    def _tail(self, k, fall_done=False) -> bool:
+        """The part of tick ``k`` after the physics step: touchdown, fall check (unless ``fall_done``: the
+        walking kernel's found nothing), trace, frames."""
         # touchdown's first test (the first half of a step cannot end it) made here: it runs every tick
         if self.swing_ref is not None and (self.plan is not self._td_plan or self.d.time - self.t_td > self._td_half) \
                 and not self.touchdown():
             return False
-        if k % 10 == 0 and not self.check_fall(k):
+        if k % 10 == 0 and not fall_done and not self.check_fall(k):
             return False
         # one uniform grid: from the start of walking, or (trace_from_start) from t = 0 throughout
         cfg = self.cfg
@@ -349,6 +377,82 @@ class ClosedLoop(StartupPhases):
             cfg.record_frames(self.m, self.d)
             self.render_time += _time.perf_counter() - tr0  # excluded from the real-time factor
         return True
+
+    def _kernel_ready(self) -> bool:
+        """Whether the walking kernel can take the next tick: walking, a plan, no replan due, the controller
+        bound to this ``MjData`` in a walking contact mode."""
+        wbc = self.wbc
+        if self.phase == "walk" and (self.swing_ref is None or self.plan is None or self.replan_due):
+            return False
+        return wbc._data is self.d and wbc._key in _KEYS and (wbc._proj_key is None or wbc._proj_key in _KEYS)
+
+    def _kernel_run(self, kernel, k, k1, stop_every, pbar_every, resume=False):
+        """Ticks ``k`` .. in the kernel; returns (next tick, event) (:mod:`stlc.sim.fastloop`)."""
+        wbc, plan, cfg = self.wbc, self.plan, self.cfg
+        I, D = kernel.I, kernel.D
+        proj = -1 if wbc._proj_key is None else _KEYS[wbc._proj_key]
+        if self.phase != "walk":  # settle, lean, launch: the kernel takes the ticks between command builds
+            end = self.n_settle if self.phase == "settle" else (
+                self.n_settle + self.n_shift if self.phase == "lean" else 1 << 62)
+            I[1:7] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1)
+            lean_c = self.phase == "lean" and self.shift_coef is not None  # the lean's builds in C too
+            I[18:31] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
+                        cfg.trace_from_start, 0, 0, 0, self.n_settle)
+            I[_LEAN_C] = lean_c
+            D[0] = wbc._t_cmd
+            D[_FALL_HEIGHT:_FALL_HEIGHT + 3] = (cfg.fall_height, cfg.fall_tilt, self.H)
+            if lean_c:
+                D[_FALL_HEIGHT + 3:] = (*self.shift_coef.tolist(), self.shift_x)
+                cmd = self.cmd
+                mx = cmd.max_normal
+                kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 1.0,
+                                      False, False, True, True, True, True)
+        else:
+            if plan is not self._td_plan:  # touchdown()'s conversion of the planned step time, made here
+                T_plan = float(plan.step_durations[0])
+                self._td_plan, self._td_T, self._td_half = plan, T_plan, 0.5 * T_plan
+            stance = self.stance
+            swing = 1 - stance
+            push = cfg.push
+            push_armed = push is not None and self.push_time is None
+            ref = self.swing_ref
+            rel = self._rel_ends[swing]
+            f0 = plan.footholds[0]
+            sf = self.stance_foot
+            pend = self.pending
+            I[_LEAN_C] = 0
+            I[1:31] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
+                     getattr(plan, "swing_path", None) is not None,
+                     push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
+                     self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every,
+                     self.trace_every, 0 if cfg.trace_from_start else self.walk_k, stop_every, pbar_every,
+                     wbc.solve_times is not None, 0, 0, 0, 1, 0, 0, 0, self.n_settle)
+            D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
+                    float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
+                    push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0],
+                    *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
+                    self.H, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            cmd = self.cmd
+            mx = cmd.max_normal
+            kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
+                                  swing == LEFT, swing == RIGHT, stance == LEFT, stance == LEFT, stance == RIGHT,
+                                  stance == RIGHT)
+        I[_RESUME] = resume
+        k_next = kernel._run(*kernel._args, k, k1)
+        wbc._tick, wbc._tick_law = int(I[1]), int(I[2])
+        wbc._key = _WALK_KEYS[int(I[3])]
+        wbc._proj_key = None if I[4] < 0 else _WALK_KEYS[int(I[4])]
+        wbc.n_fail = int(I[5])
+        wbc.last_status = "ok" if I[6] else "non-finite torque"
+        wbc._t_cmd = float(D[0])
+        if I[23]:
+            wbc.solve_times.extend(kernel.times[:I[23]].tolist())
+        n_err = int(I[_N_ERR])
+        if n_err:  # the fall checks the kernel made
+            self.err_h.extend(kernel.err_h[:n_err].tolist())
+            self.err_ori.extend(kernel.err_ori[:n_err].tolist())
+        self.leg_contacts += int(I[_N_ERR + 1])
+        return k_next, int(I[0])
 
     def run(self, start: int = 0, stop=None, stop_every: int = 500) -> RunResult:
         """Ticks ``start`` .. the end (``start`` > 0: a loop copied after tick ``start - 1``, see
@@ -366,15 +470,43 @@ class ClosedLoop(StartupPhases):
             except ImportError:
                 pbar = None
         wall0, cpu0, sim0 = _time.perf_counter(), _time.process_time(), self.d.time
+        n_total, kernel = self.n_total, walk_kernel(self) if self.fast else None
         try:
-            for k in range(start, self.n_total):
-                if not self.tick(k):
+            k, resume = start, False
+            while k < n_total:
+                if kernel is not None and (resume or self._kernel_ready()):
+                    # ticks in C (stlc.sim.fastloop) until one needs Python: its head (here; the kernel then
+                    # resumes the tick after the latch) or its tail (after the kernel's physics step)
+                    k_next, event = self._kernel_run(kernel, k, n_total, stop_every if stop is not None else 0,
+                                                     2000 if pbar is not None else 0, resume)
+                    resume = False
+                    if event == DONE:
+                        k = k_next
+                        continue
+                    if event == TAIL:
+                        k = k_next - 1
+                        more = self._tail(k, kernel.I[_FALL_DONE])
+                    else:
+                        k = k_next
+                        more = self._head(k)
+                        if more:
+                            self.wbc.latch(self.d, self.cmd)
+                            if self._kernel_ready():
+                                resume = True
+                                continue
+                            self.wbc.control_latched(self.d)
+                            self._step2(self.m, self.d)
+                            more = self._tail(k)
+                else:
+                    more = self.tick(k)
+                if not more:
                     break
                 if stop is not None and k % stop_every == 0 and stop(self):
                     self.stopped_at = self.d.time
                     break
                 if pbar is not None and k % 2000 == 0 and k:
                     pbar.update(1.0)
+                k += 1
             wall = _time.perf_counter() - wall0 - self.render_time
             cpu = _time.process_time() - cpu0 - self.render_time
             if self.remote is not None:  # the child's solve times and stats, and its CPU time
