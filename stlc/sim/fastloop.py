@@ -25,7 +25,7 @@ import tempfile
 
 import numpy as np
 
-__all__ = ["WalkKernel", "walk_kernel", "HEAD", "TAIL", "DONE"]
+__all__ = ["WalkKernel", "walk_kernel", "Fields", "HEAD", "TAIL", "DONE"]
 
 HEAD, TAIL, DONE = 1, 2, 3
 
@@ -51,6 +51,25 @@ _K = ("nv", "cmd_every", "proj_every", "i_tc", "g0", "g1", "g2", "g3", "body0", 
 
 IX = {n: i for i, n in enumerate(_I)}
 DX = {n: i for i, n in enumerate(_D)}
+
+
+class Fields:
+    """A run of consecutive kernel inputs (``first`` .. ``last`` of ``order``, :data:`_I` or :data:`_D`),
+    written by name: :meth:`put` takes every one of them, and only them, so a field added to the kernel
+    or renamed cannot be written at another's position."""
+
+    def __init__(self, order: tuple, first: str, last: str):
+        self.start = order.index(first)
+        self.names = order[self.start:order.index(last) + 1]
+
+    def put(self, arr: np.ndarray, **values) -> None:
+        if len(values) != len(self.names):
+            raise KeyError(f"kernel inputs {sorted(set(self.names) ^ set(values))} missing or unknown")
+        arr[self.start:self.start + len(self.names)] = [values[n] for n in self.names]
+
+    def get(self, arr: np.ndarray) -> list:
+        """The run's values as Python numbers, in its order."""
+        return arr[self.start:self.start + len(self.names)].tolist()
 
 _SOURCE = r"""
 #include <math.h>

@@ -38,7 +38,7 @@ from .planner import GRAVITY
 from .planner_process import PlannerProcess, can_fork
 from .plant import LEFT, RIGHT, CassiePlant, side_sign
 from .startup import StartupPhases
-from .fastloop import DONE, DX, IX, TAIL, walk_kernel
+from .fastloop import _D, _I, DONE, DX, IX, TAIL, Fields, walk_kernel
 from .passivity import _WALK_MODES
 from .swing import SwingRef
 from .trace import EXTRA_SIGNALS, check_trace, online_watch
@@ -49,7 +49,14 @@ __all__ = ["ClosedLoop"]
 _WALK_KEYS = tuple(_WALK_MODES)
 _KEYS = {key: i for i, key in enumerate(_WALK_KEYS)}
 _FALL_DONE, _N_ERR, _RESUME, _LEAN_C = IX["fall_done"], IX["n_err"], IX["resume"], IX["lean_c"]
-_FALL_HEIGHT = DX["fall_height"]
+_EVENT, _N_TIMES, _T_CMD = IX["event"], IX["n_times"], DX["t_cmd"]
+# the kernel's inputs a run of ticks starts from, by name (stlc.sim.fastloop's _I and _D)
+_CONTROLLER = Fields(_I, "tick", "last_ok")          # the controller's counters and modes
+_WALK_INTS = Fields(_I, "tick", "n_settle")          # ... and the walk's flags and periods
+_STARTUP_INTS = Fields(_I, "trace_every", "n_settle")
+_WALK_DOUBLES = Fields(_D, "t_cmd", "shift_x")
+_FALL = Fields(_D, "fall_height", "H")
+_LEAN = Fields(_D, "c0", "shift_x")
 
 #: the trace row's values as :meth:`ClosedLoop.record` computes them (the trace's columns are a subset)
 _ROW = ("time", "com_x", "com_y", "com_z", "com_vx", "com_vy", "foot_x", "foot_y", "stance", "swing_x", "swing_y",
@@ -394,15 +401,18 @@ class ClosedLoop(StartupPhases):
         if self.phase != "walk":  # settle, lean, launch: the kernel takes the ticks between command builds
             end = self.n_settle if self.phase == "settle" else (
                 self.n_settle + self.n_shift if self.phase == "lean" else 1 << 62)
-            I[1:7] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1)
+            _CONTROLLER.put(I, tick=wbc._tick, tick_law=wbc._tick_law, key=_KEYS[wbc._key], proj_key=proj,
+                            n_fail=wbc.n_fail, last_ok=1)
             lean_c = self.phase == "lean" and self.shift_coef is not None  # the lean's builds in C too
-            I[18:31] = (self.trace_every, 0, stop_every, pbar_every, wbc.solve_times is not None, 0, 1, end,
-                        cfg.trace_from_start, 0, 0, 0, self.n_settle)
+            _STARTUP_INTS.put(I, trace_every=self.trace_every, anchor=0, stop_every=stop_every, pbar_every=pbar_every,
+                              timing=wbc.solve_times is not None, n_times=0, startup=1, phase_end=end,
+                              trace=cfg.trace_from_start, fall_done=0, n_err=0, leg_contacts=0, n_settle=self.n_settle)
             I[_LEAN_C] = lean_c
-            D[0] = wbc._t_cmd
-            D[_FALL_HEIGHT:_FALL_HEIGHT + 3] = (cfg.fall_height, cfg.fall_tilt, self.H)
+            D[_T_CMD] = wbc._t_cmd
+            _FALL.put(D, fall_height=cfg.fall_height, fall_tilt=cfg.fall_tilt, H=self.H)
             if lean_c:
-                D[_FALL_HEIGHT + 3:] = (*self.shift_coef.tolist(), self.shift_x)
+                c = self.shift_coef.tolist()
+                _LEAN.put(D, c0=c[0], c1=c[1], c2=c[2], c3=c[3], c4=c[4], c5=c[5], shift_x=self.shift_x)
                 cmd = self.cmd
                 mx = cmd.max_normal
                 kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 1.0,
@@ -421,17 +431,25 @@ class ClosedLoop(StartupPhases):
             sf = self.stance_foot
             pend = self.pending
             I[_LEAN_C] = 0
-            I[1:31] = (wbc._tick, wbc._tick_law, _KEYS[wbc._key], proj, wbc.n_fail, 1, stance, 1 if pend else 0, 0,
-                     getattr(plan, "swing_path", None) is not None,
-                     push_armed, push_armed and (self.t_td - self.walk_start) >= push.after,
-                     self.push_time is not None, self.push_on, self.walk_k, self.n_walk, self.plan_every,
-                     self.trace_every, 0 if cfg.trace_from_start else self.walk_k, stop_every, pbar_every,
-                     wbc.solve_times is not None, 0, 0, 0, 1, 0, 0, 0, self.n_settle)
-            D[:] = (wbc._t_cmd, self.t_td, pend[0][0] if pend else 0.0, self._td_T, self._td_half, float(f0[0]),
-                    float(f0[1]), plan.com_height, sf[0], sf[1], self.w * self.w,
-                    push.phase * plan.step_durations[0] if push_armed else 0.0, self.push_end, *ref._p0[0],
-                    *ref._p0[1], ref.h, ref.z_end, ref.v_down, rel[0][0], rel[0][1], rel[1][0], rel[1][1], self.r, cfg.touchdown_force, cfg.touchdown_force_late, cfg.fall_height, cfg.fall_tilt,
-                    self.H, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            _WALK_INTS.put(
+                I, tick=wbc._tick, tick_law=wbc._tick_law, key=_KEYS[wbc._key], proj_key=proj, n_fail=wbc.n_fail,
+                last_ok=1, stance=stance, has_pending=1 if pend else 0, replan_due=0,
+                path=getattr(plan, "swing_path", None) is not None, push_armed=push_armed,
+                push_after_ok=push_armed and (self.t_td - self.walk_start) >= push.after,
+                push_started=self.push_time is not None, push_on=self.push_on, walk_k=self.walk_k,
+                n_walk=self.n_walk, plan_every=self.plan_every, trace_every=self.trace_every,
+                anchor=0 if cfg.trace_from_start else self.walk_k, stop_every=stop_every, pbar_every=pbar_every,
+                timing=wbc.solve_times is not None, n_times=0, startup=0, phase_end=0, trace=1, fall_done=0,
+                n_err=0, leg_contacts=0, n_settle=self.n_settle)
+            (x0, y0, z0), (x1, y1, z1) = ref._p0[0], ref._p0[1]
+            _WALK_DOUBLES.put(
+                D, t_cmd=wbc._t_cmd, t_td=self.t_td, next_pending=pend[0][0] if pend else 0.0, T=self._td_T,
+                td_half=self._td_half, fx=float(f0[0]), fy=float(f0[1]), com_height=plan.com_height, sf0=sf[0],
+                sf1=sf[1], w2=self.w * self.w, push_phaseT=push.phase * plan.step_durations[0] if push_armed else 0.0,
+                push_end=self.push_end, x0=x0, y0=y0, z0=z0, x1=x1, y1=y1, z1=z1, h=ref.h, z_end=ref.z_end,
+                v_down=ref.v_down, rx00=rel[0][0], ry00=rel[0][1], rx01=rel[1][0], ry01=rel[1][1], r=self.r,
+                td_force=cfg.touchdown_force, td_force_late=cfg.touchdown_force_late, fall_height=cfg.fall_height,
+                fall_tilt=cfg.fall_tilt, H=self.H, c0=0.0, c1=0.0, c2=0.0, c3=0.0, c4=0.0, c5=0.0, shift_x=0.0)
             cmd = self.cmd
             mx = cmd.max_normal
             kernel.sw_block[:] = (math.cos(0.5 * cmd.yaw), math.sin(0.5 * cmd.yaw), mx[0], mx[1], 0.0,
@@ -439,20 +457,22 @@ class ClosedLoop(StartupPhases):
                                   stance == RIGHT)
         I[_RESUME] = resume
         k_next = kernel._run(*kernel._args, k, k1)
-        wbc._tick, wbc._tick_law = int(I[1]), int(I[2])
-        wbc._key = _WALK_KEYS[int(I[3])]
-        wbc._proj_key = None if I[4] < 0 else _WALK_KEYS[int(I[4])]
-        wbc.n_fail = int(I[5])
-        wbc.last_status = "ok" if I[6] else "non-finite torque"
-        wbc._t_cmd = float(D[0])
-        if I[23]:
-            wbc.solve_times.extend(kernel.times[:I[23]].tolist())
+        tick, tick_law, key, proj_key, n_fail, last_ok = _CONTROLLER.get(I)
+        wbc._tick, wbc._tick_law = tick, tick_law
+        wbc._key = _WALK_KEYS[key]
+        wbc._proj_key = None if proj_key < 0 else _WALK_KEYS[proj_key]
+        wbc.n_fail = n_fail
+        wbc.last_status = "ok" if last_ok else "non-finite torque"
+        wbc._t_cmd = float(D[_T_CMD])
+        n_times = int(I[_N_TIMES])
+        if n_times:
+            wbc.solve_times.extend(kernel.times[:n_times].tolist())
         n_err = int(I[_N_ERR])
         if n_err:  # the fall checks the kernel made
             self.err_h.extend(kernel.err_h[:n_err].tolist())
             self.err_ori.extend(kernel.err_ori[:n_err].tolist())
         self.leg_contacts += int(I[_N_ERR + 1])
-        return k_next, int(I[0])
+        return k_next, int(I[_EVENT])
 
     def run(self, start: int = 0, stop=None, stop_every: int = 500) -> RunResult:
         """Ticks ``start`` .. the end (``start`` > 0: a loop copied after tick ``start - 1``, see
