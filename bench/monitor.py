@@ -131,12 +131,13 @@ def run_rtamt(text, x, y):
     return np.array([v for _, v in out], dtype=float)
 
 
-def timed(fn, repeat):
+def timed(fn, repeat, clock=time.perf_counter):
+    """``repeat`` times of ``fn()`` in a row on ``clock`` (wall time; ``time.process_time``: CPU time)."""
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return times
 
 

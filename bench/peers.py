@@ -228,7 +228,7 @@ def offline_table(sizes, repeat, limit):
                 if first < 0.5:
                     fast[peer] = (run,)
                 else:
-                    slow[peer] = [first] + [t for t in _cpu_times(run, max(0, min(repeat, int(2.0 / first)) - 1))]
+                    slow[peer] = [first, *timed(run, max(0, min(repeat, int(2.0 / first)) - 1), time.process_time)]
             times = {**interleaved(fast, repeat), **slow}
             st, api, ht = (median_p95(times[k]) for k in ("stlc", "api", "hand"))
             for peer in order:
@@ -242,16 +242,6 @@ def offline_table(sizes, repeat, limit):
                 head = (f"| {name} | {n:.0e} | {fmt_time(st[0])} | {fmt_time(st[1])} | {fmt_time(api[0])} "
                         f"| {fmt_time(ht[0])} | {st[0] / ht[0]:.2f} | ") if i == 0 else "| | | | | | | | "
                 print(head + row + " |", flush=True)
-
-
-def _cpu_times(run, k):
-    """``k`` CPU times of ``run`` in a row (a slow peer: its first run was the warm-up)."""
-    out = []
-    for _ in range(k):
-        t = time.process_time()
-        run()
-        out.append(time.process_time() - t)
-    return out
 
 
 def hand_table(sizes, repeat):
