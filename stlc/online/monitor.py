@@ -451,9 +451,16 @@ class OnlineMonitor:
 
 
 def _weak_method(ref, name: str):
-    """``ref().name(*args)``: a monitor's method for its generated code, without a strong reference."""
+    """``ref().name(*args)``: a monitor's method for its generated code, without a strong reference
+    (a dropped monitor is freed at once, no cycle). Its ``update`` kept alone outlives it: then a
+    sample that needs the monitor (an error to report, a hand-over) says so."""
     def call(*args):
-        return getattr(ref(), name)(*args)
+        mon = ref()
+        if mon is None:
+            raise RuntimeError(f"an OnlineMonitor was dropped while its update/step is still in use (its "
+                               f"{name.lstrip('_')} needs it): keep the monitor, e.g. mon = doc.online(...); "
+                               f"update = mon.update")
+        return getattr(mon, name)(*args)
     call.__name__ = name
     return call
 

@@ -207,6 +207,17 @@ def test_a_clean_native_stream_never_builds_the_python_program(doc):
     assert numpy_stamp.time_of(0) == 0.25
 
 
+@pytest.mark.parametrize("native", [False, True])
+def test_an_update_kept_without_its_monitor_says_so(doc, native):
+    """``update = doc.online(...).update`` drops the monitor (its code reaches it weakly, so that a
+    dropped monitor is freed at once): clean samples still stream, and a sample that needs the monitor
+    (here an error to report) raises a RuntimeError that says what to keep, not an AttributeError."""
+    update = doc.online("f2", DT, native=native).update
+    assert update(0.0, {"x": 1.0, "y": 0.0}) == []
+    with pytest.raises(RuntimeError, match="keep the monitor"):
+        update(7.0, {"x": 1.0, "y": 0.0})
+
+
 def test_native_realtime_windows_are_called_from_c(doc):
     rng = np.random.default_rng(3)
     ops = session(rng, 120)
