@@ -122,6 +122,7 @@ class PendingIntervals:
         # each leaf's intervals [v, v] (exact: final at once), (2, samples); the kernels never
         # write into their operands, so the steps read views of them
         self._buffers = [np.empty((2, 2 * width)) for _ in leaves]
+        self._views = [memoryview(b) for b in self._buffers]   # a sample's two writes without numpy's indexing
         self._end = 0          # columns filled
         self._seen = 0         # samples converted into the buffer
         slot = {leaf.formula: i for i, leaf in enumerate(leaves)}
@@ -129,7 +130,7 @@ class PendingIntervals:
         self._slots = len(slot)
         self._lowering: tuple = (None, None)   # ((m, at_start), the Lowering over FastIntervalOps)
         self.width = width
-        self._stamps: tuple = (0, np.empty(0), None)   # (first k, t0 + k dt from there, (t0, dt))
+        self._stamps: tuple = (0, [], None)   # (first k, [t0 + k dt from there], (t0, dt))
         if leaves:   # else the formula is final at once (latency 0): nothing is ever pending
             self._plan(formula, slot)
             self._root = slot[formula]
@@ -181,9 +182,9 @@ class PendingIntervals:
         base, stamps, key = self._stamps
         if key != (t0, dt) or first < base or seen > base + len(stamps):
             base = first
-            stamps = t0 + np.arange(base, base + 2 * self.width) * dt
+            stamps = (t0 + np.arange(base, base + 2 * self.width) * dt).tolist()   # sliced as a list
             self._stamps = base, stamps, (t0, dt)
-        return stamps[first - base:seen - base].tolist()
+        return stamps[first - base:seen - base]
 
     def _columns(self, rows, seen: int, m: int) -> list[np.ndarray]:
         """Each leaf's intervals over the last ``m`` samples, ``(2, m)``, from the new rows only."""
@@ -199,8 +200,8 @@ class PendingIntervals:
                     buffer[:, :keep] = buffer[:, end - keep:end]
                 end = keep
             if new == 1:   # the common case, a call per sample
-                for buffer, value in zip(self._buffers, rows[-1]):
-                    buffer[:, end] = value
+                for view, value in zip(self._views, rows[-1]):
+                    view[0, end] = view[1, end] = value
             else:
                 tail = list(islice(reversed(rows), new))[::-1]   # the deque's last `new` rows
                 values = np.asarray(tail, dtype=float).reshape(new, self._n_leaves).T
