@@ -210,26 +210,10 @@ class NativeProgram:
         return pure, lines
 
     def window(self, i: int, op: InlineWindow, x: str, out: str) -> list[str]:
-        """:meth:`InlineWindow.lines` in C; ``w`` is the window's struct."""
-        better = "<" if op.is_min else ">"
-        ident = "INFINITY" if op.is_min else "(-INFINITY)"
-        lines = [f"{{ Window *w = &self->win[{i}]; double xin = {x};"]
-        if op.delay_ring:
-            lines += ["    { double held = w->D[w->dp]; w->D[w->dp] = xin; w->dp += 1;",
-                      f"      if (w->dp == {op.a}) w->dp = 0; xin = held; }}"]
-        lines += ["    w->c[w->p] = xin;",
-                  f"    if (xin {better} w->r) w->r = xin;",
-                  "    w->p += 1;",
-                  f"    if (w->p == {op.L}) {{",
-                  f"        w->p = 0; w->r = {ident}; swap_blocks(w);",
-                  f"        suffix(w->q, w->s, {op.L}, {int(op.is_min)});",
-                  f"        {out} = w->s[0];",
-                  "    } else {",
-                  f"        {out} = w->s[w->p];",
-                  f"        if (w->r {better} {out}) {out} = w->r;",
-                  "    }",
-                  "}"]
-        return lines
+        """:meth:`InlineWindow.lines` in C: :c:func:`window_push` on the window's struct (its constant
+        arguments let the compiler specialise it inline)."""
+        return [f"{out} = window_push(&self->win[{i}], {x}, {op.a}, {op.L}, {int(op.is_min)}, "
+                f"{int(bool(op.delay_ring))});"]
 
     # ---- the end of the trace (OnlineMonitor._finish on the kernel's arrays)
     def finish(self) -> tuple[list[str], int]:
@@ -319,7 +303,7 @@ class NativeProgram:
         dsizes = ", ".join(str(n.op.a if n.op.delay_ring else 0) for n in self.windows) or "0"
         wmins = ", ".join(str(int(n.op.is_min)) for n in self.windows) or "0"
         rsizes = ", ".join(str(d) for (_, d), _ in self.delays) or "0"
-        grid = f"tv - tk_ - {latdt}" if lat else "tv - tk_"
+        grid = f"tv - *tk - {latdt}" if lat else "tv - *tk"
         sample = ["    " + ln for ln in [*declare, *loads, *pure, *state]]
         fin, arena = self.finish()
         values = {
@@ -327,7 +311,7 @@ class NativeProgram:
             "NU": str(len(self.untils)), "USIZES": ", ".join(str(n.op.bound) for n in self.untils) or "0",
             "NP": str(len(self.pushes)), "NE": str(len(self.externs)), "NS": str(len(sv)),
             "WSIZES": sizes, "WDELAYS": dsizes, "WMINS": wmins, "RSIZES": rsizes, "LAT": str(lat), "DT": self.dt,
-            "OFF": self.off, "GRIDK": grid, "TOP": top,
+            "OFF": self.off, "GRID": grid, "TOP": top,
             "SAMPLE": "\n".join(sample),
             "FINISH": "\n".join("    " + ln for ln in fin), "ARENA": str(arena),
         }
@@ -608,6 +592,23 @@ static long long gather(const double *ring, long long d, long long lo, long long
     return k;
 }
 
+/* one input of an InlineWindow (its generated per-sample lines): through the past window's delay ring
+   (ring), into the current block; the sliding extremum min(S[p+1], r), or S[0] when the block completes */
+static inline double window_push(Window *w, double x, long long a, long long L, int is_min, int ring) {
+    if (ring) { double held = w->D[w->dp]; w->D[w->dp] = x; w->dp += 1; if (w->dp == a) w->dp = 0; x = held; }
+    w->c[w->p] = x;
+    if (is_min ? x < w->r : x > w->r) w->r = x;
+    w->p += 1;
+    if (w->p == L) {
+        w->p = 0; w->r = is_min ? INFINITY : -INFINITY; swap_blocks(w);
+        suffix(w->q, w->s, L, is_min);
+        return w->s[0];
+    }
+    double v = w->s[w->p];
+    if (is_min ? w->r < v : w->r > v) v = w->r;
+    return v;
+}
+
 /* InlineWindow.push_many then InlineWindow.finish on the window's C state: push xs (count inputs
    pushed before; a future window's first b inputs complete no output), then a future window's last
    min(b, count') outputs, output k the extremum of inputs [k+a, count'-1] (the identity if empty) */
@@ -617,19 +618,7 @@ static long long window_finish(Window *w, const double *xs, long long m, long lo
     const double ident = is_min ? INFINITY : -INFINITY;
     long long skip = future ? POS(b - count) : 0, k = 0;
     for (long long i = 0; i < m; i++) {
-        double x = xs[i], v;
-        if (ring) { double held = w->D[w->dp]; w->D[w->dp] = x; w->dp += 1; if (w->dp == a) w->dp = 0; x = held; }
-        w->c[w->p] = x;
-        if (is_min ? x < w->r : x > w->r) w->r = x;
-        w->p += 1;
-        if (w->p == L) {
-            w->p = 0; w->r = ident; swap_blocks(w);
-            suffix(w->q, w->s, L, is_min);
-            v = w->s[0];
-        } else {
-            v = w->s[w->p];
-            if (is_min ? w->r < v : w->r > v) v = w->r;
-        }
+        double v = window_push(w, xs[i], a, L, is_min, ring);
         if (skip) skip--; else out[k++] = v;
     }
     if (!future) return k;
@@ -921,11 +910,8 @@ static inline int stamp(Kernel *self, PyObject *t, double *tk, double *t0) {
     }
     double tv;
     if (as_double(t, &tv) < 0) return -1;
-    {
-        double tk_ = *tk;
-        double g = @GRIDK@;
-        if (-@OFF@ <= g && g <= @OFF@) return 0;
-    }
+    double g = @GRID@;
+    if (-@OFF@ <= g && g <= @OFF@) return 0;
     if (self->t_prev != NULL || !isfinite(tv) || !(PyFloat_CheckExact(t) || PyLong_CheckExact(t))) return -1;
     *t0 = tv - (double)self->j * @DT@;
     *tk = *t0 + (double)(self->j - LAT) * @DT@;

@@ -20,6 +20,7 @@ progress bar is due.  The loop then does that part in Python, with the state the
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import tempfile
 
@@ -41,7 +42,8 @@ _D = ("t_cmd", "t_td", "next_pending", "T", "td_half", "fx", "fy", "com_height",
       "rx00", "ry00", "rx01", "ry01", "r", "td_force", "td_force_late",
       "fall_height", "fall_tilt", "H", "c0", "c1", "c2", "c3", "c4", "c5", "shift_x")
 #: the constants bound once (a second float64 array) and the pointers (an array of addresses)
-_C = ("dt", "hl0", "hl1", "hl2", "hl3", "damp0", "tmax0", "gear0")  # damp, tmax, gear: 10 each from their offset
+_C = (("dt", 1), ("hl0", 4), ("damp0", 10), ("tmax0", 10), ("gear0", 10))   # (first name, length) of each block
+_C_AT = {name: sum(n for _, n in _C[:i]) for i, (name, _) in enumerate(_C)}
 _P = ("m", "d", "step1", "step2", "subtree_vel", "jac", "full_m", "contact_force", "law", "maps0", "maps1", "maps2",
       "par", "st", "st_out", "check", "tau", "Jraw", "Jeq", "M", "pts", "ax4", "Mbig", "B", "times", "err_h", "err_ori", "geom_leg",
       "is_foot")
@@ -335,21 +337,16 @@ long walk_run(void** P, const double* C, const long long* K, long long* I, const
 def _source() -> str:
     lines = [f"#define I_{n} {i}" for i, n in enumerate(_I)]
     lines += [f"#define X_{n} {i}" for i, n in enumerate(_D)]
-    lines += [f"#define C_{n} {i}" for i, n in enumerate(("dt", "hl0"))]
-    lines += ["#define C_damp0 5", "#define C_tmax0 15", "#define C_gear0 25"]
+    lines += [f"#define C_{n} {i}" for n, i in _C_AT.items()]
     lines += [f"#define P_{n} {i}" for i, n in enumerate(_P)]
     lines += [f"#define K_{n} {i}" for i, n in enumerate(_K)]
     lines += [f"#define HEAD {HEAD}", f"#define TAIL {TAIL}", f"#define DONE {DONE}"]
     return _SOURCE.replace("@DEFINES@", "\n".join(lines))
 
 
-_LIB = {}
-
-
+@functools.cache
 def _library():
     """The kernel's shared library (compiled once, cached on disk), or None without a C compiler."""
-    if "lib" in _LIB:
-        return _LIB["lib"]
     import mujoco
 
     from ..ccache import CompileError, cached_library, say
@@ -369,10 +366,10 @@ def _library():
         except (CompileError, OSError) as exc:
             say(f"the closed loop's walking kernel is not available ({exc}); the ticks run in Python")
             lib = None
-    _LIB["lib"] = lib
     return lib
 
 
+@functools.cache
 def _mujoco_lib():
     """The libmujoco the ``mujoco`` package loaded (its own copy next to it), or None."""
     import mujoco
@@ -417,8 +414,7 @@ class WalkKernel:
         m, d = loop.m, loop.d
         self.lib, self.d, self.wbc = lib, d, wbc
         so = ctypes.CDLL(wbc._fns_library)
-        mjl = mjlib
-        addr = lambda f: ctypes.cast(getattr(mjl, f), ctypes.c_void_p).value
+        addr = lambda f: ctypes.cast(getattr(mjlib, f), ctypes.c_void_p).value
         law = _CasadiCall(so, wbc._fns["law"].name(), [
             d.qfrc_bias, d.qfrc_passive, d.qvel, d.qpos, d.subtree_com, d.subtree_linvel, d.xquat, d.xmat,
             d.geom_xpos, d.geom_xmat, wbc._par, wbc._st, wbc._Mbig, wbc._B],
@@ -435,12 +431,8 @@ class WalkKernel:
         self.D = np.zeros(len(_D))
         self.sw_block = np.zeros(11)
         idx = wbc.idx
-        self.C = np.zeros(35)
-        self.C[0] = float(m.opt.timestep)
-        self.C[1:5] = wbc._hl4[:, 0]
-        self.C[5:15] = wbc.damping
-        self.C[15:25] = wbc._tau_max
-        self.C[25:35] = idx.gear
+        self.C = np.concatenate([[float(m.opt.timestep)], wbc._hl4[:, 0], wbc.damping, wbc._tau_max, idx.gear])
+        assert self.C.shape == (sum(n for _, n in _C),)   # the blocks of _C, in its order
         plant = loop.plant
         self.K = np.array([m.nv, wbc.cmd_every, wbc.proj_every, wbc._i_tc, *wbc._g4, *idx.foot_body, *idx.foot_geom,
                            plant.floor_id, plant.idx.pelvis, *idx.act_dof], dtype=np.int64)
