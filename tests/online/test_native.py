@@ -160,6 +160,7 @@ def test_native_finish_runs_in_c_unless_a_python_operator_is_in_the_spec(doc, na
     it returns the pairs and closes the monitor (E605 after it); a spec with an operator the C calls
     (since, until[a > 0, b], an unbounded past window) hands over (``None``), and Python finishes. Both
     give the offline values, which the sessions above compare with the Python program's."""
+    doc.online(name, DT, native=True)   # the spec's first monitor builds its program (the plan); not this one
     mon = doc.online(name, DT, native=True)
     rng = np.random.default_rng(2)
     n = 50
@@ -168,15 +169,12 @@ def test_native_finish_runs_in_c_unless_a_python_operator_is_in_the_spec(doc, na
     for j in range(n):
         got += mon.update(j * DT, {"x": float(trace["x"][j]), "y": float(trace["y"][j])})
     in_c = not any(k in name for k in ("untl", "snc", "past")) or name in ("untl0", "untl_nested")
-    tail = mon._native.finish()
-    assert (tail is not None) == in_c
-    if tail is None:
-        tail = mon.finish()
-    else:
-        mon._finished = True
-        mon._close()
-    np.testing.assert_array_equal([v for _, v in got + tail], doc.robustness(name, trace, DT, check_horizon=False))
-    assert [t for t, _ in got + tail] == pytest.approx(np.arange(n) * DT, abs=1e-12)
+    if not in_c:
+        assert mon._native.finish() is None   # handed over, nothing done
+    got += mon.finish()
+    assert ("_run" not in vars(mon)) == in_c   # finished in C: the Python program was never built
+    np.testing.assert_array_equal([v for _, v in got], doc.robustness(name, trace, DT, check_horizon=False))
+    assert [t for t, _ in got] == pytest.approx(np.arange(n) * DT, abs=1e-12)
     assert mon.finish() == []
     with pytest.raises(TraceError, match="E605"):
         mon.update(n * DT, {"x": 0.0, "y": 0.0})
@@ -190,6 +188,7 @@ def test_a_clean_native_stream_never_builds_the_python_program(doc):
     rng = np.random.default_rng(4)
     n = 40
     rows = [{"x": float(v), "y": float(w)} for v, w in rng.normal(size=(n, 2))]
+    doc.online("wide", DT, native=True)   # the spec's first monitor builds its program (the plan)
     clean, python = doc.online("wide", DT, native=True), doc.online("wide", DT)
     got = [clean.update(0.25 + j * DT, row) for j, row in enumerate(rows)] + [clean.finish()]
     assert "_run" not in vars(clean)
