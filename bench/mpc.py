@@ -15,8 +15,10 @@ issue 13: IPOPT with the structured exact derivatives of stlc.collision.swing; F
 derivatives; a quiet tick's solve capped at ``mlp_max_iter`` iterations, "capped" counts the ticks
 that used the capped, feasible iterate), the same without the cap ("uncapped"; with ``--all`` also
 with 4 checked points per knot interval instead of 3), the same with the clearance rows' curvature
-left out of the Hessian ("gauss-newton", ``MpcConfig.clearance_hessian``), and as the ellipse stand-in (FATROP, IPOPT as backup), both compiled to C, in the same
-run and on the same pushed walk; optionally the ellipse with IPOPT only (the same solver as the MLP's)
+left out of the Hessian ("gauss-newton", ``MpcConfig.clearance_hessian``), casadi's SQP method first
+("sqp+ipopt", ``MpcConfig.mlp_solver``: then the capped IPOPT solve, then IPOPT; not the default, see
+stlc.loco.nlp_solvers), and as the ellipse stand-in (FATROP, IPOPT as backup), all compiled to C, in
+the same run and on the same pushed walk; optionally the ellipse with IPOPT only (the same solver as the MLP's)
 and the MLP in casadi's SX virtual machine (``--all``); the ALIP baseline's per-tick cost for scale. Targets: issue 4 median <= 5 ms, p95 <= 10 ms; issue 13 (MLP) median <= 4 ms,
 p95 <= 10 ms on a 2.0 GHz Xeon core.
 
@@ -164,6 +166,7 @@ def main(argv=None):
     variants = [("mlp, ipopt, C", dict(codegen=True, collision="mlp")),
                 ("mlp, uncapped, C", dict(codegen=True, collision="mlp", mlp_max_iter=0)),
                 ("mlp, gauss-newton, C", dict(codegen=True, collision="mlp", clearance_hessian="gauss-newton")),
+                ("mlp, sqp+ipopt, C", dict(codegen=True, collision="mlp", mlp_solver="sqp")),
                 ("ellipse, fatrop+ipopt, C", dict(codegen=True, collision="ellipse"))]
     if a.all:
         variants.append(("mlp, 4 pts, uncapped, C", dict(codegen=True, collision="mlp", mlp_max_iter=0,

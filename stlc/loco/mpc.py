@@ -40,7 +40,10 @@ terms, the plan traded the treadmill for catching the lateral velocity, step aft
 100 N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to
 y = 2.15 m, 1.55 m off the treadmill). With the learned clearance (IPOPT only) a
 quiet tick's first attempt is the iteration-capped solve (``mlp_max_iter``, see MpcConfig): its
-iterate is taken when feasible, otherwise the solve goes on from it.
+iterate is taken when feasible, otherwise the solve goes on from it. With ``mlp_solver = "sqp"``
+(not the default: :mod:`stlc.loco.nlp_solvers`) casadi's SQP method comes first, then the capped
+IPOPT solve (quiet ticks) and IPOPT; the tick after a quiet tick whose SQP attempt failed starts
+with the capped solve (those failures come in runs).
 """
 
 from __future__ import annotations
@@ -100,7 +103,7 @@ class StlMpc:
         p = build_nlp(self.gait, self.cfg, robustness, step_robustness, foot_robustness)
         self.problem = p
         self.nlp, self.solvers, self.codegen_paths = p.nlp, p.solvers, p.codegen_paths
-        self.solver = self.solvers[self.cfg.solver]
+        self.solver = self.solvers["first"]
         self.codegen_path = self.codegen_paths.get(self.cfg.solver)
         self._lbg, self._ubg, self._nz, self._ng, self._N, self._S = p.lbg, p.ubg, p.nz, p.ng, p.N, p.S
         self._rho_index, self._shift_g = p.rho_index, p.shift_g
@@ -120,6 +123,7 @@ class StlMpc:
         self._last_t = None
         self._last_obs = None
         self._last_status = None
+        self._first_failed = False    # the last quiet tick's SQP attempt failed (solve)
 
     def _params(self, state, push: Optional[np.ndarray] = None) -> np.ndarray:
         v_apex, d_apex = apex_of_gait(self.gait)
@@ -215,7 +219,13 @@ class StlMpc:
         z0 = self._initial_guess(state, lbx, ubx)
         t0 = time.perf_counter()
         c0 = time.thread_time()   # CPU time: robust to other processes on a shared machine
-        found = self._solve_nlp(P, z0, lbx, ubx, committed, capped=not pushed and self._last_status == "solved")
+        # the SQP method's quiet-tick failures come in runs of 3-5 ticks (early in a stance, where the
+        # robustness' curvature is indefinite: nlp_solvers): the tick after a failure starts capped
+        skip_first, self._first_failed = self._first_failed, False
+        # a quiet tick: no push observed and the last tick solved with rho >= rho_min (by the first
+        # solver or its backup)
+        quiet = not pushed and self._last_status in ("solved", "solved_backup")
+        found = self._solve_nlp(P, z0, lbx, ubx, committed, capped=quiet, skip_first=skip_first)
         if pushed:
             self.stats["disturbed"] += 1
         if pushed and left is not None and not committed and self.doc is not None and (
@@ -239,9 +249,11 @@ class StlMpc:
         self._lam_g, self._lam_x = lam_g, lam_x
         return plan
 
-    def _solve_nlp(self, P, z0, lbx, ubx, committed: bool, capped: bool = False):
+    def _solve_nlp(self, P, z0, lbx, ubx, committed: bool, capped: bool = False, skip_first: bool = False):
         """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None.
-        ``capped``: first the iteration-capped solver, where there is one (``mlp_max_iter``)."""
+        ``capped``: a quiet tick: with IPOPT first, its iteration-capped solve first, where there is
+        one (``mlp_max_iter``); with the SQP method first, that, then the capped IPOPT solve
+        (``skip_first``: the capped solve at once; a failed SQP attempt sets ``_first_failed``)."""
         c = self.cfg
         # never a fixed variable (lbx == ubx, e.g. T_1 at dt_min late in a stance): after a solve with
         # one, FATROP (1.1.8 through casadi) silently drops its options for every later solve (mu_init
@@ -257,7 +269,17 @@ class StlMpc:
         status, sol = None, None
         lam_g0, lam_x0 = self._lam_g, self._lam_x
         before = 0    # iterations of the capped solve when the solve goes on from it
-        if capped and "capped" in self.solvers:
+        tried = set()
+        if capped and "capped" in self.solvers and "backup" in self.solvers and not skip_first:
+            # the SQP method first (learned clearance): on a quiet tick its fall-back is the capped
+            # IPOPT solve below, then IPOPT from there (the backup attempt)
+            tried.add((id(self.solvers["first"]), c.rho_min, 0.0))
+            out, st = self._run(self.solvers["first"], z0, P, lbx, ubx, c.rho_min, lam_g0, lam_x0)
+            if out is not None and self._converged(st) and np.all(np.isfinite(np.asarray(out["x"]))):
+                status, sol = "solved", (np.asarray(out["x"]).ravel(), out, st)
+            else:
+                self._first_failed = True
+        if capped and "capped" in self.solvers and sol is None:
             out, st = self._run(self.solvers["capped"], z0, P, lbx, ubx, c.rho_min, lam_g0, lam_x0)
             if out is not None:
                 before = int(st.get("iter_count", 0))
@@ -272,17 +294,16 @@ class StlMpc:
                     if np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x)):
                         z0, lam_g0, lam_x0 = np.clip(zs, lbx, ubx), lam_g, lam_x
         # (status, solver, lower bound of rho, weight of the cost's foothold term)
-        attempts = [] if sol is not None else [("solved", c.solver, c.rho_min, 0.0)]
-        if c.backup_solver and sol is None:
-            attempts.append(("solved_backup", c.backup_solver, c.rho_min, 0.0))
+        attempts = [] if sol is not None else [("solved", "first", c.rho_min, 0.0)]
+        if "backup" in self.solvers and sol is None:
+            attempts.append(("solved_backup", "backup", c.rho_min, 0.0))
         if sol is None:
-            relax = c.backup_solver or c.solver
+            relax = "backup" if "backup" in self.solvers else "first"
             if self._has_foot and c.relaxed_foot_w > 0:
                 attempts.append(("relaxed", relax, -np.inf, c.relaxed_foot_w))
                 attempts.append(("relaxed_foot", relax, -np.inf, 0.0))
             else:
                 attempts.append(("relaxed", relax, -np.inf, 0.0))
-        tried = set()
         for attempt, name, rho_lo, foot_w in attempts:
             solver = self.solvers[name]
             if (id(solver), rho_lo, foot_w) in tried:   # one solver under two names (the learned clearance)
@@ -330,9 +351,10 @@ class StlMpc:
         try:
             with CountEvalWarnings(self.stats):
                 out = solver(**args)
+            # casadi 3.8's sqpmethod raises here when a solve ended before it set a status
+            return out, solver.stats()
         except RuntimeError:
             return None, None
-        return out, solver.stats()
 
     @staticmethod
     def _converged(st: dict) -> bool:

@@ -101,5 +101,13 @@ class MpcConfig:
     # from that iterate. Why: the hard quiet ticks (right after a touchdown, the first committed one)
     # took 16-60 iterations, 100-300 ms; bench/README.md. 0: off.
     mlp_max_iter: int = 5
+    # the first solver of the learned-clearance NLP: "ipopt" (with the cap above) or "sqp" (casadi's
+    # sqpmethod, its QPs solved by qp_solver, then the capped IPOPT solve and IPOPT as its backup).
+    # IPOPT stays first: on the reduced model the SQP method's tick is 4.6x cheaper at the median,
+    # but on Cassie (model mismatch at every tick) it answers almost no tick and costs ~1 ms more
+    # (an indefinite Hessian: stlc.loco.nlp_solvers)
+    mlp_solver: str = "ipopt"
+    qp_solver: str = "daqp"
+    sqp_max_iter: int = 15         # a solve the SQP method has not finished by then goes to IPOPT
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"

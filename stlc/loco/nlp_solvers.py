@@ -2,12 +2,39 @@
 to C (:func:`build_solvers`), and the routing of casadi's evaluation warnings during a solve
 (:class:`CountEvalWarnings`).
 
-Solver: FATROP (default) or IPOPT, both with the exact Hessian (with the learned clearance IPOPT
-only, given the structured derivatives as its ``jac_g`` / ``hess_lag``: FATROP through casadi takes
-none, and differentiates the NLP as a whole), warm-started from the shifted previous solution (IPOPT
-also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers start cold, ``mu_init``
-0.1, see MpcConfig); the NLP's functions are compiled to C (``codegen=True``, cached on disk:
-:mod:`stlc.loco.codegen`). What happens when a solve fails: :mod:`stlc.loco.mpc`.
+Solver: FATROP (default) or IPOPT, both with the exact Hessian, warm-started from the shifted
+previous solution (IPOPT also from the shifted multipliers, ``mu_init`` 1e-4; FATROP's multipliers
+start cold, ``mu_init`` 0.1, see MpcConfig); the NLP's functions are compiled to C (``codegen=True``,
+cached on disk: :mod:`stlc.loco.codegen`). What happens when a solve fails: :mod:`stlc.loco.mpc`.
+
+With the learned clearance the NLP's constraint Jacobian and Hessian of the Lagrangian are the
+structured derivatives of :mod:`stlc.collision.swing`, given to the solver as options (FATROP through
+casadi takes none, and differentiates the NLP as a whole). The first solver is then IPOPT
+(``MpcConfig.mlp_solver = "ipopt"``, the default, with its iteration-capped quiet-tick solve), or
+casadi's ``sqpmethod`` (``"sqp"``) with IPOPT as its backup. The SQP method solves, at each iterate
+z_k with multipliers lam_k, the QP
+
+    min_d  grad f(z_k)^T d + 1/2 d^T H_k d    s.t.  lbg <= g(z_k) + J(z_k) d <= ubg,  lbx <= z_k + d <= ubx
+
+with H_k the exact Hessian of the Lagrangian (:func:`sqp_derivatives`; QP solver DAQP,
+``MpcConfig.qp_solver``, a dual active-set method for dense convex QPs), steps along d with a line
+search on an l1 merit function, and stops when the primal and dual infeasibilities are below ``tol``.
+Why it was tried: a warm-started tick starts at the shifted previous plan, often optimal to ``tol``
+already; the SQP method accepts it after one evaluation of the derivatives, where IPOPT must first
+bring its barrier parameter down (2-5 iterations of ~3 ms). On bench/mpc.py's reduced-model walk the
+tick's CPU median fell 4.6x (3.1 vs 14.1 ms; p95 29.6 vs 32.6 ms; bench/README.md). Why it is not the
+default: H_k is indefinite wherever the robustness' log-sum-exp soft-max splits between keyframes
+(eigenvalues down to -700, from the cost's -w_rho rho: the rest of the cost is convex), and then the
+convex QP fails and the SQP method stops at its first iteration. That is the case early in each
+stance, and beyond ~1e-3 of the optimum elsewhere (tests/loco/test_collision_mpc.py). The reduced
+model's plant is the MPC's own model, so there the shifted plan is optimal and the SQP method answers
+most ticks; on Cassie (model mismatch at every tick, ``tol`` 1e-6) it answered 1 of 91 ticks of a
+3 s walk, the capped IPOPT solve the rest, and the plan median was 19.9-20.2 ms against 18.5-19.3 ms
+with IPOPT first (stlc sim, 0.6 m/s, passivity WBC, 33 ms latency). casadi's own convexification was
+no way out: ``eigen-clip`` / ``eigen-reflect`` ended solves without a status (``stats()`` raises, in
+casadi 3.8.2), ``regularize`` (a Gershgorin shift) made the steps so short that such solves took 15+
+iterations, and a Python callback clipping (or reflecting) the eigenvalues with numpy still left
+52-60 of 77 recorded ones at 15 iterations.
 
 NaN evaluations: when IPOPT tries a point where a function is not finite (large pushes), casadi
 prints "nlp_g failed: NaN detected ..." and IPOPT backtracks. Those lines are counted in
@@ -21,11 +48,15 @@ from .codegen import compile_nlp
 __all__ = ["CountEvalWarnings", "build_solvers", "solver_options"]
 
 
+#: options that silence a QP solver's own printing (qpOASES prints its licence and every solve)
+QP_QUIET = {"qpoases": {"printLevel": "none"}, "osqp": {"osqp": {"verbose": False}},
+            "qrqp": {"print_iter": False, "print_header": False, "print_info": False}}
+
+
 def solver_options(name: str, cfg, nz: int, ng: int, max_iter: int | None = None) -> dict:
     """The casadi ``nlpsol`` options of solver ``name`` for the NLP with nz variables and ng constraints
     (``max_iter``: the iteration limit, ``cfg.max_iter`` by default)."""
     c = cfg
-    max_iter = c.max_iter if max_iter is None else max_iter
     # no parameter multipliers: the MPC never reads lam_p, and casadi computes it after every solve
     # with one more evaluation of the Lagrangian's gradient (its nlp_grad; 1.1 of 2.8 ms of a
     # converged learned-clearance solve, bench/README.md)
@@ -41,8 +72,18 @@ def solver_options(name: str, cfg, nz: int, ng: int, max_iter: int | None = None
             "fatrop.mu_init": c.mu_init,
             "fatrop.tol": c.tol,
             "fatrop.tol_acceptable": 10 * c.tol,
-            "fatrop.max_iter": max_iter,
+            "fatrop.max_iter": c.max_iter if max_iter is None else max_iter,
             **({"fatrop.bound_push": c.bound_push} if c.bound_push else {}),
+        }
+    if name == "sqp":
+        return {
+            **common,
+            "qpsol": c.qp_solver,
+            "qpsol_options": {"error_on_fail": False, **QP_QUIET.get(c.qp_solver, {})},
+            "max_iter": c.sqp_max_iter if max_iter is None else max_iter,
+            "tol_pr": c.tol, "tol_du": c.tol,
+            "print_header": False, "print_iteration": False, "print_status": False,
+            "error_on_fail": False,
         }
     if name == "ipopt":
         return {
@@ -57,52 +98,91 @@ def solver_options(name: str, cfg, nz: int, ng: int, max_iter: int | None = None
             "ipopt.tol": c.tol,
             "ipopt.acceptable_tol": 10 * c.tol,
             "ipopt.acceptable_iter": 2,
-            "ipopt.max_iter": max_iter,
+            "ipopt.max_iter": c.max_iter if max_iter is None else max_iter,
             "ipopt.hessian_approximation": "exact",
         }
-    raise ValueError(f"unknown solver {name!r}: use 'fatrop' or 'ipopt'")
+    raise ValueError(f"unknown solver {name!r}: use 'fatrop', 'ipopt' or (with the learned clearance) 'sqp'")
 
 
 def build_solvers(nlp: dict, cfg, nz: int, ng: int, custom: dict) -> tuple:
-    """The solvers ``cfg.solver`` and ``cfg.backup_solver`` of ``nlp`` (casadi's dict with x, p, f, g),
-    compiled to C when ``cfg.codegen``. ``custom``: derivatives given to the solver as options
-    (``jac_g``, ``hess_lag``; the learned clearance); then both names map to one IPOPT, and with
-    ``cfg.mlp_max_iter`` > 0 a second one, ``"capped"``, stops after that many iterations (MpcConfig).
-    Returns ``(solvers, codegen_paths, cap)``: name -> casadi solver, name -> compiled library, and
-    the iteration cap (0: none, the solvers run to ``cfg.max_iter``)."""
+    """The solvers of ``nlp`` (casadi's dict with x, p, f, g), compiled to C when ``cfg.codegen``.
+
+    ``custom``: derivatives given to the solver as options (``jac_g``, ``hess_lag`` in IPOPT's
+    signatures; the learned clearance). Without them the solvers are ``cfg.solver`` and
+    ``cfg.backup_solver``; with them ``cfg.mlp_solver`` ("sqp" or "ipopt") and IPOPT as its backup,
+    and with IPOPT first and ``cfg.mlp_max_iter`` > 0 a third, ``"capped"``, the same IPOPT stopped
+    after that many iterations (MpcConfig). Returns ``(solvers, codegen_paths, cap)``: name ->
+    casadi solver (each solver under its own name and under its role, ``"first"`` and
+    ``"backup"``), name -> compiled library, and the iteration cap (0: none)."""
     import casadi as ca
 
-    c = cfg
-    solvers, codegen_paths = {}, {}
-    names = [c.solver] + ([c.backup_solver] if c.backup_solver else [])
-    cap = 0
     if custom:
-        # FATROP (through casadi) takes no user derivatives: with the learned clearance the
-        # solver is IPOPT, once (a retry with the same solver would repeat the same iterations)
-        names = ["ipopt"]
-        cap = max(int(c.mlp_max_iter), 0)
-    for name in dict.fromkeys(names):
-        opts = solver_options(name, c, nz, ng)
-        solver = ca.nlpsol("stl_mpc_" + name, name, nlp, {**opts, **custom})
-        if c.codegen:
-            so = compile_nlp(solver, given_functions=bool(custom))
-            if so is not None:
-                # the same NLP, its functions (exact gradients, Jacobian, Hessian) as compiled C
-                # (the library holds the custom nlp_jac_g / nlp_hess_l under their names)
-                solver = ca.nlpsol("stl_mpc_" + name, name, so, opts)
-                codegen_paths[name] = so
-        solvers[name] = solver
-        if cap and name == "ipopt":
-            # the same NLP stopped after ``cap`` iterations (solver options do not enter the
-            # generated C: this reuses the compiled library)
-            solvers["capped"] = ca.nlpsol("stl_mpc_capped", name, codegen_paths.get(name, nlp),
-                                          {**solver_options(name, c, nz, ng, max_iter=cap),
-                                           **({} if name in codegen_paths else custom)})
-    for name in dict.fromkeys([c.solver] + ([c.backup_solver] if c.backup_solver else [])):
-        solvers.setdefault(name, solvers["ipopt"])
-        if "ipopt" in codegen_paths:
-            codegen_paths.setdefault(name, codegen_paths["ipopt"])
+        if cfg.mlp_solver not in ("sqp", "ipopt"):
+            raise ValueError(f"MpcConfig.mlp_solver must be 'sqp' or 'ipopt', got {cfg.mlp_solver!r}")
+        # FATROP (through casadi) takes no user derivatives; a retry with the same solver would
+        # repeat the same iterations, so the backup is IPOPT and, first, the SQP method or IPOPT
+        names = list(dict.fromkeys([cfg.mlp_solver, "ipopt"]))
+    else:
+        names = list(dict.fromkeys([cfg.solver] + ([cfg.backup_solver] if cfg.backup_solver else [])))
+    solvers, codegen_paths = {}, {}
+    for name in names:
+        given = (sqp_derivatives(nlp, custom) if name == "sqp" else custom) if custom else {}
+        solvers[name], path = _solver(name, nlp, cfg, solver_options(name, cfg, nz, ng), given)
+        if path:
+            codegen_paths[name] = path
+    cap = 0
+    if custom and cfg.mlp_max_iter > 0:
+        # the same NLP stopped after ``cap`` iterations (solver options do not enter the generated
+        # C: this reuses the compiled library)
+        cap = int(cfg.mlp_max_iter)
+        opts = solver_options("ipopt", cfg, nz, ng, max_iter=cap)
+        solvers["capped"] = (ca.nlpsol("stl_mpc_capped", "ipopt", codegen_paths["ipopt"], opts) if "ipopt" in codegen_paths
+                             else ca.nlpsol("stl_mpc_capped", "ipopt", nlp, {**opts, **custom}))
+    roles = dict(zip(("first", "backup"), names))
+    for role, name in roles.items():
+        solvers[role] = solvers[name]
+    if custom:
+        # the names the configuration gives the ellipse's solvers point at these
+        for name, role in ((cfg.solver, "first"), (cfg.backup_solver, "backup")):
+            if name and name not in solvers and role in roles:
+                solvers[name] = solvers[role]
+                if roles[role] in codegen_paths:
+                    codegen_paths[name] = codegen_paths[roles[role]]
     return solvers, codegen_paths, cap
+
+
+def _solver(name: str, nlp: dict, cfg, opts: dict, given: dict) -> tuple:
+    """One solver of ``nlp`` with options ``opts`` and the derivatives ``given``, compiled to C when
+    ``cfg.codegen`` (the same NLP, its functions as compiled C; the library holds the given
+    functions under the names the solver loads them by). Returns (solver, library path or None)."""
+    import casadi as ca
+
+    plugin = {"sqp": "sqpmethod"}.get(name, name)
+    solver = ca.nlpsol("stl_mpc_" + name, plugin, nlp, {**opts, **given})
+    so = compile_nlp(solver, given_functions=bool(given)) if cfg.codegen else None
+    if so is None:
+        return solver, None
+    return ca.nlpsol("stl_mpc_" + name, plugin, so, opts), so
+
+
+def sqp_derivatives(nlp: dict, custom: dict) -> dict:
+    """``sqpmethod``'s ``jac_fg`` and ``hess_lag`` from IPOPT's ``jac_g`` and ``hess_lag`` (``custom``):
+    (x, p) -> (f, grad f, g, dg/dx), and the full symmetric Hessian of the Lagrangian (IPOPT's is its
+    upper triangle U: U + U^T - diag U)."""
+    import casadi as ca
+
+    z, P = nlp["x"], nlp["p"]
+    jac_g, hess_triu = custom["jac_g"], custom["hess_lag"]
+    x, p = ca.MX.sym("x", z.shape[0]), ca.MX.sym("p", P.shape[0])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", jac_g.size1_out(0))
+    f, grad_f = ca.Function("f_grad", [z, P], [nlp["f"], ca.gradient(nlp["f"], z)])(x, p)
+    g, jac = jac_g(x, p)
+    U = hess_triu(x, p, lam_f, lam_g)
+    return {
+        "jac_fg": ca.Function("nlp_jac_fg", [x, p], [f, grad_f, g, jac], ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [U + U.T - ca.diag(ca.diag(U))],
+                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+    }
 
 
 class CountEvalWarnings:

@@ -1,6 +1,6 @@
 """The STL-MPC's leg self-collision constraint (issue 13): the learned clearance of stlc.collision
-along the swing (``MpcConfig.collision = "mlp"``, IPOPT with the structured exact derivatives of
-stlc.collision.swing) and the ellipse stand-in (the default: see MpcConfig.collision)."""
+along the swing (``MpcConfig.collision = "mlp"``, the default: IPOPT, or casadi's SQP method then
+IPOPT, with the structured exact derivatives of stlc.collision.swing) and the ellipse stand-in."""
 
 import numpy as np
 import pytest
@@ -80,6 +80,12 @@ def mlp_problem(gait, doc):
     return StlMpc(gait, MpcConfig(codegen=False, collision="mlp"), doc=doc)
 
 
+@pytest.fixture(scope="module")
+def sqp_problem(gait, doc):
+    # the SQP method first (MpcConfig.mlp_solver), IPOPT its backup; the SX virtual machine
+    return StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_solver="sqp"), doc=doc)
+
+
 def _g(mpc):
     return ca.Function("g", [mpc.nlp["x"], mpc.nlp["p"]], [mpc.nlp["g"]])
 
@@ -90,7 +96,8 @@ def test_mlp_nlp_derivatives_are_exact(mlp_problem, gait):
     gradient, at a perturbed nominal plan with random multipliers."""
     mpc = mlp_problem
     solver = mpc.solvers["ipopt"]
-    assert mpc.solvers["fatrop"] is solver          # FATROP takes no user derivatives
+    # FATROP takes no user derivatives: IPOPT is the solver (and the name "fatrop" points at it)
+    assert mpc.solvers["first"] is solver is mpc.solvers["fatrop"] and "sqp" not in mpc.solvers
     st = _nominal_state(gait)
     P = mpc._params(st)
     rng = np.random.default_rng(4)
@@ -112,6 +119,44 @@ def test_mlp_nlp_derivatives_are_exact(mlp_problem, gait):
     H_full = np.triu(hess) + np.triu(hess, 1).T
     np.testing.assert_allclose(H_full, H_fd, atol=2e-5 * max(1.0, np.abs(H_fd).max()))
     assert np.allclose(np.tril(hess, -1), 0)
+
+
+def test_the_sqp_methods_derivatives_are_ipopts(sqp_problem, gait):
+    """The SQP method's ``nlp_jac_fg`` and full Hessian of the Lagrangian (stlc.loco.nlp_solvers.
+    sqp_derivatives) against IPOPT's ``nlp_grad_f`` / ``nlp_jac_g`` and upper-triangular Hessian
+    (checked against central differences above), at a perturbed plan with random multipliers."""
+    mpc = sqp_problem
+    assert mpc.solvers["first"] is mpc.solvers["sqp"] and mpc.solvers["backup"] is mpc.solvers["ipopt"]
+    sqp, ipopt = mpc.solvers["sqp"], mpc.solvers["ipopt"]
+    st = _nominal_state(gait)
+    P = mpc._params(st)
+    rng = np.random.default_rng(7)
+    z = mpc.cold_guess(st) + 0.01 * rng.normal(size=mpc._nz)
+    lam_g = rng.normal(size=mpc._ng)
+    f, grad_f, g, jac = (np.asarray(ca.densify(v)) for v in sqp.get_function("nlp_jac_fg")(z, P))
+    np.testing.assert_allclose(grad_f, np.asarray(ipopt.get_function("nlp_grad_f")(z, P)[1]), rtol=1e-12, atol=1e-12)
+    g_i, jac_i = (np.asarray(ca.densify(v)) for v in ipopt.get_function("nlp_jac_g")(z, P))
+    np.testing.assert_allclose(g, g_i, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(jac, jac_i, rtol=1e-12, atol=1e-12)
+    H = np.asarray(ca.densify(sqp.get_function("nlp_hess_l")(z, P, 0.7, lam_g)))
+    U = np.asarray(ca.densify(ipopt.get_function("nlp_hess_l")(z, P, 0.7, lam_g)))
+    np.testing.assert_allclose(H, np.triu(U) + np.triu(U, 1).T, rtol=1e-12, atol=1e-12)
+
+
+def test_a_solver_whose_stats_raise_counts_as_a_failed_attempt(mlp_problem, gait):
+    """casadi 3.8's sqpmethod raises in ``stats()`` when a solve ended before it set a status (its
+    eigenvalue convexification failing, seen in a probe): the attempt is a failure, not a crash."""
+    class Broken:
+        def __call__(self, **kw):
+            return {"x": np.zeros(mlp_problem._nz)}
+
+        def stats(self):
+            raise RuntimeError("basic_string: construction from null is not valid")
+
+    st = _nominal_state(gait)
+    lbx, ubx = mlp_problem._bounds(st.t_step)
+    z0 = mlp_problem.cold_guess(st)
+    assert mlp_problem._run(Broken(), z0, mlp_problem._params(st), lbx, ubx, 0.0, None, None) == (None, None)
 
 
 def test_a_foothold_in_the_legs_contact_region_violates_the_constraint(mlp_problem, gait):
@@ -227,7 +272,7 @@ def test_an_iteration_capped_solve_is_used_only_when_its_iterate_is_feasible(gai
     swing foot into the legs' contact region) one iteration is not enough, and the solve goes on
     uncapped from that iterate to a converged, feasible plan."""
     mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=1), doc=doc)
-    assert "capped" in mpc.solvers
+    assert "capped" in mpc.solvers and "backup" not in mpc.solvers
     assert "capped" not in StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=0), doc=doc).solvers
     st = _nominal_state(gait)
     P = mpc._params(st)
@@ -242,4 +287,49 @@ def test_an_iteration_capped_solve_is_used_only_when_its_iterate_is_feasible(gai
     plan, _, _ = mpc._solve_nlp(P, np.clip(z_bad, lbx, ubx), lbx, ubx, False, capped=True)
     assert plan.status == "solved" and mpc.stats["capped"] == 0 and plan.iterations > 1
     g = np.asarray(g_fn(plan.z, P)).ravel()
+    assert np.all(g >= mpc._lbg - 1e-4) and np.all(g <= mpc._ubg + 1e-4)
+
+
+@pytest.mark.slow
+def test_the_sqp_method_and_ipopt_find_the_same_plan(sqp_problem, gait):
+    """Two solvers, one NLP: IPOPT's plan at the nominal state 0.25 s into the step (from the cold
+    guess), perturbed by 0.5 ms on each duration and 2 mm/s on each input, is where the SQP method,
+    warm-started there with IPOPT's multipliers as the MPC does, converges back to (durations to 1 ms,
+    inputs to 1 cm/s). The neighbourhood is that small: 3x the perturbation, or earlier in the step,
+    and the SQP method stops at its first iteration (an indefinite Hessian, stlc.loco.nlp_solvers)."""
+    mpc = sqp_problem
+    st = _nominal_state(gait, t_step=0.25)
+    P = mpc._params(st)
+    lbx, ubx = mpc._bounds(st.t_step)
+    out, stats = mpc._run(mpc.solvers["ipopt"], mpc.cold_guess(st), P, lbx, ubx, 0.0, None, None)
+    assert mpc._converged(stats)
+    z_ip = np.asarray(out["x"]).ravel()
+    S = mpc._S
+    rng = np.random.default_rng(3)
+    z0 = z_ip + np.concatenate([0.0005 * rng.choice([-1, 1], S), 0.002 * rng.choice([-1, 1], mpc._nz - S)])
+    out, stats = mpc._run(mpc.solvers["sqp"], np.clip(z0, lbx, ubx), P, lbx, ubx, 0.0,
+                          np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel())
+    assert mpc._converged(stats) and stats["iter_count"] >= 1, stats.get("return_status")
+    z_sqp = np.asarray(out["x"]).ravel()
+    np.testing.assert_allclose(z_sqp[:S], z_ip[:S], atol=1e-3)
+    np.testing.assert_allclose(z_sqp[S:], z_ip[S:], atol=1e-2)
+
+
+@pytest.mark.slow
+def test_a_failed_sqp_attempt_goes_to_the_capped_ipopt_solve(gait, doc):
+    """A quiet tick whose SQP attempt does not converge (one iteration allowed, from a start with the
+    swing foot in the legs' contact region) is answered by the capped IPOPT solve and IPOPT from its
+    iterate, with a feasible plan, and marks the next tick to start capped."""
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_solver="sqp", sqp_max_iter=1, mlp_max_iter=1),
+                 doc=doc)
+    st = _nominal_state(gait)
+    P = mpc._params(st)
+    lbx, ubx = mpc._bounds(st.t_step)
+    N, S = mpc._N, mpc._S
+    z_bad = mpc.cold_guess(st)
+    z_bad[S:S + 2 * N] = np.tile((np.array([0.05, -0.05]) - st.s) / z_bad[0], N)
+    plan, _, _ = mpc._solve_nlp(P, np.clip(z_bad, lbx, ubx), lbx, ubx, False, capped=True)
+    assert mpc._first_failed
+    assert plan.status in ("solved", "solved_backup") and plan.iterations >= 1
+    g = np.asarray(_g(mpc)(plan.z, P)).ravel()
     assert np.all(g >= mpc._lbg - 1e-4) and np.all(g <= mpc._ubg + 1e-4)
