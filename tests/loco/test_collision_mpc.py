@@ -1,6 +1,7 @@
 """The STL-MPC's leg self-collision constraint (issue 13): the learned clearance of stlc.collision
-along the swing (``MpcConfig.collision = "mlp"``, the default: IPOPT, or casadi's SQP method then
-IPOPT, with the structured exact derivatives of stlc.collision.swing) and the ellipse stand-in."""
+along the swing (``MpcConfig.collision = "mlp"``, the default; solved by IPOPT, or with
+``mlp_solver="sqp"`` by casadi's SQP method first, with the structured exact derivatives of
+stlc.collision.swing) and the ellipse stand-in."""
 
 import numpy as np
 import pytest
