@@ -103,8 +103,6 @@ class StlMpc:
         p = build_nlp(self.gait, self.cfg, robustness, step_robustness, foot_robustness)
         self.problem = p
         self.nlp, self.solvers, self.codegen_paths = p.nlp, p.solvers, p.codegen_paths
-        self.solver = self.solvers["first"]
-        self.codegen_path = self.codegen_paths.get(self.cfg.solver)
         self._lbg, self._ubg, self._nz, self._ng, self._N, self._S = p.lbg, p.ubg, p.nz, p.ng, p.N, p.S
         self._rho_index, self._shift_g = p.rho_index, p.shift_g
         self._has_foot = foot_robustness is not None
@@ -251,9 +249,10 @@ class StlMpc:
 
     def _solve_nlp(self, P, z0, lbx, ubx, committed: bool, capped: bool = False, skip_first: bool = False):
         """The attempts of one solve (module docstring); returns (plan, lam_g, lam_x) or None.
-        ``capped``: a quiet tick: with IPOPT first, its iteration-capped solve first, where there is
-        one (``mlp_max_iter``); with the SQP method first, that, then the capped IPOPT solve
-        (``skip_first``: the capped solve at once; a failed SQP attempt sets ``_first_failed``)."""
+        ``capped``: a quiet tick: the iteration-capped IPOPT solve (``mlp_max_iter``), where there
+        is one, runs right before IPOPT's own attempt (the first solver, or the SQP method's backup);
+        its iterate is taken when feasible, else IPOPT goes on from it. ``skip_first``: leave out the
+        SQP method's attempt; a failed one on a quiet tick sets ``_first_failed`` (see solve)."""
         c = self.cfg
         # never a fixed variable (lbx == ubx, e.g. T_1 at dt_min late in a stance): after a solve with
         # one, FATROP (1.1.8 through casadi) silently drops its options for every later solve (mu_init
@@ -269,54 +268,40 @@ class StlMpc:
         status, sol = None, None
         lam_g0, lam_x0 = self._lam_g, self._lam_x
         before = 0    # iterations of the capped solve when the solve goes on from it
-        tried = set()
-        if capped and "capped" in self.solvers and "backup" in self.solvers and not skip_first:
-            # the SQP method first (learned clearance): on a quiet tick its fall-back is the capped
-            # IPOPT solve below, then IPOPT from there (the backup attempt)
-            tried.add((id(self.solvers["first"]), c.rho_min, 0.0))
-            out, st = self._run(self.solvers["first"], z0, P, lbx, ubx, c.rho_min, lam_g0, lam_x0)
-            if out is not None and self._converged(st) and np.all(np.isfinite(np.asarray(out["x"]))):
-                status, sol = "solved", (np.asarray(out["x"]).ravel(), out, st)
-            else:
-                self._first_failed = True
-        if capped and "capped" in self.solvers and sol is None:
-            out, st = self._run(self.solvers["capped"], z0, P, lbx, ubx, c.rho_min, lam_g0, lam_x0)
-            if out is not None:
-                before = int(st.get("iter_count", 0))
-                zs = np.asarray(out["x"]).ravel()
-                if self._converged(st) or (st.get("return_status") == "Maximum_Iterations_Exceeded" and self._feasible(
-                        zs, np.asarray(out["g"]).ravel(), lbx, ubx, self._rho_lbg(c.rho_min))):
-                    self.stats["capped"] += int(not self._converged(st))
-                    status, sol, before = "solved", (zs, out, st), 0
-                elif np.all(np.isfinite(zs)):
-                    # go on from where it stopped (its iterate and multipliers)
-                    lam_g, lam_x = np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel()
-                    if np.all(np.isfinite(lam_g)) and np.all(np.isfinite(lam_x)):
-                        z0, lam_g0, lam_x0 = np.clip(zs, lbx, ubx), lam_g, lam_x
-        # (status, solver, lower bound of rho, weight of the cost's foothold term)
-        attempts = [] if sol is not None else [("solved", "first", c.rho_min, 0.0)]
-        if "backup" in self.solvers and sol is None:
+        # (status, solver role, lower bound of rho, weight of the cost's foothold term)
+        attempts = [("solved", "first", c.rho_min, 0.0)]
+        if "backup" in self.solvers:
             attempts.append(("solved_backup", "backup", c.rho_min, 0.0))
-        if sol is None:
-            relax = "backup" if "backup" in self.solvers else "first"
-            if self._has_foot and c.relaxed_foot_w > 0:
-                attempts.append(("relaxed", relax, -np.inf, c.relaxed_foot_w))
-                attempts.append(("relaxed_foot", relax, -np.inf, 0.0))
-            else:
-                attempts.append(("relaxed", relax, -np.inf, 0.0))
+        relax = attempts[-1][1]
+        sqp_first = capped and "capped" in self.solvers and "backup" in self.solvers
+        if capped and "capped" in self.solvers:
+            if skip_first and sqp_first:
+                attempts.pop(0)
+            attempts.insert(len(attempts) - 1, ("solved", "capped", c.rho_min, 0.0))
+        if self._has_foot and c.relaxed_foot_w > 0:
+            attempts += [("relaxed", relax, -np.inf, c.relaxed_foot_w), ("relaxed_foot", relax, -np.inf, 0.0)]
+        else:
+            attempts.append(("relaxed", relax, -np.inf, 0.0))
         for attempt, name, rho_lo, foot_w in attempts:
-            solver = self.solvers[name]
-            if (id(solver), rho_lo, foot_w) in tried:   # one solver under two names (the learned clearance)
-                continue
-            tried.add((id(solver), rho_lo, foot_w))
-            out, st = self._run(solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w)
-            if out is None:
-                continue
-            zs = np.asarray(out["x"]).ravel()
-            ok = self._converged(st)
-            if ok and np.all(np.isfinite(zs)):
+            out, st = self._run(self.solvers[name], z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w)
+            zs = None if out is None else np.asarray(out["x"]).ravel()
+            ok = out is not None and self._converged(st) and bool(np.all(np.isfinite(zs)))
+            if name == "capped" and out is not None and not ok:
+                if st.get("return_status") == "Maximum_Iterations_Exceeded" and self._feasible(
+                        zs, np.asarray(out["g"]).ravel(), lbx, ubx, self._rho_lbg(c.rho_min)):
+                    self.stats["capped"] += 1
+                    ok = True
+                else:
+                    before = int(st.get("iter_count", 0))
+                    lam_g, lam_x = np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel()
+                    if all(np.all(np.isfinite(v)) for v in (zs, lam_g, lam_x)):
+                        # go on from where it stopped (its iterate and multipliers)
+                        z0, lam_g0, lam_x0 = np.clip(zs, lbx, ubx), lam_g, lam_x
+            if ok:
                 status, sol = attempt, (zs, out, st)
                 break
+            if name == "first" and sqp_first:
+                self._first_failed = True
         elapsed = time.perf_counter() - t0
         if sol is None:
             return None

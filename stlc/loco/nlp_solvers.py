@@ -109,11 +109,11 @@ def build_solvers(nlp: dict, cfg, nz: int, ng: int, custom: dict) -> tuple:
 
     ``custom``: derivatives given to the solver as options (``jac_g``, ``hess_lag`` in IPOPT's
     signatures; the learned clearance). Without them the solvers are ``cfg.solver`` and
-    ``cfg.backup_solver``; with them ``cfg.mlp_solver`` ("sqp" or "ipopt") and IPOPT as its backup,
-    and with IPOPT first and ``cfg.mlp_max_iter`` > 0 a third, ``"capped"``, the same IPOPT stopped
-    after that many iterations (MpcConfig). Returns ``(solvers, codegen_paths, cap)``: name ->
-    casadi solver (each solver under its own name and under its role, ``"first"`` and
-    ``"backup"``), name -> compiled library, and the iteration cap (0: none)."""
+    ``cfg.backup_solver``; with them ``cfg.mlp_solver`` ("ipopt" or "sqp") and, after the SQP
+    method, IPOPT, and with ``cfg.mlp_max_iter`` > 0 ``"capped"``: the same IPOPT stopped after that
+    many iterations (MpcConfig). Returns ``(solvers, codegen_paths, cap)``: name -> casadi solver
+    (each under its own name and under its role, ``"first"`` and, if there are two, ``"backup"``),
+    name -> compiled library, and the iteration cap (0: none)."""
     import casadi as ca
 
     if custom:
@@ -138,16 +138,8 @@ def build_solvers(nlp: dict, cfg, nz: int, ng: int, custom: dict) -> tuple:
         opts = solver_options("ipopt", cfg, nz, ng, max_iter=cap)
         solvers["capped"] = (ca.nlpsol("stl_mpc_capped", "ipopt", codegen_paths["ipopt"], opts) if "ipopt" in codegen_paths
                              else ca.nlpsol("stl_mpc_capped", "ipopt", nlp, {**opts, **custom}))
-    roles = dict(zip(("first", "backup"), names))
-    for role, name in roles.items():
+    for role, name in zip(("first", "backup"), names):
         solvers[role] = solvers[name]
-    if custom:
-        # the names the configuration gives the ellipse's solvers point at these
-        for name, role in ((cfg.solver, "first"), (cfg.backup_solver, "backup")):
-            if name and name not in solvers and role in roles:
-                solvers[name] = solvers[role]
-                if roles[role] in codegen_paths:
-                    codegen_paths[name] = codegen_paths[roles[role]]
     return solvers, codegen_paths, cap
 
 

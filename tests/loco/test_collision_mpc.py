@@ -97,8 +97,8 @@ def test_mlp_nlp_derivatives_are_exact(mlp_problem, gait):
     gradient, at a perturbed nominal plan with random multipliers."""
     mpc = mlp_problem
     solver = mpc.solvers["ipopt"]
-    # FATROP takes no user derivatives: IPOPT is the solver (and the name "fatrop" points at it)
-    assert mpc.solvers["first"] is solver is mpc.solvers["fatrop"] and "sqp" not in mpc.solvers
+    # FATROP takes no user derivatives: IPOPT is the solver, with no backup (it would repeat itself)
+    assert mpc.solvers["first"] is solver and "backup" not in mpc.solvers and "fatrop" not in mpc.solvers
     st = _nominal_state(gait)
     P = mpc._params(st)
     rng = np.random.default_rng(4)
@@ -334,3 +334,20 @@ def test_a_failed_sqp_attempt_goes_to_the_capped_ipopt_solve(gait, doc):
     assert plan.status in ("solved", "solved_backup") and plan.iterations >= 1
     g = np.asarray(_g(mpc)(plan.z, P)).ravel()
     assert np.all(g >= mpc._lbg - 1e-4) and np.all(g <= mpc._ubg + 1e-4)
+    # the next quiet tick leaves the SQP method out (skip_first) and is answered by IPOPT
+    calls, sqp = [], mpc.solvers["first"]
+
+    class Counted:
+        def __call__(self, **kw):
+            calls.append(kw)
+            return sqp(**kw)
+
+        def stats(self):
+            return sqp.stats()
+
+    mpc.solvers["first"] = Counted()
+    try:
+        plan, _, _ = mpc._solve_nlp(P, plan.z, lbx, ubx, False, capped=True, skip_first=True)
+    finally:
+        mpc.solvers["first"] = sqp
+    assert not calls and plan.status in ("solved", "solved_backup")
