@@ -56,7 +56,7 @@ import numpy as np
 
 from .alip import AlipFootPlacement, FootCommand
 from .codegen import compile_nlp
-from .lipm import Gait, apex_of_gait
+from .lipm import Gait, apex_of_gait, periodic_touchdown_state
 from .mpc_config import MpcConfig
 from .observer import Observation, observed_acceleration
 from .nlp import PARAMS, CountEvalWarnings, MpcPlan, build_nlp
@@ -124,8 +124,12 @@ class StlMpc:
         self._first_failed = False    # the last quiet tick's SQP attempt failed (solve)
 
     def _params(self, state, push: Optional[np.ndarray] = None) -> np.ndarray:
-        v_apex, d_apex = apex_of_gait(self.gait)
-        ref = [self.gait.v_des, -(self.gait.w * d_apex) ** 2]
+        g = self.gait
+        if self.cfg.lateral_ref == "velocity":
+            # the nominal gait's lateral velocity right after a touchdown, towards the new stance foot
+            ref = [g.v_des, periodic_touchdown_state(g, 1)[3]]
+        else:
+            ref = [g.v_des, -(g.w * apex_of_gait(g)[1]) ** 2]
         a = np.zeros(2) if push is None else push
         tau = 0.0 if push is None else self.cfg.push_persist
         return PARAMS.pack(x0=np.concatenate([state.p, state.v, state.s]), t_step=state.t_step, side=float(state.side),

@@ -22,6 +22,12 @@ class MpcConfig:
     w_T: float = 5.0
     w_rho: float = 1.0             # robustness weight
     w_ref: float = 2.0             # keyframe velocity / lateral orbital energy to the nominal gait's
+    # the lateral part of that reference: "energy", sigma_y to the nominal's (the reduced model's
+    # tuning), or "velocity", stance * v_y right after the touchdown to the nominal's (W/2) w tanh(w T/2),
+    # towards the new stance foot (ALIP's lateral target). sigma_y is blind to the side the CoM moves
+    # to, so with "energy" a gait that drifts sideways costs nothing (stlc.sim.planner's Cassie MPC
+    # uses "velocity": docs/results/campaign.md, session 12)
+    lateral_ref: str = "energy"
     # soft penalty on each predicted keyframe outside phi_step (early recovery). Off by default: with
     # w_step = 1 a probe fell on 230-250 N sagittal pushes that the default recovers.
     w_step: float = 0.0

@@ -41,6 +41,9 @@ swing, or the "ellipse" stand-in at the knots): one row per knot interval, :mod:
 
 Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
       + w_ref sum_keyframes [(v_x - v_des)^2 + (sigma_y - sigma_y,ref)^2]
+      (with ``MpcConfig.lateral_ref = "velocity"`` the lateral term is (s v_y - v_y,ref)^2 instead:
+      s the new stance side, v_y,ref = (W/2) w tanh(w T/2) the nominal gait's lateral velocity
+      towards the new stance foot right after a touchdown)
       + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho
       + foot_w sum_footholds softplus(-rho(phi_foot)).
 The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
@@ -48,7 +51,10 @@ receding horizon a planner that maximises it alone keeps postponing the good ste
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
 (parameters v_des and sigma_y,ref = -w^2 d_apex^2) removes that without touching the spec. The
 sagittal reference is the touchdown velocity rather than sigma_x, whose sign-blindness let a probe
-settle into walking backwards after a backward push.
+settle into walking backwards after a backward push. Laterally sigma_y has the same blindness: on
+Cassie a gait whose CoM still moved away from the new stance foot at each right touchdown drifted
+0.2 m left a stride, off the treadmill, at no cost; the signed reference removes that
+(docs/results/campaign.md, session 12).
 The ``phi_foot`` term (the compiled robustness signal of the foothold spec at the sample right after
 each predicted touchdown) has its weight ``foot_w`` in the parameters: 0 in a normal solve, where
 rho >= 0 already holds every foothold on the treadmill (a zero weight leaves the solve as it was,
@@ -192,6 +198,8 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     x0, t_step0, side0, foot0, ref = par["x0"], par["t_step"], par["side"], par["foot"], par["ref"]
     # an observed push (StlMpc._disturbance): acceleration a, assumed to act for tau more seconds
     push_a, push_tau = par["push_a"], par["push_tau"]
+    if c.lateral_ref not in ("energy", "velocity"):
+        raise ValueError(f"MpcConfig.lateral_ref must be 'energy' or 'velocity', got {c.lateral_ref!r}")
     if c.push_persist > g.T_min / N:
         raise ValueError(f"push_persist {c.push_persist} s must not exceed T_min / knots = {g.T_min / N:g} s "
                          "(the model integrates the push over the current step and the next one's first knot)")
@@ -210,7 +218,9 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
             # keyframe states near the nominal gait's (a reference where the spec is indifferent):
             # the sagittal velocity at touchdown, not sigma_x, which is blind to its sign (a probe
             # kept walking backwards after a backward push at the nominal |v|)
-            tracking += (X[2] - ref[0]) ** 2 + (orbital_energy(X[1], X[3], w) - ref[1]) ** 2
+            # kept in the mean; laterally sigma_y or (MpcConfig.lateral_ref) the signed velocity
+            lateral = side * X[3] if c.lateral_ref == "velocity" else orbital_energy(X[1], X[3], w)
+            tracking += (X[2] - ref[0]) ** 2 + (lateral - ref[1]) ** 2
         sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
         sig["com_vx"].append(X[2]); sig["com_vy"].append(X[3])
         sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])

@@ -147,8 +147,12 @@ class StlMpcPlanner(LocoPlanner):
         # - KKT tolerance 1e-6 (the reduced model's 1e-4 is enough there): plans from measured states
         #   of the full robot gave push limits of 150 / 175 / 125 N at 30 / 210 / 270 deg with 1e-6
         #   (the same with 1e-8) against 175 / 137.5 / 75 N with 1e-4.
+        # - the lateral keyframe reference on the signed touchdown velocity (lateral_ref "velocity";
+        #   session 12, on the tuning cells of specs/loco/campaign.toml, phases 0.1 and 0.6, 48 trials
+        #   at 75 / 100 / 150 N: 32 recovered against 18 with the orbital energy; ALIP 27): with the
+        #   sign-blind energy the walk drifted sideways off the treadmill after 75 N pushes.
         mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 1.0,
-                       "tol": 1e-6, **mpc_options}
+                       "tol": 1e-6, "lateral_ref": "velocity", **mpc_options}
         super().__init__(StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz), gait, rate_hz,
                          follow_swing_path=follow_swing_path)
         self.speed = speed

@@ -50,6 +50,24 @@ def test_plan_robustness_recomputed_by_the_numpy_monitor(mpc, doc, gait):
     assert abs(rho - plan.rho) <= math.log(4 * n) / K + 1e-9
 
 
+def test_signed_lateral_reference_plans_the_nominal_touchdown_velocity(gait, doc):
+    # lateral_ref "velocity": each keyframe's stance * v_y is pulled to (W/2) w tanh(w T/2), the
+    # nominal gait's lateral velocity towards the new stance foot (0.264 m/s for this gait); from the
+    # nominal state the plan's keyframes stay near it (within what the robustness term pulls away:
+    # 0.23-0.25 m/s), the CoM moving towards each new stance foot
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="ellipse", lateral_ref="velocity"), doc=doc)
+    st = _nominal_state(gait, 0.1)
+    plan = mpc.solve(st)
+    assert plan is not None and plan.status in ("solved", "solved_backup")
+    sig = mpc.plan_signals(plan, st)
+    kf = sig["keyframe"] > 0.5
+    ref = 0.5 * gait.width * gait.w * math.tanh(gait.w * gait.T / 2)
+    assert mpc._params(st)[PARAMS.slice("ref")][1] == pytest.approx(ref, rel=1e-12)
+    np.testing.assert_allclose(sig["stance"][kf] * sig["com_vy"][kf], ref, atol=0.05)
+    with pytest.raises(ValueError, match="lateral_ref"):
+        StlMpc(gait, MpcConfig(codegen=False, collision="ellipse", lateral_ref="sign"), doc=doc)
+
+
 def test_plan_respects_bounds_and_matches_the_plant(mpc, gait):
     mpc.reset()
     st = _nominal_state(gait, 0.05)
