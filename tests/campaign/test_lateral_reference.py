@@ -1,9 +1,11 @@
 """The Cassie STL-MPC's signed lateral keyframe reference (``MpcConfig.lateral_ref = "velocity"``,
 stlc.sim.planner.StlMpcPlanner's Cassie default): a tuning trial whose walk drifted sideways off the
 treadmill with the sign-blind orbital-energy reference recovers with it (docs/results/campaign.md,
-session 12). The campaign's own trial and settings; a tuning cell (phase 0.1), not a campaign cell."""
+session 12). The campaign's own run, settings and verdict; a tuning cell (phase 0.1), not a campaign
+cell. Besides the verdicts, the mechanism: the sign of the lateral CoM velocity at each touchdown."""
 import copy
 
+import numpy as np
 import pytest
 
 from stlc.campaign.settings import load_settings, model_settings
@@ -11,13 +13,35 @@ from stlc.campaign.settings import load_settings, model_settings
 pytestmark = pytest.mark.slow
 
 
-def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model):
-    from stlc.campaign.cassie import cassie_trial
+def _walk(view, lateral_ref):
+    """(verdict, stance * v_y right after each touchdown from the second after the push on, the
+    stance feet's y over the same touchdowns)."""
+    from stlc.campaign.cassie import cassie_run
+    from stlc.campaign.trials import loco_doc
+    from stlc.sim.limits import judge_run
 
+    v = copy.deepcopy(view)
+    v["series"]["stl-mpc"]["mpc"] = {"lateral_ref": lateral_ref}
+    r, gait = cassie_run(v, "test-lateral-" + lateral_ref, "stl-mpc", 60.0, 0.1, 75.0)
+    verdict = judge_run(r, loco_doc(v, gait.w, dict(v["model_settings"]["region"])), 0.1)
+    t = np.asarray(r.trace["time"])
+    after = [s for s in r.steps if s["time"] >= r.push_time][1:]
+    idx = [int(np.searchsorted(t, s["time"])) + 1 for s in after]
+    idx = [i for i in idx if i < len(t)]
+    toward = np.asarray(r.trace["stance"])[idx] * np.asarray(r.trace["com_vy"])[idx]
+    return verdict, toward, np.array([s["y"] for s in after])
+
+
+def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model):
     view = model_settings(load_settings(), "cassie")
-    verdict, _ = cassie_trial(view, "test-lateral-velocity", "stl-mpc", 60.0, 0.1, 75.0)
+    verdict, toward, feet_y = _walk(view, "velocity")
     assert verdict.success, verdict.reason
-    energy = copy.deepcopy(view)
-    energy["series"]["stl-mpc"]["mpc"] = {"lateral_ref": "energy"}
-    verdict, _ = cassie_trial(energy, "test-lateral-energy", "stl-mpc", 60.0, 0.1, 75.0)
+    # every touchdown after the first one past the push: the CoM moves towards the new stance foot,
+    # and the feet stay near the treadmill's middle (its edge is at |y| = 0.6 m)
+    assert len(toward) >= 4 and np.all(toward > 0), toward
+    assert np.all(np.abs(feet_y) < 0.4), feet_y
+    # with the orbital energy every other touchdown has the CoM moving away from the new stance
+    # foot, the walk drifts sideways, and a foothold leaves the treadmill
+    verdict, toward, feet_y = _walk(view, "energy")
     assert not verdict.success and "treadmill" in verdict.reason, verdict.reason
+    assert np.sum(toward < 0) >= 2 and np.max(np.abs(feet_y)) > 0.6, (toward, feet_y)
