@@ -177,7 +177,6 @@ class MpcNlp:
     rho_fn: object
     signals_fn: object
     signal_names: tuple
-    iteration_cap: int = 0    # the solvers' iteration cap of a tick (MpcConfig.mlp_max_iter), 0 if none
 
 
 def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable | None = None,
@@ -217,8 +216,8 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         if kf:
             # keyframe states near the nominal gait's (a reference where the spec is indifferent):
             # the sagittal velocity at touchdown, not sigma_x, which is blind to its sign (a probe
-            # kept walking backwards after a backward push at the nominal |v|)
-            # kept in the mean; laterally sigma_y or (MpcConfig.lateral_ref) the signed velocity
+            # kept walking backwards after a backward push at the nominal |v|); laterally sigma_y
+            # or, with MpcConfig.lateral_ref = "velocity", the signed velocity towards the stance foot
             lateral = side * X[3] if c.lateral_ref == "velocity" else orbital_energy(X[1], X[3], w)
             tracking += (X[2] - ref[0]) ** 2 + (lateral - ref[1]) ** 2
         sig["com_x"].append(foot[0] + X[0]); sig["com_y"].append(foot[1] + X[1])
@@ -323,11 +322,11 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
 
     g_vec, custom = collision.finish(z, P, J, g_list)
     nlp = {"x": z, "p": P, "f": J, "g": g_vec}
-    solvers, codegen_paths, cap = build_solvers(nlp, c, nz, len(g_list), custom)
+    solvers, codegen_paths = build_solvers(nlp, c, nz, len(g_list), custom)
     return MpcNlp(
         nlp=nlp, solvers=solvers, codegen_paths=codegen_paths, lbg=np.array(lbg, dtype=float),
         ubg=np.array(ubg, dtype=float), nz=nz, ng=len(g_list), N=N, S=S, rho_index=rho_index, shift_g=shift_g,
         plan_fn=ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho]),
         rho_fn=ca.Function("rho", [z, P], [rho]),
         signals_fn=ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])]),
-        signal_names=tuple(sig), iteration_cap=cap)
+        signal_names=tuple(sig))

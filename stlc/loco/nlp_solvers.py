@@ -111,9 +111,9 @@ def build_solvers(nlp: dict, cfg, nz: int, ng: int, custom: dict) -> tuple:
     signatures; the learned clearance). Without them the solvers are ``cfg.solver`` and
     ``cfg.backup_solver``; with them ``cfg.mlp_solver`` ("ipopt" or "sqp") and, after the SQP
     method, IPOPT, and with ``cfg.mlp_max_iter`` > 0 ``"capped"``: the same IPOPT stopped after that
-    many iterations (MpcConfig). Returns ``(solvers, codegen_paths, cap)``: name -> casadi solver
+    many iterations (MpcConfig). Returns ``(solvers, codegen_paths)``: name -> casadi solver
     (each under its own name and under its role, ``"first"`` and, if there are two, ``"backup"``),
-    name -> compiled library, and the iteration cap (0: none)."""
+    and name -> compiled library."""
     import casadi as ca
 
     if custom:
@@ -130,17 +130,15 @@ def build_solvers(nlp: dict, cfg, nz: int, ng: int, custom: dict) -> tuple:
         solvers[name], path = _solver(name, nlp, cfg, solver_options(name, cfg, nz, ng), given)
         if path:
             codegen_paths[name] = path
-    cap = 0
     if custom and cfg.mlp_max_iter > 0:
-        # the same NLP stopped after ``cap`` iterations (solver options do not enter the generated
-        # C: this reuses the compiled library)
-        cap = int(cfg.mlp_max_iter)
-        opts = solver_options("ipopt", cfg, nz, ng, max_iter=cap)
+        # the same NLP stopped after mlp_max_iter iterations (solver options do not enter the
+        # generated C: this reuses the compiled library)
+        opts = solver_options("ipopt", cfg, nz, ng, max_iter=int(cfg.mlp_max_iter))
         solvers["capped"] = (ca.nlpsol("stl_mpc_capped", "ipopt", codegen_paths["ipopt"], opts) if "ipopt" in codegen_paths
                              else ca.nlpsol("stl_mpc_capped", "ipopt", nlp, {**opts, **custom}))
     for role, name in zip(("first", "backup"), names):
         solvers[role] = solvers[name]
-    return solvers, codegen_paths, cap
+    return solvers, codegen_paths
 
 
 def _solver(name: str, nlp: dict, cfg, opts: dict, given: dict) -> tuple:

@@ -142,8 +142,11 @@ class StlMpcPlanner(LocoPlanner):
         # - no touchdown commitment: the touchdown is detected from the contact force and lands some
         #   ms off the plan's time, so a commitment to the previous plan's time can be to a time already
         #   past (210 deg push limit 100 N with the 0.05 s window, 300-350 N without);
-        # - duration regulariser w_T = 1: with 5 the 210 deg limit fell to 112-137 N; the WBC tracks
-        #   re-timed steps, and Cassie profits from the freedom;
+        # - duration regulariser w_T = 20 (session 13, on the tuning cells of specs/loco/campaign.toml,
+        #   48 trials: 37 recovered, against 32 with the w_T = 1 of earlier sessions, 36 / 35 / 35 with
+        #   2.5 / 5 / 10). Of those, 20 walks closest to ALIP's cadence unpushed (0.391 s steps against
+        #   ALIP's 0.377 s; 5: 0.408 s, 1: 0.450 s): the robustness term stretches the steps of a
+        #   weakly regularised plan on Cassie, and "the same gait" is the protocol's;
         # - KKT tolerance 1e-6 (the reduced model's 1e-4 is enough there): plans from measured states
         #   of the full robot gave push limits of 150 / 175 / 125 N at 30 / 210 / 270 deg with 1e-6
         #   (the same with 1e-8) against 175 / 137.5 / 75 N with 1e-4.
@@ -151,7 +154,7 @@ class StlMpcPlanner(LocoPlanner):
         #   session 12, on the tuning cells of specs/loco/campaign.toml, phases 0.1 and 0.6, 48 trials
         #   at 75 / 100 / 150 N: 32 recovered against 18 with the orbital energy; ALIP 27): with the
         #   sign-blind energy the walk drifted sideways off the treadmill after 75 N pushes.
-        mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 1.0,
+        mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 20.0,
                        "tol": 1e-6, "lateral_ref": "velocity", **mpc_options}
         super().__init__(StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz), gait, rate_hz,
                          follow_swing_path=follow_swing_path)
