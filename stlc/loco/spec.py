@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["SPEC_DIR", "SIGNALS_FILE", "signal_names", "default_spec_path", "resolve_spec_path", "spec_params",
-           "load_loco_spec", "spec_robustness"]
+           "load_loco_spec", "spec_robustness", "region_speed_warning"]
 
 #: ``specs/loco`` of the repository.
 SPEC_DIR = Path(__file__).resolve().parents[2] / "specs" / "loco"
@@ -78,3 +78,25 @@ def spec_robustness(doc, spec_name: str, semantics, signal: bool = False) -> Cal
         return rho if signal else rho[0]
 
     return build
+
+
+def region_speed_warning(doc, gait) -> str | None:
+    """Why the STL-MPC will not walk at ``gait``'s speed, or None. The nominal gait's apex speed is
+    v_apex = |v_des| / cosh(w T / 2) (:func:`stlc.loco.lipm.apex_of_gait`); ``phi_loco`` asks for a
+    keyframe in the Riemannian region, whose apex speeds are [v_lo, v_hi] (``doc``'s params, e.g.
+    ``specs/loco/params.stl``). With v_apex outside it the spec cannot hold at the commanded speed,
+    and a plan that must satisfy it walks at the region's edge instead (Cassie at a speed command of
+    0: 0.23 m/s, bench/README.md). The region's sigma_x = v^2 - w^2 p^2 is blind to the direction of
+    walking, hence |v_des|."""
+    from .lipm import apex_of_gait
+
+    lo, hi = (float(doc.params.get(k, float("nan"))) for k in ("v_lo", "v_hi"))
+    v_apex = abs(apex_of_gait(gait)[0])
+    if not (v_apex < lo or v_apex > hi):   # also None when the spec has no such params (nan)
+        return None
+    decl = doc.scope.params.get("v_lo" if v_apex < lo else "v_hi")
+    where = f" at {decl.span.file}:{decl.span.line}:{decl.span.column}" if decl is not None and decl.span else ""
+    edge, value = ("v_lo", lo) if v_apex < lo else ("v_hi", hi)
+    return (f"a speed command of {gait.v_des:g} m/s has a nominal apex speed of {v_apex:.2f} m/s, outside the "
+            f"Riemannian region's [{lo:g}, {hi:g}] m/s of the STL-MPC's spec (param {edge}{where}); the plan must "
+            f"satisfy the spec, so its apex speed will stay near {edge} = {value:g} m/s instead")

@@ -42,7 +42,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--planner", choices=("alip", "stl-mpc"), default="alip", help="foot-placement planner")
     p.add_argument("--speed", type=float, default=0.3, metavar="V",
                    help=f"desired forward CoM velocity at the step switch [m/s], in [{-SPEED_MAX:g}, {SPEED_MAX:g}] "
-                        "(0: stepping in place; tested: -0.2 to 1.0, ALIP above 0.7 with --speed-ramp)")
+                        "(0: ALIP steps in place, the STL-MPC walks at >= ~0.2 m/s, its spec's region; tested: -0.2 to 1.0, "
+                        "ALIP above 0.7 with --speed-ramp)")
     p.add_argument("--speed-ramp", type=float, default=0.0, metavar="SECONDS",
                    help="raise the speed command linearly from 0 to --speed over this many seconds of walking "
                         "(0: the full --speed at once; ALIP at 1.0 m/s needs a ramp, e.g. 2); the ALIP planner only")
@@ -122,6 +123,20 @@ def validate(args):
     elif args.speed > 0.7 and args.planner == "alip" and args.speed_ramp == 0:
         warn(f"--speed {args.speed:g} m/s from a standstill at once: ALIP falls within a few seconds "
              "(30 s walks at 1.0 m/s were with --speed-ramp 2)")
+    if args.planner == "stl-mpc":
+        from dataclasses import replace
+
+        from stlc.loco.lipm import Gait
+        from stlc.loco.spec import load_loco_spec, region_speed_warning
+
+        from .config import SimConfig
+
+        # the gait StlMpcPlanner builds (stlc.sim.planner), and the spec its MPC is compiled from
+        c = SimConfig()
+        gait = replace(Gait(), H=c.com_height, T=c.period, width=c.width, v_des=args.speed)
+        note = region_speed_warning(load_loco_spec(gait), gait)
+        if note:
+            warn(note)
     number("--speed-ramp", args.speed_ramp, 0.0, DURATION_MAX)
     if args.speed_ramp > args.duration:
         raise option_error("E701", f"--speed-ramp {args.speed_ramp:g} s is longer than --duration {args.duration:g} s: "

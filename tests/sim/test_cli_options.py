@@ -155,3 +155,29 @@ def test_speed_ramp_seconds_become_the_config_rate(monkeypatch, tmp_path):
             cli.main(["sim", *argv, "--out", str(tmp_path / "o"), "--quiet", "--no-plots"])
         assert seen[-1] == pytest.approx(want)
     assert "--speed-ramp" in sim_cli.__doc__
+
+
+@pytest.mark.parametrize("planner, speed, edge", [("stl-mpc", 0.0, "v_lo"), ("stl-mpc", 1.0, "v_hi"),
+                                                  ("stl-mpc", -1.0, "v_hi"), ("stl-mpc", 0.6, None),
+                                                  ("stl-mpc", 0.9, None), ("alip", 0.0, None)])
+def test_a_speed_the_mpc_spec_forbids_is_warned_of(planner, speed, edge, tmp_path, capsys):
+    """The STL-MPC walks at the edge of its spec's region when the command's apex speed lies outside
+    it (at --speed 0 it walked 0.23 m/s, at 1.0 0.80 m/s: bench/README.md). By hand, for the sim's
+    gait (H = 0.8 m, T = 0.35 s): w = sqrt(9.81 / 0.8) = 3.502 1/s, cosh(w T / 2) = 1.194, so the
+    apex speed is 0 at 0 m/s (< v_lo = 0.2), 0.84 at +-1.0 (> v_hi = 0.8), 0.50 at 0.6 and 0.75 at
+    0.9 (inside). ALIP has no such spec."""
+    import argparse
+
+    from stlc.sim import cli as sim_cli
+
+    p = argparse.ArgumentParser()
+    sim_cli.add_parser(p.add_subparsers())
+    args = p.parse_args(["sim", "--planner", planner, f"--speed={speed}", "--out", str(tmp_path / "o"), "--quiet"])
+    sim_cli.validate(args)
+    err = capsys.readouterr().err
+    if edge is None:
+        assert "Riemannian region" not in err
+        return
+    assert err.startswith("stlc: warning:") and f"param {edge} at " in err
+    assert "params.stl:2" in err and "[0.2, 0.8] m/s" in err  # where the region is declared
+    assert f"apex speed of {0.0 if speed == 0 else 0.84:.2f} m/s" in err
