@@ -143,10 +143,11 @@ def row(name, stats, recovered):
     wall = np.asarray(stats["solve_times"]) * 1e3
     cpu = np.asarray(stats["solve_cpu_times"]) * 1e3
     n = stats["ticks"]
-    conv = stats.get("solved", n) + stats.get("solved_backup", 0) + stats.get("relaxed", 0)
+    relaxed = stats.get("relaxed", 0) + stats.get("relaxed_foot", 0) + stats.get("relaxed_margin", 0)
+    conv = stats.get("solved", n) + stats.get("solved_backup", 0) + relaxed
     fb = stats.get("fallback_shift", 0) + stats.get("fallback_alip", 0)
     pushed = f"{stats.get('disturbed', 0)}/{stats.get('kept_touchdown', 0)}"
-    return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('solved_backup', 0):>6} {stats.get('relaxed', 0):>7} {fb:>8} "
+    return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('solved_backup', 0):>6} {relaxed:>7} {fb:>8} "
             f"{pushed:>7} "
             f"{100.0 * conv / n:>6.1f}% {np.median(wall):>7.2f} {np.percentile(wall, 95):>7.2f} {wall.max():>7.2f} "
             f"{np.median(cpu):>7.2f} {np.percentile(cpu, 95):>7.2f} {'yes' if recovered else 'no':>9}")

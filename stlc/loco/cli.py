@@ -196,7 +196,7 @@ def run_walk(args) -> int:
         print("  phi_step at the keyframes after the push: " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
         if stats.get("solve_ms_median") is not None:
             print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "
-                  f"relaxed {stats['relaxed']}, "
+                  f"relaxed {stats['relaxed'] + stats.get('relaxed_foot', 0) + stats.get('relaxed_margin', 0)}, "
                   f"fallbacks {stats['fallback_shift'] + stats['fallback_alip']}, "
                   f"NaN evaluations {stats.get('nan_evals', 0)} (backtracked); solve median "
                   f"{stats['solve_ms_median']:.2f} ms, p95 {stats['solve_ms_p95']:.2f} ms")

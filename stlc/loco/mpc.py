@@ -33,8 +33,15 @@ The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with 
 IPOPT with the robustness constraint released and a heavy penalty on footholds off the treadmill
 (``relaxed_foot_w`` times softplus(-rho(phi_foot)) at each planned foothold; "relaxed": the spec is
 infeasible from this state within the horizon, e.g. right after a large push; the plan still
-maximises rho), the same without that penalty ("relaxed_foot"), the shifted previous plan
-("fallback_shift"), the ALIP step ("fallback_alip"). Why the penalty: the recovery clause is the one
+maximises rho), the same without that penalty ("relaxed_foot"), with the learned clearance the
+relaxed attempt again with the clearance rows >= 0 instead of >= ``clearance_min`` ("relaxed_margin"),
+the shifted previous plan ("fallback_shift"), the ALIP step ("fallback_alip"). Why the margin
+attempt: the 2 cm margin is the plan's allowance for the motion between checked points, not a
+contact (the judge's bound is 0). A swing foot that is already within it late in its step, beside the
+stance leg, cannot always leave it before the touchdown, and then every attempt before is infeasible
+by a few mm (IPOPT: "Infeasible_Problem_Detected" on the current step's last clearance row). On Cassie,
+90 deg, phase 0.25, 170 N (above that cell's limit) 1.3 s after the push, the ticks that fell back to
+ALIP there, and then fell, solved with the clearance >= 0. Why the penalty: the recovery clause is the one
 a push makes infeasible, and with the whole spec released at weight w_rho against the reference
 terms, the plan traded the treadmill for catching the lateral velocity, step after step (on Cassie,
 100 N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to
@@ -104,14 +111,14 @@ class StlMpc:
         self.problem = p
         self.nlp, self.solvers, self.codegen_paths = p.nlp, p.solvers, p.codegen_paths
         self._lbg, self._ubg, self._nz, self._ng, self._N, self._S = p.lbg, p.ubg, p.nz, p.ng, p.N, p.S
-        self._rho_index, self._shift_g = p.rho_index, p.shift_g
+        self._rho_index, self._shift_g, self._clear_index = p.rho_index, p.shift_g, p.clear_index
         self._has_foot = foot_robustness is not None
         self._plan_fn, self._rho_fn, self._signals_fn = p.plan_fn, p.rho_fn, p.signals_fn
         self.signal_names = p.signal_names
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
-        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "relaxed_foot": 0, "fallback_shift": 0, "fallback_alip": 0,
+        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "relaxed_foot": 0, "relaxed_margin": 0, "fallback_shift": 0, "fallback_alip": 0,
                       "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "capped": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
@@ -272,22 +279,29 @@ class StlMpc:
         status, sol = None, None
         lam_g0, lam_x0 = self._lam_g, self._lam_x
         before = 0    # iterations of the capped solve when the solve goes on from it
-        # (status, solver role, lower bound of rho, weight of the cost's foothold term)
-        attempts = [("solved", "first", c.rho_min, 0.0)]
+        # (status, solver role, lower bound of rho, weight of the cost's foothold term, lower bound of
+        # the learned clearance rows: None = clearance_min)
+        attempts = [("solved", "first", c.rho_min, 0.0, None)]
         if "backup" in self.solvers:
-            attempts.append(("solved_backup", "backup", c.rho_min, 0.0))
+            attempts.append(("solved_backup", "backup", c.rho_min, 0.0, None))
         relax = attempts[-1][1]
         sqp_first = capped and "capped" in self.solvers and "backup" in self.solvers
         if capped and "capped" in self.solvers:
             if skip_first and sqp_first:
                 attempts.pop(0)
-            attempts.insert(len(attempts) - 1, ("solved", "capped", c.rho_min, 0.0))
+            attempts.insert(len(attempts) - 1, ("solved", "capped", c.rho_min, 0.0, None))
         if self._has_foot and c.relaxed_foot_w > 0:
-            attempts += [("relaxed", relax, -np.inf, c.relaxed_foot_w), ("relaxed_foot", relax, -np.inf, 0.0)]
+            attempts += [("relaxed", relax, -np.inf, c.relaxed_foot_w, None), ("relaxed_foot", relax, -np.inf, 0.0, None)]
         else:
-            attempts.append(("relaxed", relax, -np.inf, 0.0))
-        for attempt, name, rho_lo, foot_w in attempts:
-            out, st = self._run(self.solvers[name], z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w)
+            attempts.append(("relaxed", relax, -np.inf, 0.0, None))
+        if len(self._clear_index) and c.clearance_min > 0:
+            # the last attempt before the fallbacks: the learned clearance >= 0 (no contact, the
+            # judge's bound) instead of clearance_min. A swing foot already within the margin of
+            # the stance leg late in its step cannot always get out of it in time: then every row set
+            # above is infeasible (module docstring)
+            attempts.append(("relaxed_margin", relax, -np.inf, c.relaxed_foot_w if self._has_foot else 0.0, 0.0))
+        for attempt, name, rho_lo, foot_w, clear_lo in attempts:
+            out, st = self._run(self.solvers[name], z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w, clear_lo)
             zs = None if out is None else np.asarray(out["x"]).ravel()
             ok = out is not None and self._converged(st) and bool(np.all(np.isfinite(zs)))
             if name == "capped" and out is not None and not ok:
@@ -327,14 +341,18 @@ class StlMpc:
         lbg[self._rho_index] = rho_lo
         return lbg
 
-    def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w: float = 0.0):
-        """One solver call with the spec constraint rho >= ``rho_lo`` and weight ``foot_w`` on the
-        cost's foothold term (the relaxed attempt's): (its output, its stats), or (None, None) when
-        casadi raises on an evaluation error (e.g. NaN in a function)."""
+    def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w: float = 0.0, clear_lo=None):
+        """One solver call with the spec constraint rho >= ``rho_lo``, weight ``foot_w`` on the
+        cost's foothold term (the relaxed attempt's) and, unless None, the learned clearance rows >=
+        ``clear_lo``: (its output, its stats), or (None, None) when casadi raises on an evaluation
+        error (e.g. NaN in a function)."""
         if foot_w:
             P = P.copy()
             P[PARAMS.slice("foot_w")] = foot_w
-        args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._rho_lbg(rho_lo), "ubg": self._ubg}
+        lbg = self._rho_lbg(rho_lo)
+        if clear_lo is not None:
+            lbg[self._clear_index] = clear_lo
+        args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": self._ubg}
         if lam_g0 is not None:
             args["lam_g0"], args["lam_x0"] = lam_g0, lam_x0
         try:

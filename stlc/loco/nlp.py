@@ -173,6 +173,7 @@ class MpcNlp:
     S: int
     rho_index: int
     shift_g: np.ndarray
+    clear_index: np.ndarray   # the learned-clearance rows (empty with the ellipse)
     plan_fn: object
     rho_fn: object
     signals_fn: object
@@ -326,6 +327,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     return MpcNlp(
         nlp=nlp, solvers=solvers, codegen_paths=codegen_paths, lbg=np.array(lbg, dtype=float),
         ubg=np.array(ubg, dtype=float), nz=nz, ng=len(g_list), N=N, S=S, rho_index=rho_index, shift_g=shift_g,
+        clear_index=np.array([i for i, t in enumerate(tags) if t[1] == "clear"], dtype=int),
         plan_fn=ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho]),
         rho_fn=ca.Function("rho", [z, P], [rho]),
         signals_fn=ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])]),

@@ -351,3 +351,33 @@ def test_a_failed_sqp_attempt_goes_to_the_capped_ipopt_solve(gait, doc):
     finally:
         mpc.solvers["first"] = sqp
     assert not calls and plan.status in ("solved", "solved_backup")
+
+
+def test_a_swing_inside_the_margin_is_planned_with_clearance_above_zero():
+    """The last attempt before the fallbacks keeps the learned clearance >= 0 (the judge's bound)
+    instead of the plan's 2 cm margin. The state is the Cassie STL-MPC's 1.28 s after a 170 N push
+    at 90 deg, phase 0.25 (left stance, 94 ms into it, the right foot 10 cm to the right of the left
+    foot and the CoM running left at 0.54 m/s): every attempt with the margin is infeasible there (the
+    current swing's last clearance row by a few mm) and the controller fell back to ALIP, then fell.
+    The plan now crosses the right foot over (it lands left of the stance foot) and its touchdown's
+    clearance, by the numpy network (not the NLP's casadi graph), is >= 0 and below the margin."""
+    from stlc.sim.planner import StlMpcPlanner
+
+    mpc = StlMpcPlanner(speed=0.6, codegen=False).mpc
+    st = ReducedState(p=np.array([0.02504416, 0.07770837]), v=np.array([0.76299668, 0.54494227]),
+                      s=np.array([0.02775445, -0.09893067]), side=1, t_step=0.094, foot=np.array([1.60297743, 0.56392715]),
+                      t=5.9295, mass=33.312)
+    cmd = mpc(st)
+    assert cmd.status == "relaxed_margin"
+    s = mpc.stats
+    assert s["relaxed"] == s["relaxed_foot"] == s["fallback_shift"] == s["fallback_alip"] == 0 and s["relaxed_margin"] == 1
+    plan = cmd.plan
+    g = np.asarray(_g(mpc)(plan.z, plan.params)).ravel()[mpc._clear_index]
+    assert g.min() >= -1e-6 and g.min() < mpc.cfg.clearance_min
+    d = plan.footholds[0] - st.foot           # the touchdown, relative to the stance foot
+    assert -st.side * d[1] < 0                 # crossed: the right foot lands left of the left foot
+    N = mpc._N
+    com = plan.com[N] - st.foot                # the CoM at that touchdown (the step's last knot)
+    gait = mpc.gait
+    c = clearance_numpy([d[0], st.side * d[1], 0.0, com[0], st.side * com[1], gait.H + gait.pelvis_offset])
+    assert c >= -1e-3

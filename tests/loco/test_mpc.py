@@ -99,10 +99,10 @@ def test_failed_solves_are_counted_and_answered(gait, doc):
     cmds = [bad(st) for _ in range(3)]
     for c in cmds:
         assert np.all(np.isfinite(c.u_knots)) and np.isfinite(c.t_remaining) and c.t_remaining > 0
-        assert c.status in ("solved", "solved_backup", "relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")
+        assert c.status in ("solved", "solved_backup", "relaxed", "relaxed_foot", "relaxed_margin", "fallback_shift", "fallback_alip")
     s = bad.stats
     assert s["ticks"] == 3
-    assert sum(s[k] for k in ("solved", "solved_backup", "relaxed", "relaxed_foot", "fallback_shift", "fallback_alip")) == 3
+    assert sum(s[k] for k in ("solved", "solved_backup", "relaxed", "relaxed_foot", "relaxed_margin", "fallback_shift", "fallback_alip")) == 3
     assert s["fallback_alip"] >= 1 and len(s["solve_times"]) == 3
 
 
