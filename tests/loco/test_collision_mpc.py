@@ -271,8 +271,10 @@ def test_an_iteration_capped_solve_is_used_only_when_its_iterate_is_feasible(gai
     """``mlp_max_iter``: a stopped solve's iterate is taken only when every constraint holds (checked
     here with the NLP's own g, independently of IPOPT's verdict); from an infeasible start (the
     swing foot into the legs' contact region) one iteration is not enough, and the solve goes on
-    uncapped from that iterate to a converged, feasible plan."""
-    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=1), doc=doc)
+    uncapped from that iterate to a converged, feasible plan. (From this start IPOPT needs ~60
+    iterations, 64 on an AMD EPYC, fewer on a Xeon: the roundoff is the CPU's; ``max_iter`` 100 keeps
+    the test about the hand-over, not about that count.)"""
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=1, max_iter=100), doc=doc)
     assert "capped" in mpc.solvers and "backup" not in mpc.solvers
     assert "capped" not in StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_max_iter=0), doc=doc).solvers
     st = _nominal_state(gait)
@@ -320,9 +322,10 @@ def test_the_sqp_method_and_ipopt_find_the_same_plan(sqp_problem, gait):
 def test_a_failed_sqp_attempt_goes_to_the_capped_ipopt_solve(gait, doc):
     """A quiet tick whose SQP attempt does not converge (one iteration allowed, from a start with the
     swing foot in the legs' contact region) is answered by the capped IPOPT solve and IPOPT from its
-    iterate, with a feasible plan, and marks the next tick to start capped."""
-    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_solver="sqp", sqp_max_iter=1, mlp_max_iter=1),
-                 doc=doc)
+    iterate, with a feasible plan, and marks the next tick to start capped (``max_iter`` 100: see
+    the test above)."""
+    mpc = StlMpc(gait, MpcConfig(codegen=False, collision="mlp", mlp_solver="sqp", sqp_max_iter=1, mlp_max_iter=1,
+                                 max_iter=100), doc=doc)
     st = _nominal_state(gait)
     P = mpc._params(st)
     lbx, ubx = mpc._bounds(st.t_step)
