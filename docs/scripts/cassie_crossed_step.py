@@ -10,7 +10,8 @@ Top: snapshots evenly spaced from the crossing swing's lift-off to the uncrossin
 (front camera: the robot's left is the image's right). Bottom: the feet's lateral positions (the
 right foot left of the left one is the crossing, shaded) and the distance between the legs: MuJoCo's
 own (`mj_geomDistance` over the left and right legs' collision capsules, at every frame) beside the
-learned clearance on the trace (the network the MPC plans with, and the verdict's `no_leg_contact`).
+learned clearance on the trace (the network the MPC plans with, read as the verdict's
+`no_leg_contact` reads it: specs/loco/collision.stl's `clearance` on the trace's swing height).
 """
 import csv
 import sys
@@ -26,7 +27,7 @@ from stlc.campaign.cassie import cassie_run  # noqa: E402
 from stlc.campaign.settings import load_settings, model_settings, series_hash  # noqa: E402
 from stlc.campaign.trials import loco_doc  # noqa: E402
 from stlc.collision import leg_clearance_numpy  # noqa: E402
-from stlc.collision.swing import swing_height  # noqa: E402
+from stlc.collision.geometry import LegIK  # noqa: E402
 from stlc.loco.style import PUSH_COLOR  # noqa: E402
 from stlc.sim.limits import judge_run  # noqa: E402
 from stlc.sim.render import FrameRecorder, pick_frames, write_video  # noqa: E402
@@ -37,8 +38,8 @@ SNAPSHOTS = 7
 
 class LegDistanceRecorder(FrameRecorder):
     """Frames from the front, and at each the smallest signed distance between a left and a right leg
-    collision capsule (the geoms that can touch in the simulator: contype 2 with conaffinity 4 and the
-    mirror pair, as in :class:`stlc.collision.geometry.LegIK`)."""
+    collision capsule (the pairs of :class:`stlc.collision.geometry.LegIK`: the geoms that can touch
+    in the simulator)."""
 
     def __init__(self):
         super().__init__(width=360, height=420, camera="front")
@@ -58,9 +59,7 @@ class LegDistanceRecorder(FrameRecorder):
 
         super().__call__(model, data)
         if self._pairs is None:
-            left = [i for i in range(model.ngeom) if model.geom_contype[i] == 2 and model.geom_conaffinity[i] == 4]
-            right = [i for i in range(model.ngeom) if model.geom_contype[i] == 4 and model.geom_conaffinity[i] == 2]
-            self._pairs = [(a, b) for a in left for b in right]
+            self._pairs = LegIK(model).pairs
         self.distance.append(min(mujoco.mj_geomDistance(model, data, a, b, 1.0, None) for a, b in self._pairs))
 
 
@@ -78,18 +77,11 @@ def feet_y(tr):
     return left, right
 
 
-def learned_clearance(r, gait, height=0.09):
-    """The learned clearance at every trace sample inside a completed step, with the MPC's swing-height
-    profile at the sample's phase of its executed step (nan elsewhere)."""
-    tr, t = r.trace, r.trace["time"]
-    td = np.array([s["time"] for s in r.steps])
-    idx = np.searchsorted(td, t, side="right") - 1
-    ok = (idx >= 0) & (idx < len(td) - 1)
-    i = np.clip(idx, 0, len(td) - 2)
-    phase = np.clip((t - td[i]) / (td[i + 1] - td[i]), 0.0, 1.0)
-    c = leg_clearance_numpy(tr["swing_x"] - tr["foot_x"], tr["swing_y"] - tr["foot_y"], swing_height(phase, height),
-                            tr["com_x"] - tr["foot_x"], tr["com_y"] - tr["foot_y"], tr["pelvis_z"], tr["stance"])
-    return np.where(ok, c, np.nan)
+def learned_clearance(tr):
+    """The learned clearance at every trace sample: the ``clearance`` def of specs/loco/collision.stl
+    (the verdict's ``no_leg_contact`` is ``always clearance >= 0``), on the trace's own swing height."""
+    return leg_clearance_numpy(tr["swing_x"] - tr["foot_x"], tr["swing_y"] - tr["foot_y"], tr["swing_z"],
+                               tr["com_x"] - tr["foot_x"], tr["com_y"] - tr["foot_y"], tr["pelvis_z"], tr["stance"])
 
 
 def main(out="docs/img/cassie_crossed_step.png", video=None):
@@ -136,8 +128,8 @@ def main(out="docs/img/cassie_crossed_step.png", video=None):
     fw = (times >= t0 - 0.15) & (times <= t1 + 0.15)
     ax2.plot(times[fw] - r.push_time, np.asarray(rec.distance)[fw], color="k", lw=1.5,
              label="leg distance, MuJoCo geometry")
-    ax2.plot(t[window], learned_clearance(r, gait)[window], color="k", lw=1, ls="--",
-             label="learned clearance (the MPC's model)")
+    ax2.plot(t[window], learned_clearance(tr)[window], color="k", lw=1, ls="--",
+             label="learned clearance (the verdict's, on the trace)")
     ax2.axhline(0.0, color="k", lw=0.6)
     ax2.set_ylabel("leg distance [m]")
     ax2.set_ylim(-0.02, 0.3)
