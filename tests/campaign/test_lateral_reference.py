@@ -40,12 +40,17 @@ def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model):
     # and the feet stay near the treadmill's middle (its edge is at |y| = 0.6 m)
     assert len(toward) >= 4 and np.all(toward > 0), toward
     assert np.all(np.abs(feet_y) < 0.4), feet_y
-    # with the orbital energy some touchdowns have the CoM moving away from the new stance foot, the
-    # walk drifts sideways and fails. How it fails depends on the CPU, as the MPC's roundoff does
-    # (docs/results/campaign.md, session 14): on a 2.0 GHz Xeon a foothold left the treadmill
-    # (|y| > 0.6 m against < 0.4 m with the signed reference: > 1.5x the drift), on an AMD EPYC the
-    # walk did not walk on inside the region (0.38 m against 0.18 m: 2.0x)
+    # with the orbital energy the walk fails. How depends on the spec and on the CPU, as the MPC's
+    # roundoff does (docs/results/campaign.md, sessions 14-15). Before phi_keyframe had its lateral
+    # atoms, some touchdowns had the CoM moving away from the new stance foot and the walk drifted
+    # sideways: on a 2.0 GHz Xeon a foothold left the treadmill (|y| > 0.6 m against < 0.4 m with the
+    # signed reference: > 1.5x the drift), on an AMD EPYC it did not walk on inside the region (0.38 m
+    # against 0.18 m: 2.0x). With the atoms it falls within two steps of the push (AMD EPYC: pelvis
+    # tilt 44 deg, 0.68 s after it); session 12 saw this reference fall unpushed with the atoms.
     verdict, toward_e, feet_e = _walk(view, "energy")
     assert not verdict.success, verdict.reason
-    assert np.sum(toward_e < 0) >= 2, toward_e
-    assert np.max(np.abs(feet_e)) > 1.5 * np.max(np.abs(feet_y)), (feet_e, feet_y)
+    if len(toward_e) >= 2:  # it walked on after the push: then the failure is the drift
+        assert np.sum(toward_e < 0) >= 2, toward_e
+        assert np.max(np.abs(feet_e)) > 1.5 * np.max(np.abs(feet_y)), (feet_e, feet_y)
+    else:
+        assert verdict.reason.startswith(("fall", "pelvis")), verdict.reason

@@ -49,9 +49,24 @@ def test_phi_riem_margins_by_hand(doc):
 def test_phi_keyframe_needs_the_flag_and_an_apex_ahead(doc):
     # sample 0: keyframe, CoM 0.1 behind the foot moving forward; 1: not a keyframe;
     # 2: keyframe but the CoM is already past the foot (no apex in this step)
-    sig = _trace(3, keyframe=[1, 0, 1], foot_x=[0.3, 0.3, 0.3], com_x=[0.2, 0.2, 0.35], com_vx=[0.6, 0.6, 0.6])
+    # (a left stance whose CoM moves towards the foot sideways: the lateral atoms, W 0.15 and 0.4, do not bind)
+    lateral = {"stance": [1, 1, 1], "foot_y": [0.15] * 3, "com_vy": [0.4] * 3}
+    sig = _trace(3, keyframe=[1, 0, 1], foot_x=[0.3, 0.3, 0.3], com_x=[0.2, 0.2, 0.35], com_vx=[0.6, 0.6, 0.6], **lateral)
     rho = doc.robustness("phi_keyframe", sig, 0.01)
     np.testing.assert_allclose(rho, [min(KF / 2, W * 0.1, 0.6), -KF / 2, W * -0.05], atol=1e-12)
+
+
+def test_phi_keyframe_needs_the_lateral_apex_ahead_on_the_stance_side(doc):
+    # four keyframes, sagittally fine (CoM 0.2 behind the foot at 0.8 m/s: W 0.2 = 0.67, 0.8):
+    # 0: left stance, the foot 0.15 left of the CoM, the CoM moving left at 0.25 m/s -> 0.25
+    # 1: left stance, the CoM still moving right (away from the foot) at 0.1 m/s  -> -0.1
+    # 2: right stance, the foot 0.15 right of the CoM, the CoM moving right at 0.2 -> 0.2
+    # 3: right stance on a crossed foot, 0.02 m left of the CoM                   -> -W 0.02
+    sig = _trace(4, keyframe=[1] * 4, foot_x=[0.3] * 4, com_x=[0.1] * 4, com_vx=[0.8] * 4,
+                 stance=[1, 1, -1, -1], foot_y=[0.15, 0.15, -0.1, 0.02], com_y=[0, 0, 0.05, 0],
+                 com_vy=[0.25, -0.1, -0.2, -0.3])
+    rho = doc.robustness("phi_keyframe", sig, 0.01)
+    np.testing.assert_allclose(rho, [0.25, -0.1, 0.2, -W * 0.02], atol=1e-12)
 
 
 def test_phi_loco_takes_the_best_keyframe_and_the_worst_foothold(doc):

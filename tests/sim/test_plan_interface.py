@@ -118,6 +118,8 @@ def _synthetic_trace(n=300, dt=0.01):
     tr["stance"][:] = 1.0
     tr["com_x"][:] = -0.1  # the apex lies ahead: CoM behind the stance foot, moving forward
     tr["com_vx"][:] = 0.5
+    tr["com_y"][:] = -0.13  # and laterally: the left stance foot 0.13 m left of the CoM, the CoM moving towards it
+    tr["com_vy"][:] = 0.2
     return tr
 
 
