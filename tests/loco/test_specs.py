@@ -71,7 +71,9 @@ def test_phi_keyframe_needs_the_lateral_apex_ahead_on_the_stance_side(doc):
 
 def test_phi_loco_takes_the_best_keyframe_and_the_worst_foothold(doc):
     n = 4
+    # (each stance foot on its own side of the CoM, the CoM moving towards it: the lateral atoms hold)
     sig = _trace(n, keyframe=[0, 1, 0, 1], foot_x=[0, 0.3, 0.3, 0.6], foot_y=[0.15, -0.15, -0.15, 0.5],
+                 stance=[1, -1, -1, 1], com_vy=[0.3, -0.3, -0.3, 0.3],
                  com_x=[0.1, 0.2, 0.35, 0.5], com_vx=[0.5] * 4,
                  sigma_x=[0.25, 0.3, 0.3, 0.09], sigma_y=[-(W * 0.12) ** 2] * 4)
     riem = doc.robustness("phi_riem", sig, 1.0)
