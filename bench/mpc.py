@@ -24,8 +24,10 @@ p95 <= 10 ms on a 2.0 GHz Xeon core.
 
 Where the time goes (printed under each variant): the solver's own timers summed over the walk
 (casadi ``t_proc_*``: objective, constraints, their Jacobian, the Hessian of the Lagrangian; the rest of
-the solver calls' wall time is the solver itself: linear algebra, line search), the iterations per solve, and the
-time of the second ("kept touchdown") solves under a push.
+the solver calls' wall time is the solver itself: linear algebra, line search), the iterations per solve, the
+time of the second ("kept touchdown") solves under a push, and for the IPOPT variants IPOPT's own floor at
+the NLP's size and options (:func:`ipopt_floor`: the same solver on functions that cost next to nothing),
+the part of a tick that no faster function evaluation removes.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from stlc.loco.alip import AlipFootPlacement  # noqa: E402
 from stlc.loco.lipm import Gait  # noqa: E402
+from stlc.loco.mpc_config import FALLBACKS, RELAXED, count_of  # noqa: E402
 from stlc.loco.reduced_sim import Push, evaluate_recovery, load_loco_spec, simulate  # noqa: E402
 
 
@@ -139,13 +142,42 @@ class Timed:
         return "\n".join(lines)
 
 
+def ipopt_floor(cfg, nz: int, ng: int, repeat: int = 300) -> str:
+    """What IPOPT itself costs at the MPC's size and options, whatever the functions: the same
+    ``solver_options`` on an NLP of nz variables and ng constraints whose functions cost next to
+    nothing (a Rosenbrock chain, linear constraints: it needs > 20 iterations, so a cap of k runs
+    exactly k), timed at 0, 1 and ``cfg.mlp_max_iter`` iterations (median of ``repeat`` calls)."""
+    import casadi as ca
+
+    from stlc.loco.nlp_solvers import solver_options
+
+    x = ca.SX.sym("x", nz)
+    f = ca.sum1(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)
+    A = np.random.default_rng(0).normal(size=(ng, nz)) / nz
+    nlp = {"x": x, "f": f, "g": ca.mtimes(A, x)}
+    cap = int(cfg.mlp_max_iter) or 5
+    med, its = {}, {}
+    for k in (0, 1, cap):
+        S = ca.nlpsol("floor", "ipopt", nlp, solver_options("ipopt", cfg, nz, ng, max_iter=k))
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            S(x0=np.zeros(nz), lbx=-2, ubx=2, lbg=-1, ubg=1)
+            ts.append(time.perf_counter() - t0)
+        med[k], its[k] = float(np.median(ts)) * 1e3, S.stats()["iter_count"]
+    assert its == {k: k for k in med}, its   # each cap ran exactly its iterations
+    per = (med[cap] - med[1]) / (cap - 1) if cap > 1 else med[1] - med[0]
+    return (f"    IPOPT's own floor at this size (nz {nz}, ng {ng}) and these options, functions next to free: "
+            f"a call {med[0]:.2f} ms + {per:.2f} ms an iteration; {cap} iterations {med[cap]:.2f} ms")
+
+
 def row(name, stats, recovered):
     wall = np.asarray(stats["solve_times"]) * 1e3
     cpu = np.asarray(stats["solve_cpu_times"]) * 1e3
     n = stats["ticks"]
-    relaxed = stats.get("relaxed", 0) + stats.get("relaxed_foot", 0) + stats.get("relaxed_margin", 0)
+    relaxed = count_of(stats, RELAXED)
     conv = stats.get("solved", n) + stats.get("solved_backup", 0) + relaxed
-    fb = stats.get("fallback_shift", 0) + stats.get("fallback_alip", 0)
+    fb = count_of(stats, FALLBACKS)
     pushed = f"{stats.get('disturbed', 0)}/{stats.get('kept_touchdown', 0)}"
     return (f"{name:<22} {n:>5} {stats.get('solved', n):>6} {stats.get('solved_backup', 0):>6} {relaxed:>7} {fb:>8} "
             f"{pushed:>7} "
@@ -198,6 +230,8 @@ def main(argv=None):
         warm = dict(st, solve_times=st["solve_times"][1:], solve_cpu_times=st["solve_cpu_times"][1:])
         print(row("  without cold tick", dict(warm, ticks=st["ticks"] - 1, solved=st["solved"] - 1), rec))
         print(timer.report(st))
+        if "ipopt" in {sv.solver.name().replace("stl_mpc_", "") for sv in ctrl.solvers.values()}:
+            print(ipopt_floor(ctrl.cfg, ctrl._nz, ctrl._ng))
     ctrl = TimedAlip(gait)
     res = walk(ctrl, gait, a.ticks)
     print(row("alip (baseline)", ctrl.stats, evaluate_recovery(res, doc).success))

@@ -146,6 +146,7 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     (:func:`sure_failure_stop`; ``extra["stopped_at"]``, the simulated time, else nan): the same
     verdict, for a fraction of the simulation."""
     from stlc.loco.limits import Recovery
+    from stlc.loco.mpc_config import FALLBACKS, RELAXED
     from stlc.loco.push import Push
     from stlc.sim.limits import judge_run
     from stlc.sim.plant import SimulationUnstable
@@ -164,7 +165,7 @@ def cassie_trial(view: dict, digest: str, series_name: str, direction: float, ph
     solves = np.asarray(r.timing.get("planner_s", []), float)
     # the STL-MPC's fallbacks (stlc.loco.mpc): how often the spec was infeasible ("relaxed") and worse
     fallbacks = {f"planner_{k}": int(v) for k, v in (r.planner_stats or {}).items()
-                 if k in ("relaxed", "relaxed_foot", "relaxed_margin", "fallback_shift", "fallback_alip")}
+                 if k in RELAXED + FALLBACKS}
     return verdict, {"sim_time": float(r.sim_time), "steps": len(r.steps), "rtf": float(r.rtf),
                      "stopped_at": math.nan if r.stopped_at is None else float(r.stopped_at),
                      "planner_overruns": int(r.planner_overruns),

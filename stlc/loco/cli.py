@@ -19,7 +19,7 @@ import math
 import os
 import sys
 
-from .mpc_config import MpcConfig
+from .mpc_config import FALLBACKS, RELAXED, MpcConfig, count_of
 from .options import choice, guarded, integer, number, option_error, report, writable_dir, write_failed
 
 COLLISION_MODELS = ("mlp", "ellipse")   # = stlc.loco.nlp.COLLISION_MODELS (kept import-cheap here)
@@ -196,8 +196,7 @@ def run_walk(args) -> int:
         print("  phi_step at the keyframes after the push: " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
         if stats.get("solve_ms_median") is not None:
             print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "
-                  f"relaxed {stats['relaxed'] + stats.get('relaxed_foot', 0) + stats.get('relaxed_margin', 0)}, "
-                  f"fallbacks {stats['fallback_shift'] + stats['fallback_alip']}, "
+                  f"relaxed {count_of(stats, RELAXED)}, fallbacks {count_of(stats, FALLBACKS)}, "
                   f"NaN evaluations {stats.get('nan_evals', 0)} (backtracked); solve median "
                   f"{stats['solve_ms_median']:.2f} ms, p95 {stats['solve_ms_p95']:.2f} ms")
         print(f"  wrote {trace_path}" + (f", {plot_path}" if plot_path else ""))

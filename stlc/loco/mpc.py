@@ -64,12 +64,13 @@ import numpy as np
 from .alip import AlipFootPlacement, FootCommand
 from .codegen import compile_nlp
 from .lipm import Gait, apex_of_gait, periodic_touchdown_state
-from .mpc_config import MpcConfig
+from .mpc_config import FALLBACKS, RELAXED, MpcConfig, count_of
 from .observer import Observation, observed_acceleration
 from .nlp import PARAMS, CountEvalWarnings, MpcPlan, build_nlp
 from .spec import spec_robustness
 
-__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp", "PARAMS"]
+__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp", "PARAMS", "RELAXED", "FALLBACKS",
+           "count_of"]
 
 
 
@@ -118,7 +119,7 @@ class StlMpc:
 
     # ------------------------------------------------------------------ runtime
     def reset(self) -> None:
-        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, "relaxed": 0, "relaxed_foot": 0, "relaxed_margin": 0, "fallback_shift": 0, "fallback_alip": 0,
+        self.stats = {"ticks": 0, "solved": 0, "solved_backup": 0, **{k: 0 for k in RELAXED + FALLBACKS},
                       "nan_evals": 0, "disturbed": 0, "kept_touchdown": 0, "capped": 0, "solve_times": [], "solve_cpu_times": [], "iterations": []}
         self._z = None
         self._lam_g = None
@@ -306,7 +307,7 @@ class StlMpc:
             ok = out is not None and self._converged(st) and bool(np.all(np.isfinite(zs)))
             if name == "capped" and out is not None and not ok:
                 if st.get("return_status") == "Maximum_Iterations_Exceeded" and self._feasible(
-                        zs, np.asarray(out["g"]).ravel(), lbx, ubx, self._rho_lbg(c.rho_min)):
+                        zs, np.asarray(out["g"]).ravel(), lbx, ubx, self._lbg_for(c.rho_min)):
                     self.stats["capped"] += 1
                     ok = True
                 else:
@@ -336,9 +337,13 @@ class StlMpc:
                        iterations=before + int(st.get("iter_count", 0)), params=P)
         return plan, lam_g, lam_x
 
-    def _rho_lbg(self, rho_lo: float) -> np.ndarray:
+    def _lbg_for(self, rho_lo: float, clear_lo: float | None = None) -> np.ndarray:
+        """The constraints' lower bounds of an attempt: rho >= ``rho_lo`` and, unless None, the
+        learned clearance rows >= ``clear_lo`` (else the NLP's ``clearance_min``)."""
         lbg = self._lbg.copy()
         lbg[self._rho_index] = rho_lo
+        if clear_lo is not None:
+            lbg[self._clear_index] = clear_lo
         return lbg
 
     def _run(self, solver, z0, P, lbx, ubx, rho_lo, lam_g0, lam_x0, foot_w: float = 0.0, clear_lo=None):
@@ -349,10 +354,7 @@ class StlMpc:
         if foot_w:
             P = P.copy()
             P[PARAMS.slice("foot_w")] = foot_w
-        lbg = self._rho_lbg(rho_lo)
-        if clear_lo is not None:
-            lbg[self._clear_index] = clear_lo
-        args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": self._ubg}
+        args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._lbg_for(rho_lo, clear_lo), "ubg": self._ubg}
         if lam_g0 is not None:
             args["lam_g0"], args["lam_x0"] = lam_g0, lam_x0
         try:

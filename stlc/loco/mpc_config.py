@@ -8,7 +8,18 @@ from typing import Optional
 
 from ..semantics import LogSumExp, Semantics
 
-__all__ = ["MpcConfig"]
+__all__ = ["MpcConfig", "RELAXED", "FALLBACKS", "count_of"]
+
+#: the statuses of an StlMpc tick answered with the spec constraint released (stlc.loco.mpc's
+#: docstring), and of one that no solve answered (the shifted previous plan, the ALIP step); its
+#: ``stats`` count each
+RELAXED = ("relaxed", "relaxed_foot", "relaxed_margin")
+FALLBACKS = ("fallback_shift", "fallback_alip")
+
+
+def count_of(stats: dict, statuses) -> int:
+    """How many ticks of ``stats`` (StlMpc.stats, or a planner's copy of it) ended in one of ``statuses``."""
+    return sum(int(stats.get(s, 0)) for s in statuses)
 
 
 @dataclass(frozen=True)

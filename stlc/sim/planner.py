@@ -129,10 +129,17 @@ class StlMpcPlanner(LocoPlanner):
     """
 
     def __init__(self, speed: float = 0.6, com_height: float = 0.80, period: float = 0.35, width: float = 0.32,
-                 rate_hz: float = 30.0, follow_swing_path: bool = True, **mpc_options):
+                 rate_hz: float = 30.0, follow_swing_path: bool = True, swing_speed: float = 3.5, **mpc_options):
         from stlc.loco.mpc import MpcConfig, StlMpc
 
-        gait = replace(Gait(), H=com_height, T=period, width=width, v_des=speed)
+        # swing_speed: the model's swing-foot speed limit per axis (Gait.u_max, 2.5 m/s on the reduced
+        # plant). Cassie's swing leg is faster than that: ALIP's min-jerk swing, which has no limit,
+        # reaches 4.5 m/s unpushed and 6.6 m/s after a forward push, and with 2.5 m/s the MPC took
+        # steps too short for forward pushes in mid-stance. Session 16, on tuning cells only (phases
+        # 0.1 / 0.6 and the mid-stance 0.375 / 0.4, specs/loco/campaign.toml [tuning]): 3.5 m/s
+        # recovered 68 of 114 trials against 60 with 2.5 (of the 108 distinct ones 16 forward and
+        # outward gained; 7 lost, 3 of them inward), 4.5 and 6 m/s fewer.
+        gait = replace(Gait(), H=com_height, T=period, width=width, v_des=speed, u_max=swing_speed)
         # The full robot differs from the reduced plant the MpcConfig defaults were tuned on (measured
         # with stlc.sim.limits.find_push_limit at 0.6 m/s, phase 0.25, 5 bisection steps, under the
         # earlier Cassie criterion: no fall, no leg contact):

@@ -13,16 +13,17 @@ from stlc.campaign.settings import load_settings, model_settings
 pytestmark = pytest.mark.slow
 
 
-def _walk(view, lateral_ref):
+def _walk(view, lateral_ref, swing_speed=None):
     """(verdict, stance * v_y right after each touchdown from the second after the push on, the
-    stance feet's y over the same touchdowns)."""
+    stance feet's y over the same touchdowns). ``swing_speed``: StlMpcPlanner's, else its default."""
     from stlc.campaign.cassie import cassie_run
     from stlc.campaign.trials import loco_doc
     from stlc.sim.limits import judge_run
 
     v = copy.deepcopy(view)
-    v["series"]["stl-mpc"]["mpc"] = {"lateral_ref": lateral_ref}
-    r, gait = cassie_run(v, "test-lateral-" + lateral_ref, "stl-mpc", 60.0, 0.1, 75.0)
+    v["series"]["stl-mpc"]["mpc"] = {"lateral_ref": lateral_ref,
+                                     **({} if swing_speed is None else {"swing_speed": swing_speed})}
+    r, gait = cassie_run(v, f"test-lateral-{lateral_ref}-{swing_speed}", "stl-mpc", 60.0, 0.1, 75.0)
     verdict = judge_run(r, loco_doc(v, gait.w, dict(v["model_settings"]["region"])), 0.1)
     t = np.asarray(r.trace["time"])
     after = [s for s in r.steps if s["time"] >= r.push_time][1:]
@@ -32,14 +33,19 @@ def _walk(view, lateral_ref):
     return verdict, toward, np.array([s["y"] for s in after])
 
 
-def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model):
+@pytest.mark.parametrize("swing_speed", [None, 2.5])
+def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model, swing_speed):
     view = model_settings(load_settings(), "cassie")
-    verdict, toward, feet_y = _walk(view, "velocity")
+    verdict, toward, feet_y = _walk(view, "velocity", swing_speed)
     assert verdict.success, verdict.reason
     # every touchdown after the first one past the push: the CoM moves towards the new stance foot,
     # and the feet stay near the treadmill's middle (its edge is at |y| = 0.6 m)
     assert len(toward) >= 4 and np.all(toward > 0), toward
     assert np.all(np.abs(feet_y) < 0.4), feet_y
+    if swing_speed is None:
+        # with the 3.5 m/s swing model (session 16) this push is recovered with either reference;
+        # the comparison that chose the signed one (session 12) had the 2.5 m/s swing: the case below
+        return
     # with the orbital energy the walk fails. How depends on the spec and on the CPU, as the MPC's
     # roundoff does (docs/results/campaign.md, sessions 14-15). Before phi_keyframe had its lateral
     # atoms, some touchdowns had the CoM moving away from the new stance foot and the walk drifted
@@ -47,7 +53,7 @@ def test_the_75_N_push_that_drifted_off_the_treadmill_is_recovered(model):
     # signed reference: > 1.5x the drift), on an AMD EPYC it did not walk on inside the region (0.38 m
     # against 0.18 m: 2.0x). With the atoms it falls within two steps of the push (AMD EPYC: pelvis
     # tilt 44 deg, 0.68 s after it); session 12 saw this reference fall unpushed with the atoms.
-    verdict, toward_e, feet_e = _walk(view, "energy")
+    verdict, toward_e, feet_e = _walk(view, "energy", swing_speed)
     assert not verdict.success, verdict.reason
     if len(toward_e) >= 2:  # it walked on after the push: then the failure is the drift
         assert np.sum(toward_e < 0) >= 2, toward_e

@@ -363,10 +363,12 @@ def test_a_swing_inside_the_margin_is_planned_with_clearance_above_zero():
     foot and the CoM running left at 0.54 m/s): every attempt with the margin is infeasible there (the
     current swing's last clearance row by a few mm) and the controller fell back to ALIP, then fell.
     The plan now crosses the right foot over (it lands left of the stance foot) and its touchdown's
-    clearance, by the numpy network (not the NLP's casadi graph), is >= 0 and below the margin."""
+    clearance, by the numpy network (not the NLP's casadi graph), is >= 0 and below the margin. The
+    swing model is that controller's (2.5 m/s; with StlMpcPlanner's 3.5 m/s since session 16 the foot
+    leaves the margin in time and the relaxed attempt with it is feasible from this state)."""
     from stlc.sim.planner import StlMpcPlanner
 
-    mpc = StlMpcPlanner(speed=0.6, codegen=False).mpc
+    mpc = StlMpcPlanner(speed=0.6, codegen=False, swing_speed=2.5).mpc
     st = ReducedState(p=np.array([0.02504416, 0.07770837]), v=np.array([0.76299668, 0.54494227]),
                       s=np.array([0.02775445, -0.09893067]), side=1, t_step=0.094, foot=np.array([1.60297743, 0.56392715]),
                       t=5.9295, mass=33.312)
