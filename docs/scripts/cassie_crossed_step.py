@@ -1,5 +1,6 @@
 """A crossed-leg recovery on Cassie, in the style of the paper's Fig. 2(a): the campaign's STL-MPC
-trial at its confirmed limit in the cell 60 deg, phase 0.25 (`docs/results/cassie_campaign.csv`), seen
+trial at its confirmed limit in the cell 60 deg, phase 0.75 (`docs/results/cassie_campaign.csv`; of the
+12 inward cells' limit trials of run H, 5 cross and this one the deepest, 13.9 cm), seen
 from the front while the right swing leg moves around the left stance leg, lands across it, and the
 left leg then steps out around the right one. Writes docs/img/cassie_crossed_step.png (and, with a
 second path, an .mp4 of the same frames):
@@ -32,7 +33,7 @@ from stlc.loco.style import PUSH_COLOR  # noqa: E402
 from stlc.sim.limits import judge_run  # noqa: E402
 from stlc.sim.render import FrameRecorder, pick_frames, write_video  # noqa: E402
 
-DIRECTION, PHASE = 60.0, 0.25
+DIRECTION, PHASE = 60.0, 0.75
 SNAPSHOTS = 7
 
 
