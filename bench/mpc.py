@@ -142,11 +142,23 @@ class Timed:
         return "\n".join(lines)
 
 
+_FLOORS = {}   # (nz, ng, IPOPT's options) -> the line: the variants share it, measured once
+
+
 def ipopt_floor(cfg, nz: int, ng: int, repeat: int = 300) -> str:
     """What IPOPT itself costs at the MPC's size and options, whatever the functions: the same
     ``solver_options`` on an NLP of nz variables and ng constraints whose functions cost next to
     nothing (a Rosenbrock chain, linear constraints: it needs > 20 iterations, so a cap of k runs
     exactly k), timed at 0, 1 and ``cfg.mlp_max_iter`` iterations (median of ``repeat`` calls)."""
+    from stlc.loco.nlp_solvers import solver_options
+
+    key = (nz, ng, repr(sorted(solver_options("ipopt", cfg, nz, ng).items())), int(cfg.mlp_max_iter))
+    if key not in _FLOORS:
+        _FLOORS[key] = _measure_floor(cfg, nz, ng, repeat)
+    return _FLOORS[key]
+
+
+def _measure_floor(cfg, nz: int, ng: int, repeat: int) -> str:
     import casadi as ca
 
     from stlc.loco.nlp_solvers import solver_options
