@@ -190,9 +190,9 @@ def sure_failure_stop(doc, dt: float, push_duration: float, recovery_steps: int)
         n = len(tr["time"])
         if n == seen:
             return False
-        push_end = None if loop.push_time is None else loop.push_time + push_duration
+        push = None if loop.push_time is None else (loop.push_time, loop.push_time + push_duration)
         reason = watch.update(np.asarray(tr["time"][seen:n]), {k: np.asarray(tr[k][seen:n]) for k in doc.signals},
-                              push_end)
+                              push)
         seen = n
         return bool(reason)
 

@@ -193,7 +193,7 @@ def run_walk(args) -> int:
             print(f"  phi_upright: {verdict.rho_upright:+.4f}")
         if not math.isnan(verdict.rho_legs):
             print(f"  no_leg_contact (learned leg clearance, m): {verdict.rho_legs:+.4f}")
-        print("  phi_step at the keyframes after the push: " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
+        print("  phi_step at the push's steps (touchdowns after its start, read from its end on): " + ", ".join(f"{v:+.3f}" for v in verdict.riem_at_keyframes))
         if stats.get("solve_ms_median") is not None:
             print(f"  MPC: {stats['ticks']} ticks, solved {stats['solved'] + stats.get('solved_backup', 0)}, "
                   f"relaxed {count_of(stats, RELAXED)}, fallbacks {count_of(stats, FALLBACKS)}, "

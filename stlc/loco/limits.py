@@ -2,7 +2,7 @@
 
 Success (:func:`judge_recovery`, the reduced sweep's protocol, applied to the reduced model and to
 Cassie alike): no fall, no leg-leg contact, every foothold on the treadmill (``always phi_foot``),
-one of the first ``recovery_steps`` (2) keyframes after the push a proper apex keyframe inside the
+one of the first ``recovery_steps`` (2) steps of the push a proper apex keyframe inside the
 Riemannian region (``phi_step = phi_keyframe and phi_riem``), and the last ``walk_on_keyframes`` (2)
 keyframes of the trace too (walking on), and -- when the compiled specs have them, as
 ``specs/loco/recovery.stl`` does -- staying upright throughout (``phi_upright``: pelvis height band and
@@ -29,6 +29,18 @@ controller that survives it is reported as ">= f_max" (``capped``); otherwise th
 largest force *seen* to succeed (``lo`` of the final bracket, within f_max / 2^iterations of the
 threshold). The simulator is a parameter: ``trial(force) -> Recovery``
 (:func:`stlc.loco.sweep.trial` on the reduced model, :func:`stlc.sim.limits.cassie_trial` on Cassie).
+
+The steps of a push (:func:`recovery_keyframes`) are the touchdowns after the push *starts*. A keyframe
+(the first sample after a touchdown) is read where it is, or at the push's end when the touchdown came
+while the push still acted: the orbital energies sigma_x, sigma_y that ``phi_riem`` reads are invariant
+within a step only without the push. Counting from the push's end instead (sessions 7-16) made a
+touchdown 1 ms before the end a step the verdict did not count, and one 1 ms after the end the first
+of the two: on Cassie at phase 0.75, where both controllers' touchdowns fall near the end of the
+0.1 s push, ALIP (touchdowns ~5 ms before it) was granted a third step that the STL-MPC (~1-30 ms
+after it) was not (docs/results/campaign.md, session 17). Counted from the start, the verdict changes
+continuously with the touchdown time; its one jump is at the push's start, where no controller has
+reacted yet (a push at phase 0 starts at the touchdown itself, which is not a step of it: the
+touchdown time is the keyframe sample's time less its ``t_step``).
 """
 
 from __future__ import annotations
@@ -39,7 +51,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Recovery", "judge_recovery", "FailureWatch", "PushLimit", "push_limit", "UPRIGHT_SPEC",
+__all__ = ["Recovery", "judge_recovery", "recovery_keyframes", "FailureWatch", "PushLimit", "push_limit", "UPRIGHT_SPEC",
            "LEG_CONTACT_SPEC"]
 
 UPRIGHT_SPEC = "phi_upright"        # specs/loco/upright.stl
@@ -77,27 +89,69 @@ def _always_robustness(doc, name: str, signals: dict, dt: float, time) -> tuple:
     return float(rho[0]), float(time[k])
 
 
-def judge_recovery(time, signals: dict, dt: float, doc, push_end: float, *, failed: bool = False,
+def recovery_keyframes(time, signals: dict, push: tuple, pending: bool = False) -> tuple:
+    """(indices, pending): the samples of ``time`` at which the push's steps are judged (module
+    docstring). A step is a touchdown after the push's start ``push[0]``: its keyframe sample k
+    (``keyframe`` > 0.5, the first sample after it) with a touchdown time ``time[k] - t_step[k]``
+    later than the start -- so at phase 0, where the push starts at the touchdown, that touchdown is
+    not one. It is read at k when k is at or after the push's end ``push[1]``, else at the first
+    sample at or after the end (two touchdowns under one push read there once). ``pending``: a
+    touchdown under the push came before ``time`` begins (a trace fed in pieces,
+    :class:`FailureWatch`); the returned flag says whether one still waits for the push's end at the
+    last sample. A push ``(nan, nan)``: every keyframe is a step, read where it is."""
+    time = np.asarray(time, dtype=float)
+    keys = np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5)
+    t0, t1 = (float(push[0]), float(push[1])) if push is not None else (math.nan, math.nan)
+    if not math.isfinite(t0):
+        return [int(k) for k in keys], False
+    touchdown = time[keys] - np.asarray(signals["t_step"], dtype=float)[keys]
+    after_end = np.flatnonzero(time >= t1 - 1e-9)
+    out = []
+    for k, t_td in zip(keys, touchdown):
+        if t_td <= t0 + 1e-9:
+            continue
+        if time[k] >= t1 - 1e-9:
+            out.append(int(k))
+        else:
+            pending = True
+    if pending and after_end.size:
+        out.append(int(after_end[0]))
+        pending = False
+    return sorted(set(out)), pending
+
+
+def _read_at(signals: dict, idx) -> dict:
+    """``signals`` with the keyframe flag raised at the samples ``idx`` (a step read at the push's end
+    is a keyframe there: ``phi_keyframe``'s ``at_touchdown``)."""
+    mark = np.array(signals["keyframe"], dtype=float, copy=True)
+    mark[list(idx)] = 1.0
+    return {**signals, "keyframe": mark}
+
+
+def judge_recovery(time, signals: dict, dt: float, doc, push: tuple, *, failed: bool = False,
                    reason: str = "", recovery_steps: int = 2, walk_on_keyframes: int = 2) -> Recovery:
     """Judge a pushed walk from its trace (``time`` and the ``signals`` at a uniform ``dt``) with the
-    numpy reference monitor of the compiled locomotion specs ``doc``.
+    numpy reference monitor of the compiled locomotion specs ``doc``; ``push`` = (start, end) [s],
+    (nan, nan) for none.
 
-    ``phi_step`` is evaluated at every sample and read at the keyframe samples (first sample after
-    each touchdown) from ``push_end`` on; ``phi_loco`` is reported at the end of the push (its
-    ``eventually`` then ranges over the rest of the trace); ``phi_upright`` and ``no_leg_contact``
-    (when ``doc`` has them) over the whole trace, at its first sample. ``failed``/``reason``: the
-    simulator's own verdict (a fall or a leg contact), which fails the walk whatever the trace says.
+    ``phi_step`` is evaluated at every sample and read at the push's steps
+    (:func:`recovery_keyframes`: the touchdowns after the push's start, read at the push's end when
+    they came under it); ``phi_loco`` is reported at the end of the push (its ``eventually`` then
+    ranges over the rest of the trace); ``phi_upright`` and ``no_leg_contact`` (when ``doc`` has
+    them) over the whole trace, at its first sample. ``failed``/``reason``: the simulator's own
+    verdict (a fall or a leg contact), which fails the walk whatever the trace says.
     ``leg_clearance`` is given the shipped learned model
     (:func:`stlc.collision.register_leg_clearance`) unless ``doc`` already has a numpy implementation.
     """
     time = np.asarray(time, dtype=float)
+    kf = recovery_keyframes(time, signals, push)[0]
+    signals = _read_at(signals, kf)
     riem = np.asarray(doc.robustness("phi_step", signals, dt), dtype=float)
     foot = np.asarray(doc.robustness("phi_foot", signals, dt), dtype=float)
     loco = np.asarray(doc.robustness("phi_loco", signals, dt), dtype=float)
     rho_foot = float(np.min(foot))
-    t1 = push_end if math.isfinite(push_end) else float(time[0])
+    t1 = float(push[1]) if push is not None and math.isfinite(push[1]) else float(time[0])
     k1 = min(int(math.ceil((t1 - time[0]) / dt - 1e-9)), len(time) - 1)
-    kf = [k for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5) if time[k] >= t1 - 1e-9]
     riem_kf = [float(riem[k]) for k in kf]
     rho_loco = float(loco[max(k1, 0)])
     rho_up = rho_legs = t_legs = math.nan
@@ -137,8 +191,8 @@ class FailureWatch:
     or "" while the walk can still succeed. The ``always`` clauses (``phi_upright``,
     ``no_leg_contact`` when ``doc`` has them, ``phi_foot``) are evaluated on the new samples alone --
     their bodies are pointwise, so the clause's value on the whole trace is the minimum over its
-    pieces -- and ``phi_step`` at each new keyframe from ``push_end`` on (None: the push has not
-    ended yet, no keyframe counts)."""
+    pieces -- and ``phi_step`` at each new step of the push (:func:`recovery_keyframes`; ``push`` =
+    (start, end) once the push has started, None before: no keyframe counts)."""
 
     def __init__(self, doc, dt: float, recovery_steps: int = 2):
         self.doc, self.dt, self.recovery_steps = doc, dt, recovery_steps
@@ -146,8 +200,9 @@ class FailureWatch:
         if LEG_CONTACT_SPEC in self.specs:
             _with_leg_clearance(doc)
         self.riem_kf: list = []
+        self._pending = False   # a touchdown under the push, read at its end in a later piece
 
-    def update(self, time, signals: dict, push_end: float | None) -> str:
+    def update(self, time, signals: dict, push: tuple | None) -> str:
         if len(time) == 0:
             return ""
         for name in self.specs:
@@ -157,12 +212,10 @@ class FailureWatch:
         foot = float(np.min(np.asarray(self.doc.robustness("phi_foot", signals, self.dt), dtype=float)))
         if foot < 0:
             return f"a foothold left the treadmill (phi_foot robustness {foot:.3f})"
-        if push_end is not None and len(self.riem_kf) < self.recovery_steps:
-            riem = np.asarray(self.doc.robustness("phi_step", signals, self.dt), dtype=float)
-            t = np.asarray(time, dtype=float)
-            for k in np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5):
-                if t[k] >= push_end - 1e-9:
-                    self.riem_kf.append(float(riem[k]))
+        if push is not None and len(self.riem_kf) < self.recovery_steps:
+            kf, self._pending = recovery_keyframes(time, signals, push, self._pending)
+            riem = np.asarray(self.doc.robustness("phi_step", _read_at(signals, kf), self.dt), dtype=float)
+            self.riem_kf += [float(riem[k]) for k in kf]
             first = self.riem_kf[:self.recovery_steps]
             if len(first) == self.recovery_steps and max(first) < 0:
                 return f"keyframe not back in the region within {self.recovery_steps} steps"

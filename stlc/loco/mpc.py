@@ -64,13 +64,12 @@ import numpy as np
 from .alip import AlipFootPlacement, FootCommand
 from .codegen import compile_nlp
 from .lipm import Gait, apex_of_gait, periodic_touchdown_state
-from .mpc_config import FALLBACKS, RELAXED, MpcConfig, count_of
+from .mpc_config import FALLBACKS, RELAXED, MpcConfig
 from .observer import Observation, observed_acceleration
 from .nlp import PARAMS, CountEvalWarnings, MpcPlan, build_nlp
 from .spec import spec_robustness
 
-__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp", "PARAMS", "RELAXED", "FALLBACKS",
-           "count_of"]
+__all__ = ["MpcConfig", "StlMpc", "MpcPlan", "spec_robustness", "compile_nlp", "PARAMS"]
 
 
 

@@ -283,6 +283,6 @@ def evaluate_recovery(result: SimResult, doc, recovery_steps: int = 2, walk_on_k
     for name, value in POINT_MASS_SIGNALS.items():
         if name in doc.signals and name not in signals:
             signals[name] = np.full(len(tr.time), value)
-    return judge_recovery(tr.time, signals, tr.dt, doc, result.push_window[1],
+    return judge_recovery(tr.time, signals, tr.dt, doc, result.push_window,
                           failed=result.fallen or result.collided, reason=result.reason,
                           recovery_steps=recovery_steps, walk_on_keyframes=walk_on_keyframes)

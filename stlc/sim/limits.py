@@ -2,8 +2,9 @@
 success criterion (:mod:`stlc.loco.limits`): the simulator is the only difference.
 
 :func:`cassie_trial` is one pushed walk judged by :func:`stlc.loco.limits.judge_recovery` (no fall, no
-leg-leg contact, every foothold on the treadmill, a keyframe back in the Riemannian region within two
-steps after the push, and walking on); :func:`find_push_limit` is :func:`stlc.loco.limits.push_limit`
+leg-leg contact, every foothold on the treadmill, a keyframe back in the Riemannian region within the
+push's first two steps -- the touchdowns after its start, :func:`stlc.loco.limits.recovery_keyframes` --
+and walking on); :func:`find_push_limit` is :func:`stlc.loco.limits.push_limit`
 over it, :func:`push_sweep` that for every (planner, phase, direction).
 
 ``criterion`` (all three functions): ``"spec"`` (the default) is the reduced sweep's criterion above;
@@ -58,7 +59,7 @@ def judge_run(r: RunResult, doc, push_duration: float) -> Recovery:
                          f"(it has {', '.join(sorted(tr))})")
     signals = {k: tr[k] for k in doc.signals}
     dt = r.config.trace_dt if r.config is not None else float(tr["time"][1] - tr["time"][0])
-    return judge_recovery(tr["time"], signals, dt, doc, r.push_time + push_duration, failed=failed, reason=reason)
+    return judge_recovery(tr["time"], signals, dt, doc, (r.push_time, r.push_time + push_duration), failed=failed, reason=reason)
 
 
 def cassie_trial(force: float, direction_deg: float, phase: float = 0.25, speed: float = 0.3,

@@ -111,8 +111,8 @@ def test_a_cassie_run_is_judged_like_a_reduced_walk(gait, doc):
 def test_judge_recovery_fails_a_simulator_failure_whatever_the_trace(gait, doc):
     r = simulate(AlipFootPlacement(gait), gait, Push(30.0, 0.0, 0.25))
     tr = r.trace
-    ok = judge_recovery(tr.time, tr.signals, tr.dt, doc, r.push_window[1])
-    bad = judge_recovery(tr.time, tr.signals, tr.dt, doc, r.push_window[1], failed=True, reason="leg contact")
+    ok = judge_recovery(tr.time, tr.signals, tr.dt, doc, r.push_window)
+    bad = judge_recovery(tr.time, tr.signals, tr.dt, doc, r.push_window, failed=True, reason="leg contact")
     assert ok.success and not bad.success and bad.reason == "leg contact"
 
 
