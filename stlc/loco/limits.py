@@ -33,7 +33,7 @@ threshold). The simulator is a parameter: ``trial(force) -> Recovery``
 The steps of a push (:func:`recovery_keyframes`) are the touchdowns after the push *starts*. A keyframe
 (the first sample after a touchdown) is read where it is, or at the push's end when the touchdown came
 while the push still acted: the orbital energies sigma_x, sigma_y that ``phi_riem`` reads are invariant
-within a step only without the push. Counting from the push's end instead (sessions 7-16) made a
+within a step only without the push. Counting from the push's end instead (until session 16) made a
 touchdown 1 ms before the end a step the verdict did not count, and one 1 ms after the end the first
 of the two: on Cassie at phase 0.75, where both controllers' touchdowns fall near the end of the
 0.1 s push, ALIP (touchdowns ~5 ms before it) was granted a third step that the STL-MPC (~1-30 ms
