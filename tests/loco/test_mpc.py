@@ -383,8 +383,9 @@ def test_late_backward_push_recovered_with_the_push_predicted(gait, doc, verdict
     """150 N x 0.1 s backwards at phase 0.75 of a left stance: the push is detected and predicted, and
     the walk recovers within the push's two steps (its touchdown under the push, read at the push's
     end, phi_step -0.12; the next one +0.10). ALIP misses both (-0.05, -0.04), and so does the same
-    MPC with push handling off (disturbance_accel = 0: -0.22, -0.76). (440 N, this test's push while
-    the steps were counted from the push's end, needs three steps from all three.)"""
+    MPC with push handling off (disturbance_accel = 0: -0.22, -0.76). At 440 N, this test's push while
+    the steps were counted from the push's end, the MPC and its blind twin need three steps and ALIP
+    four."""
     push = Push(150.0, 180.0, 0.75)
     mpc = StlMpc(gait, MpcConfig(), doc=doc)
     res = simulate(mpc, gait, push)
