@@ -39,14 +39,18 @@ def loco_doc(view: dict, w: float, params: dict | None = None):
 def mpc_options(view: dict, series: dict) -> dict:
     """The STL-MPC's MpcConfig fields that the settings fix (the estimate is the shared one; a series
     without ``collision`` gets MpcConfig's default); a series' ``mpc`` table sets any further field
-    (how :mod:`stlc.campaign.tuning` tries a variant: the series' hash then covers it)."""
+    (how :mod:`stlc.campaign.tuning` tries a variant: the series' hash then covers it) and on Cassie
+    also :class:`stlc.sim.planner.StlMpcPlanner`'s own arguments (e.g. ``swing_speed``), which
+    receives these options."""
     from stlc.loco.mpc_config import MpcConfig
 
     est = view["estimate"]
     return {"allow_cross": bool(series.get("allow_cross", True)),
             "collision": str(series.get("collision", MpcConfig.collision)),
             "disturbance_accel": float(est["threshold"]), "disturbance_settle": float(est["settle"]),
-            "push_persist": float(est["persist"]), **dict(series.get("mpc") or {})}
+            "push_persist": float(est["persist"]),
+            # the plan's recovery window is the verdict's (MpcConfig.recovery_steps)
+            "recovery_steps": int(view["protocol"]["recovery_steps"]), **dict(series.get("mpc") or {})}
 
 
 def estimator(view: dict, w: float):

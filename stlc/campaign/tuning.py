@@ -2,11 +2,12 @@
 
     python -m stlc.campaign.tuning --series stl-mpc --phases 0.1,0.6 --forces 75,100,150 \\
         --directions 0,60,90,120,180,240,270,300 --set w_ref=6 --out T.json
+    python -m stlc.campaign.tuning --model reduced --forces 150,250,350 --out R.json
 
 The protocol (``specs/loco/campaign.toml``, ``[tuning]``) allows tuning only on cells that the
 campaign does not score, so a phase of the campaign's ``phases`` is refused. Each trial is the
-campaign's own (:func:`stlc.campaign.cassie.cassie_trial`: the frozen settings, the verdict spec, one
-warm-up per series); ``--set NAME=VALUE`` overrides an :class:`stlc.loco.mpc_config.MpcConfig` field
+campaign's own (:func:`stlc.campaign.trials.run_trial`, on Cassie or the reduced model: the frozen
+settings, the verdict spec, on Cassie one warm-up per series); ``--set NAME=VALUE`` overrides an :class:`stlc.loco.mpc_config.MpcConfig` field
 of the STL-MPC for this run only, as the series' ``mpc`` table (:func:`stlc.campaign.trials.mpc_options`;
 the settings file is not touched). A push limit is not searched:
 the same forces in every cell make two variants comparable trial by trial (success count, first
@@ -44,18 +45,19 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_tuning(series: str, phases, forces, directions, overrides: dict | None = None, echo=print) -> list:
+def run_tuning(series: str, phases, forces, directions, overrides: dict | None = None, echo=print,
+               model: str = "cassie") -> list:
     """One row per (phase, direction, force): the campaign trial's verdict, its reason and the
     planner's counts. Raises ValueError on a campaign phase."""
-    from . import cassie
     from .settings import load_settings, model_settings, series_hash
+    from .trials import run_trial
 
     data = load_settings()
     scored = set(float(p) for p in data["campaign"]["phases"])
     bad = [p for p in phases if float(p) in scored]
     if bad:
         raise ValueError(f"phase(s) {bad} are campaign cells ({sorted(scored)}): tune on others (campaign.toml [tuning])")
-    view = model_settings(data, "cassie")
+    view = model_settings(data, model)
     if overrides:
         view["series"][series]["mpc"] = {**view["series"][series].get("mpc", {}), **overrides}
     digest = series_hash(view, series)   # one planner per digest and worker: the variant's own
@@ -63,11 +65,10 @@ def run_tuning(series: str, phases, forces, directions, overrides: dict | None =
     for phase in phases:
         for d in directions:
             for f in forces:
-                t0 = time.perf_counter()
-                verdict, extra = cassie.cassie_trial(view, digest, series, float(d), float(phase), float(f))
-                row = {"series": series, "phase": phase, "direction_deg": d, "force_N": f, "success": bool(verdict.success),
-                       "reason": verdict.reason, "wall_s": round(time.perf_counter() - t0, 1),
-                       **{k: v for k, v in extra.items() if k.startswith("planner_")}}
+                rec = run_trial(view, digest, series, float(d), float(phase), float(f))
+                row = {"model": model, "series": series, "phase": phase, "direction_deg": d, "force_N": f,
+                       "success": rec["success"], "reason": rec["reason"], "wall_s": round(rec["wall_s"], 1),
+                       **{k: v for k, v in rec.items() if k.startswith("planner_")}}
                 rows.append(row)
                 echo(f"phase {phase:<5g} {d:>5g} deg {f:>6g} N  {'ok  ' if row['success'] else 'FAIL'}  {row['reason'][:60]}"
                      f"  relaxed {row.get('planner_relaxed', 0)}")
@@ -76,6 +77,7 @@ def run_tuning(series: str, phases, forces, directions, overrides: dict | None =
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m stlc.campaign.tuning", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", choices=("cassie", "reduced"), default="cassie")
     ap.add_argument("--series", default="stl-mpc")
     ap.add_argument("--phases", default="0.1,0.6")
     ap.add_argument("--forces", default="75,100,150")
@@ -84,7 +86,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="write the rows as JSON")
     a = ap.parse_args(argv)
     try:
-        rows = run_tuning(a.series, _floats(a.phases), _floats(a.forces), _floats(a.directions), _overrides(a.set))
+        rows = run_tuning(a.series, _floats(a.phases), _floats(a.forces), _floats(a.directions), _overrides(a.set),
+                          model=a.model)
     except ValueError as exc:
         print(f"stlc.campaign.tuning: {exc}", file=sys.stderr)
         return 2

@@ -51,8 +51,8 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Recovery", "judge_recovery", "recovery_keyframes", "FailureWatch", "PushLimit", "push_limit", "UPRIGHT_SPEC",
-           "LEG_CONTACT_SPEC"]
+__all__ = ["Recovery", "judge_recovery", "recovery_keyframes", "FailureWatch", "PushLimit", "push_limit",
+           "UPRIGHT_SPEC", "LEG_CONTACT_SPEC"]
 
 UPRIGHT_SPEC = "phi_upright"        # specs/loco/upright.stl
 LEG_CONTACT_SPEC = "no_leg_contact"  # specs/loco/collision.stl
@@ -101,7 +101,7 @@ def recovery_keyframes(time, signals: dict, push: tuple, pending: bool = False) 
     last sample. A push ``(nan, nan)``: every keyframe is a step, read where it is."""
     time = np.asarray(time, dtype=float)
     keys = np.flatnonzero(np.asarray(signals["keyframe"]) > 0.5)
-    t0, t1 = (float(push[0]), float(push[1])) if push is not None else (math.nan, math.nan)
+    t0, t1 = float(push[0]), float(push[1])
     if not math.isfinite(t0):
         return [int(k) for k in keys], False
     touchdown = time[keys] - np.asarray(signals["t_step"], dtype=float)[keys]
@@ -150,7 +150,7 @@ def judge_recovery(time, signals: dict, dt: float, doc, push: tuple, *, failed: 
     foot = np.asarray(doc.robustness("phi_foot", signals, dt), dtype=float)
     loco = np.asarray(doc.robustness("phi_loco", signals, dt), dtype=float)
     rho_foot = float(np.min(foot))
-    t1 = float(push[1]) if push is not None and math.isfinite(push[1]) else float(time[0])
+    t1 = float(push[1]) if math.isfinite(push[1]) else float(time[0])
     k1 = min(int(math.ceil((t1 - time[0]) / dt - 1e-9)), len(time) - 1)
     riem_kf = [float(riem[k]) for k in kf]
     rho_loco = float(loco[max(k1, 0)])

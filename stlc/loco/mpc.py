@@ -26,14 +26,17 @@ touchdown to reach a farther foothold, and was behind again at the next tick; af
 (sweep cell 180 deg, phase 0.75) that chase ended in two 0.5 s steps and no recovery by the second
 keyframe, while a quick step (touchdown kept, then a short step) recovers 10 % larger pushes. After an
 outward push the longer step is the better one; comparing the two plans lets the spec decide instead of
-a rule.
+a rule. After a push the plan's ``eventually`` ranges only over the keyframes of the push's first
+``recovery_steps`` steps, those the verdict reads (:meth:`StlMpc._due`; "Keyframes due" in
+:mod:`stlc.loco.nlp`).
 
 The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
 IPOPT with the robustness constraint released and a heavy penalty on footholds off the treadmill
 (``relaxed_foot_w`` times softplus(-rho(phi_foot)) at each planned foothold; "relaxed": the spec is
 infeasible from this state within the horizon, e.g. right after a large push; the plan still
-maximises rho), the same without that penalty ("relaxed_foot"), with the learned clearance the
+maximises rho, weighted ``relaxed_rho_w`` instead of ``w_rho``: it should come as close to rho >= 0
+as it can, not trade robustness against the reference terms), the same without that penalty ("relaxed_foot"), with the learned clearance the
 relaxed attempt again with the clearance rows >= 0 instead of >= ``clearance_min`` ("relaxed_margin"),
 the shifted previous plan ("fallback_shift"), the ALIP step ("fallback_alip"). Why the margin
 attempt: the 2 cm margin is the plan's allowance for the motion between checked points, not a
@@ -42,7 +45,7 @@ stance leg, cannot always leave it before the touchdown, and then every attempt 
 by a few mm (IPOPT: "Infeasible_Problem_Detected" on the current step's last clearance row). On Cassie,
 90 deg, phase 0.25, 170 N (above that cell's limit) 1.3 s after the push, the ticks that fell back to
 ALIP there, and then fell, solved with the clearance >= 0. Why the penalty: the recovery clause is the one
-a push makes infeasible, and with the whole spec released at weight w_rho against the reference
+a push makes infeasible, and with the whole spec released (then at weight w_rho) against the reference
 terms, the plan traded the treadmill for catching the lateral velocity, step after step (on Cassie,
 100 N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to
 y = 2.15 m, 1.55 m off the treadmill). With the learned clearance (IPOPT only) a
@@ -129,8 +132,9 @@ class StlMpc:
         self._last_obs = None
         self._last_status = None
         self._first_failed = False    # the last quiet tick's SQP attempt failed (solve)
+        self._push = None             # (touchdowns since the push was observed, stance side): _due
 
-    def _params(self, state, push: Optional[np.ndarray] = None) -> np.ndarray:
+    def _params(self, state, push: Optional[np.ndarray] = None, due: Optional[int] = None) -> np.ndarray:
         g = self.gait
         if self.cfg.lateral_ref == "velocity":
             # the nominal gait's lateral velocity right after a touchdown, towards the new stance foot
@@ -140,7 +144,24 @@ class StlMpc:
         a = np.zeros(2) if push is None else push
         tau = 0.0 if push is None else self.cfg.push_persist
         return PARAMS.pack(x0=np.concatenate([state.p, state.v, state.s]), t_step=state.t_step, side=float(state.side),
-                           foot=state.foot, ref=ref, push_a=a, push_tau=tau, foot_w=0.0)
+                           foot=state.foot, ref=ref, push_a=a, push_tau=tau, foot_w=0.0, rho_w=self.cfg.w_rho,
+                           due=float(self._S if due is None else due))
+
+    def _due(self, state, pushed: bool) -> int:
+        """How many of the horizon's keyframes are due ("Keyframes due" in :mod:`stlc.loco.nlp`): all
+        of them, except in the first ``recovery_steps`` steps after an observed push, where only the
+        push's remaining ones are (recovery_steps - the touchdowns since the push was first observed).
+        A push observed again within them is the same push."""
+        R, S = self.cfg.recovery_steps, self._S
+        if R <= 0:
+            return S
+        if self._push is not None:
+            n, side = self._push
+            n += int(state.side != side)
+            self._push = (n, state.side) if n < R else None
+        if self._push is None and pushed:
+            self._push = (0, state.side)
+        return S if self._push is None else R - self._push[0]
 
     def _bounds(self, t_step: float):
         g, c = self.gait, self.cfg
@@ -212,7 +233,7 @@ class StlMpc:
         c = self.cfg
         push = self._disturbance(state)
         pushed = push is not None
-        P = self._params(state, push)
+        P = self._params(state, push, self._due(state, pushed))
         lbx, ubx = self._bounds(state.t_step)
         left = None   # time left to the previous plan's touchdown (same stance only)
         if self._last_plan is not None and self._z is not None and state.side == self._last_side:
@@ -350,9 +371,11 @@ class StlMpc:
         cost's foothold term (the relaxed attempt's) and, unless None, the learned clearance rows >=
         ``clear_lo``: (its output, its stats), or (None, None) when casadi raises on an evaluation
         error (e.g. NaN in a function)."""
-        if foot_w:
+        if foot_w or rho_lo == -np.inf:
             P = P.copy()
             P[PARAMS.slice("foot_w")] = foot_w
+            if rho_lo == -np.inf:
+                P[PARAMS.slice("rho_w")] = self.cfg.relaxed_rho_w
         args = {"x0": z0, "p": P, "lbx": lbx, "ubx": ubx, "lbg": self._lbg_for(rho_lo, clear_lo), "ubg": self._ubg}
         if lam_g0 is not None:
             args["lam_g0"], args["lam_x0"] = lam_g0, lam_x0
@@ -375,13 +398,13 @@ class StlMpc:
                     and np.all(g <= self._ubg + tol) and np.all(z >= lbx - tol) and np.all(z <= ubx + tol))
 
     def _recovery_time(self, plan: MpcPlan, state) -> float:
-        """Predicted time from now to the plan's first keyframe that satisfies ``phi_step``, by the
+        """Predicted time from now to the plan's first due keyframe that satisfies ``phi_step``, by the
         exact numpy monitor on the plan's knots (+inf if none does)."""
         sig = self.plan_signals(plan, state)
         rho = np.asarray(self.doc.robustness(self.cfg.step_spec_name, sig, 1.0), dtype=float)
         touchdowns = np.cumsum(plan.durations)
-        for i, k in enumerate(np.flatnonzero(sig["keyframe"] > 0.5)):
-            if rho[k] >= 0:
+        for i, k in enumerate(self.problem.kf_index):
+            if sig["keyframe"][k] > 0.5 and rho[k] >= 0:
                 return float(touchdowns[i])
         return math.inf
 

@@ -49,6 +49,13 @@ class MpcConfig:
     # "" or 0: the former relaxed attempt, everything released at once
     foot_spec_name: str = "phi_foot"
     relaxed_foot_w: float = 100.0
+    # the robustness weight of the relaxed attempts (w_rho in the others): where rho >= 0 is
+    # infeasible the plan should come as close to it as it can, and with w_rho = 1 against the
+    # reference terms (w_ref = 2) it settled for rho = -0.14 with no constraint active (reduced, 330
+    # deg, phase 0.75, 150 N). Session 18, on the Cassie tuning cells (phases 0.1 / 0.6, 48 trials,
+    # with recovery_steps = 2): 10 recovered 37 against 34 with 1 (30: 35), none lost; phase 0.85:
+    # 11 of 24 either way; the reduced model's tuning cells (0.1 / 0.6 / 0.85, 72 trials): 32 against 33
+    relaxed_rho_w: float = 10.0
     allow_cross: bool = True
     # leg self-collision of a crossing plan: "mlp", the learned leg clearance of stlc.collision >=
     # clearance_min along the swing (collision_points interior points per knot interval and the knots,
@@ -128,3 +135,10 @@ class MpcConfig:
     sqp_max_iter: int = 15         # a solve the SQP method has not finished by then goes to IPOPT
     tol: float = 1e-4              # KKT tolerance; a 50 Hz plan gains nothing from more digits
     spec_name: str = "phi_loco"
+    # after an observed push, only the keyframes of its first recovery_steps steps are due: the
+    # plan's eventually ranges over the steps the push verdict reads (stlc.loco.limits.judge_recovery,
+    # whose recovery_steps the campaign passes here; "Keyframes due" in stlc.loco.nlp). 0: every
+    # keyframe of the horizon is always due. Session 18, Cassie tuning cells (48 trials, relaxed_rho_w
+    # = 1): 34 recovered against 33 with 0; with relaxed_rho_w = 10 37 against 35; phase 0.85 and
+    # the reduced tuning cells: the same verdicts
+    recovery_steps: int = 2

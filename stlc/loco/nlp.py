@@ -28,7 +28,16 @@ That is sound because ``phi_loco`` uses only unbounded ``always``/``eventually``
 the order of the samples and not on their times. The NLP uses the smooth ``LogSumExp(50)``
 semantics (with the exact min/max IPOPT stalled at the kinks in a probe); its value is within
 log(m)/k of the exact robustness, and the tests re-check the plans with the exact numpy monitor. ``keyframe`` is 1 on the first sample after each
-predicted touchdown (the current state is excluded: the plan must recover a gait in the future).
+predicted touchdown that is due (the current state is excluded: the plan must recover a gait in the future).
+
+Keyframes due (the parameter ``due``): the keyframe flag marks the samples at which the verdict
+reads a step, and ``eventually`` ranges over them. Normally every keyframe of the horizon is due
+(``due`` >= S). After an observed push the judge (:func:`stlc.loco.limits.judge_recovery`) wants a
+keyframe in the region within the push's first ``recovery_steps`` touchdowns, so the controller
+makes only those due (``due`` = recovery_steps - the touchdowns since the push, :mod:`stlc.loco.mpc`):
+with all three, ``phi_loco`` was content with a recovery at the horizon's third step, one step
+after the judge's last. The flag is a function of the parameter only, so the NLP's derivatives
+are those of a fixed 0/1 signal.
 
 Constraints: rho(phi_loco) >= rho_min (rho_min = 0: correct by construction), footholds in the
 kinematic box (|s_x| <= step_max_x, lateral offset on the swing leg's side q = -side s_y in
@@ -44,8 +53,9 @@ Cost: w_u sum_jk |u_jk|^2 T_j / N + w_T sum_j (duration_j - T)^2
       (with ``MpcConfig.lateral_ref = "velocity"`` the lateral term is (s v_y - v_y,ref)^2 instead:
       s the new stance side, v_y,ref = (W/2) w tanh(w T/2) the nominal gait's lateral velocity
       towards the new stance foot right after a touchdown)
-      + w_step sum_keyframes softplus(-rho(phi_step)) - w_rho rho
+      + w_step sum_keyframes softplus(-rho(phi_step)) - rho_w rho
       + foot_w sum_footholds softplus(-rho(phi_foot)).
+(rho_w, a parameter: ``MpcConfig.w_rho``, or ``relaxed_rho_w`` in the attempts that release rho >= 0.)
 The reference term matters: ``eventually`` rewards only the best keyframe of the horizon, and in a
 receding horizon a planner that maximises it alone keeps postponing the good step (a probe walked
 in place and fell); a weak pull of every keyframe orbit towards the nominal gait's
@@ -133,9 +143,11 @@ class ParamLayout:
 
 #: The STL-MPC's parameters: the reduced state x0 = [p, v, s] in the stance-foot frame, the time
 #: in the step, the stance side, the stance foot (world xy), the keyframe references (v_des,
-#: sigma_y,ref), an observed push acceleration and how much longer it is assumed to act.
+#: sigma_y,ref), an observed push acceleration and how much longer it is assumed to act, the weight
+#: of the foothold term and how many of the horizon's keyframes are due (the keyframe flag of the
+#: rest is 0; "Keyframes due" in the module docstring).
 PARAMS = ParamLayout(("x0", 6), ("t_step", 1), ("side", 1), ("foot", 2), ("ref", 2), ("push_a", 2), ("push_tau", 1),
-                     ("foot_w", 1))
+                     ("foot_w", 1), ("rho_w", 1), ("due", 1))
 
 
 @dataclass
@@ -178,6 +190,7 @@ class MpcNlp:
     rho_fn: object
     signals_fn: object
     signal_names: tuple
+    kf_index: tuple = ()      # the samples right after a predicted touchdown (whether due or not)
 
 
 def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable | None = None,
@@ -212,6 +225,8 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
 
     tracking = 0
 
+    kf_index = []   # the samples right after a predicted touchdown
+
     def sample(X, foot, side, ts, kf):
         nonlocal tracking
         if kf:
@@ -226,7 +241,11 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         sig["foot_x"].append(foot[0]); sig["foot_y"].append(foot[1])
         sig["stance"].append(side)
         sig["swing_x"].append(foot[0] + X[4]); sig["swing_y"].append(foot[1] + X[5])
-        sig["t_step"].append(ts); sig["keyframe"].append(float(kf))
+        sig["t_step"].append(ts)
+        if kf:
+            kf_index.append(len(sig["keyframe"]))
+        # the flag of the i-th keyframe (i = 1..S): 1 when due (i <= the parameter "due"), else 0
+        sig["keyframe"].append(ca.if_else(len(kf_index) <= par["due"], 1.0, 0.0) if kf else 0.0)
         sig["sigma_x"].append(orbital_energy(X[0], X[2], w)); sig["sigma_y"].append(orbital_energy(X[1], X[3], w))
         sig["pelvis_z"].append(g.H + g.pelvis_offset)
 
@@ -286,7 +305,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         raise ValueError(f"the MPC does not compute the spec signal(s) {', '.join(missing)} of signals.stl")
     signals = {n: ca.vertcat(*v) for n, v in sig.items()}
     rho = robustness(signals)
-    kf_idx = [i for i, v in enumerate(sig["keyframe"]) if isinstance(v, float) and v > 0.5]
+    kf_idx = kf_index
 
     def softplus(r):
         """softplus(-k r) / k (k = softplus_k), written so that it never overflows"""
@@ -319,7 +338,7 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
 
     dur = [t_step0 + T[0]] + T[1:]
     J = (c.w_u * effort + c.w_T * sum((d - g.T) ** 2 for d in dur) + c.w_ref * tracking
-         + c.w_step * early - c.w_rho * rho + par["foot_w"] * off_treadmill)
+         + c.w_step * early - par["rho_w"] * rho + par["foot_w"] * off_treadmill)
 
     g_vec, custom = collision.finish(z, P, J, g_list)
     nlp = {"x": z, "p": P, "f": J, "g": g_vec}
@@ -331,4 +350,4 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         plan_fn=ca.Function("plan", [z, P], [ca.horzcat(*footholds).T, ca.horzcat(*coms).T, rho]),
         rho_fn=ca.Function("rho", [z, P], [rho]),
         signals_fn=ca.Function("signals", [z, P], [ca.horzcat(*[signals[n] for n in sig])]),
-        signal_names=tuple(sig))
+        signal_names=tuple(sig), kf_index=tuple(kf_index))

@@ -125,14 +125,17 @@ def test_relaxed_plan_keeps_the_footholds_on_the_treadmill(mpc, gait, doc):
         return plan, np.asarray(doc.robustness("phi_foot", sig, 1.0))[kf]
 
     plan, kept = relaxed_plan(mpc)
-    # released everything (the former "relaxed"): the plan steps 0.19 m off the treadmill
-    loose = StlMpc(gait, replace(mpc.cfg, foot_spec_name=""), doc=doc)
+    # released everything (the former "relaxed", with its robustness weight 1: with 10 this cold
+    # start ends at IPOPT's 60 iterations): the plan steps 0.19 m off the treadmill
+    loose = StlMpc(gait, replace(mpc.cfg, foot_spec_name="", relaxed_rho_w=1.0), doc=doc)
     plan_loose, released = relaxed_plan(loose)
     assert released.min() < -0.15 and plan_loose.footholds[:, 1].max() > edge + 0.15
-    # the penalty (soft: 3 cm off here) holds the footholds to within 5 cm of the edge. (Its rho is
-    # not compared with the released plan's: since phi_keyframe has its lateral atoms the released
-    # plan's is the higher one, -0.24 against -0.82.)
-    assert kept.min() > -0.05 and plan.footholds[:, 1].max() < edge + 0.05
+    # the penalty (soft: 5.3 cm off here against the released plan's 0.19 m; 3 cm with the relaxed
+    # robustness weight 1 of before session 18, and on the edge with relaxed_foot_w 1000, which the
+    # tuning cells did not prefer: specs/loco/campaign.toml) holds the footholds within 6 cm of the
+    # edge. (Its rho is not compared with the released plan's: since phi_keyframe has its lateral
+    # atoms the released plan's is the higher one.)
+    assert kept.min() > -0.06 and plan.footholds[:, 1].max() < edge + 0.06
 
 
 def test_touchdown_commitment_never_postpones_an_imminent_touchdown(mpc, gait):
@@ -396,6 +399,38 @@ def test_late_backward_push_recovered_with_the_push_predicted(gait, doc, verdict
     res_blind = simulate(blind, gait, push)
     assert blind.stats["disturbed"] == 0
     assert not evaluate_recovery(res_blind, verdict_doc).success
+
+
+def test_after_a_push_only_the_keyframes_of_its_first_steps_are_due(mpc, gait):
+    """The keyframe flag of the plan's signals follows the parameter ``due`` (the first ``due`` of
+    the horizon's three touchdowns are keyframes, the rest not), and with ``recovery_steps = 2``
+    the controller makes them the push's first two: 2 keyframes due right after the push is
+    observed, 1 after its first touchdown, all 3 again after its second (sides set by hand)."""
+    mpc.reset()
+    st = _nominal_state(gait, 0.1)
+    plan = mpc.solve(st)
+    assert plan is not None
+    kf = list(mpc.problem.kf_index)
+    assert len(kf) == 3
+    for due in (0, 1, 2, 3):
+        M = np.asarray(mpc._signals_fn(plan.z, mpc._params(st, due=due)))
+        flags = M[:, mpc.signal_names.index("keyframe")]
+        np.testing.assert_array_equal(flags[kf], [1.0] * due + [0.0] * (3 - due))
+        assert flags.sum() == due
+    cfg = mpc.cfg
+    assert cfg.recovery_steps == 2   # the push protocol's (specs/loco/campaign.toml)
+    try:
+        # recovery_steps = 0: every keyframe due whatever the pushes
+        mpc.cfg = replace(cfg, recovery_steps=0)
+        assert mpc._due(st, pushed=True) == 3
+        mpc.cfg = cfg
+        mpc.reset()
+        walk = [(+1, False, 3), (+1, True, 2), (+1, False, 2), (-1, True, 1), (-1, False, 1), (+1, False, 3),
+                (+1, True, 2), (-1, False, 1), (+1, True, 2)]   # (side, push observed, keyframes due)
+        assert [mpc._due(replace(st, side=side), pushed) for side, pushed, _ in walk] == [d for *_, d in walk]
+    finally:
+        mpc.cfg = cfg
+        mpc.reset()
 
 
 def test_parameter_layout_covers_the_vector_and_round_trips(mpc):
