@@ -7,10 +7,10 @@
 The protocol (``specs/loco/campaign.toml``, ``[tuning]``) allows tuning only on cells that the
 campaign does not score, so a phase of the campaign's ``phases`` is refused. Each trial is the
 campaign's own (:func:`stlc.campaign.trials.run_trial`, on Cassie or the reduced model: the frozen
-settings, the verdict spec, on Cassie one warm-up per series); ``--set NAME=VALUE`` overrides an :class:`stlc.loco.mpc_config.MpcConfig` field
-of the STL-MPC for this run only, as the series' ``mpc`` table (:func:`stlc.campaign.trials.mpc_options`;
-the settings file is not touched). A push limit is not searched:
-the same forces in every cell make two variants comparable trial by trial (success count, first
+settings, the verdict spec, on Cassie one warm-up per series); ``--set NAME=VALUE`` overrides an
+:class:`stlc.loco.mpc_config.MpcConfig` field of the STL-MPC for this run only, as the series' ``mpc``
+table (:func:`stlc.campaign.trials.mpc_options`; the settings file is not touched). A push limit is
+not searched: the same forces in every cell make two variants comparable trial by trial (success count, first
 failure, how often the MPC's spec was infeasible), at a fraction of a campaign's cost.
 """
 
@@ -20,7 +20,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
 
 __all__ = ["run_tuning", "main"]
 

@@ -34,27 +34,25 @@ The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with 
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
 IPOPT with the robustness constraint released and a heavy penalty on footholds off the treadmill
 (``relaxed_foot_w`` times softplus(-rho(phi_foot)) at each planned foothold; "relaxed": the spec is
-infeasible from this state within the horizon, e.g. right after a large push; the plan still
-maximises rho, weighted ``relaxed_rho_w`` instead of ``w_rho``: it should come as close to rho >= 0
-as it can, not trade robustness against the reference terms), the same without that penalty ("relaxed_foot"), with the learned clearance the
-relaxed attempt again with the clearance rows >= 0 instead of >= ``clearance_min`` ("relaxed_margin"),
-the shifted previous plan ("fallback_shift"), the ALIP step ("fallback_alip"). Why the margin
-attempt: the 2 cm margin is the plan's allowance for the motion between checked points, not a
+infeasible from this state within the horizon, e.g. right after a large push; the plan still maximises
+rho, weighted ``relaxed_rho_w`` instead of ``w_rho``: it should come as close to rho >= 0 as it can, not
+trade robustness against the reference terms), the same without that penalty ("relaxed_foot"), with the
+learned clearance the relaxed attempt again with the clearance rows >= 0 instead of >= ``clearance_min``
+("relaxed_margin"), the shifted previous plan ("fallback_shift"), the ALIP step ("fallback_alip"). Why
+the margin attempt: the 2 cm margin is the plan's allowance for the motion between checked points, not a
 contact (the judge's bound is 0). A swing foot that is already within it late in its step, beside the
-stance leg, cannot always leave it before the touchdown, and then every attempt before is infeasible
-by a few mm (IPOPT: "Infeasible_Problem_Detected" on the current step's last clearance row). On Cassie,
-90 deg, phase 0.25, 170 N (above that cell's limit) 1.3 s after the push, the ticks that fell back to
-ALIP there, and then fell, solved with the clearance >= 0. Why the penalty: the recovery clause is the one
-a push makes infeasible, and with the whole spec released (then at weight w_rho) against the reference
-terms, the plan traded the treadmill for catching the lateral velocity, step after step (on Cassie,
-100 N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to
-y = 2.15 m, 1.55 m off the treadmill). With the learned clearance (IPOPT only) a
-quiet tick's first attempt is the iteration-capped solve (``mlp_max_iter``, see MpcConfig): its
-iterate is taken when feasible, otherwise the solve goes on from it. With ``mlp_solver = "sqp"``
-(not the default: :mod:`stlc.loco.nlp_solvers`) casadi's SQP method comes first, then the capped
-IPOPT solve (quiet ticks) and IPOPT; the tick after a quiet tick whose SQP attempt failed starts
-with the capped solve (those failures come in runs).
-"""
+stance leg, cannot always leave it before the touchdown, and then every attempt before is infeasible by
+a few mm (IPOPT: "Infeasible_Problem_Detected" on the current step's last clearance row). On Cassie, 90
+deg, phase 0.25, 170 N (above that cell's limit) 1.3 s after the push, the ticks that fell back to ALIP
+there, and then fell, solved with the clearance >= 0. Why the penalty: the recovery clause is the one a
+push makes infeasible, and with the whole spec released (then at weight w_rho) against the reference
+terms, the plan traded the treadmill for catching the lateral velocity, step after step (on Cassie, 100
+N at 90 deg, phase 0.6 -- a tuning cell, not a campaign cell -- the footholds walked left to y = 2.15 m,
+1.55 m off the treadmill). With the learned clearance (IPOPT only) a quiet tick's first attempt is the
+iteration-capped solve (``mlp_max_iter``, see MpcConfig): its iterate is taken when feasible, otherwise
+the solve goes on from it. With ``mlp_solver = "sqp"`` (not the default: :mod:`stlc.loco.nlp_solvers`)
+casadi's SQP method comes first, then the capped IPOPT solve (quiet ticks) and IPOPT; the tick after a
+quiet tick whose SQP attempt failed starts with the capped solve (those failures come in runs). """
 
 from __future__ import annotations
 

@@ -138,7 +138,7 @@ class MpcConfig:
     # after an observed push, only the keyframes of its first recovery_steps steps are due: the
     # plan's eventually ranges over the steps the push verdict reads (stlc.loco.limits.judge_recovery,
     # whose recovery_steps the campaign passes here; "Keyframes due" in stlc.loco.nlp). 0: every
-    # keyframe of the horizon is always due. Session 18, Cassie tuning cells (48 trials, relaxed_rho_w
-    # = 1): 34 recovered against 33 with 0; with relaxed_rho_w = 10 37 against 35; phase 0.85 and
-    # the reduced tuning cells: the same verdicts
+    # keyframe of the horizon is always due. Session 18, Cassie tuning cells (48 trials): 34 recovered
+    # against 33 with 0, and with relaxed_rho_w = 10 37 against 35; phase 0.85 and the reduced tuning
+    # cells: the same verdicts (specs/loco/campaign.toml, [tuning])
     recovery_steps: int = 2
