@@ -29,3 +29,29 @@ def test_a_series_mpc_table_reaches_the_mpc_and_its_hash():
     view["series"]["stl-mpc"]["mpc"] = {"w_step": 0.3}
     opts = mpc_options(view, view["series"]["stl-mpc"])
     assert opts == {**base, "w_step": 0.3} and series_hash(view, "stl-mpc") != h0
+
+
+def test_reduced_model_trials_are_the_reduced_simulators_verdicts():
+    """``--model reduced``: each row is the reduced simulator's own verdict on that push, with the
+    campaign's settings (the gait, the push duration, the walk after it, the verdict spec), rebuilt
+    here from the settings through the public API; ALIP recovers the smaller push and not the larger."""
+    from stlc.campaign.settings import make_gait
+    from stlc.loco.alip import AlipFootPlacement
+    from stlc.loco.reduced_sim import Push, evaluate_recovery, simulate
+    from stlc.loco.spec import load_loco_spec
+
+    rows = run_tuning("alip", [0.1], [100.0, 400.0], [90.0], model="reduced", echo=lambda *_: None)
+    view = model_settings(load_settings(), "reduced")
+    gait, proto, ms = make_gait(view), view["protocol"], view["model_settings"]
+    doc = load_loco_spec(path=proto["spec"], w=gait.w)
+    direct = []
+    for force in (100.0, 400.0):
+        res = simulate(AlipFootPlacement(gait), gait, Push(force, 90.0, 0.1, proto["push_duration"]),
+                       steps_after_push=int(ms["steps_after_push"]), max_time=float(ms["max_time"]))
+        v = evaluate_recovery(res, doc, proto["recovery_steps"], proto["walk_on_keyframes"])
+        direct.append((v.success, v.reason))
+    assert [r["model"] for r in rows] == ["reduced", "reduced"]
+    assert [(r["success"], r["reason"]) for r in rows] == direct
+    assert [ok for ok, _ in direct] == [True, False]
+    # the MPC's recovery window is the verdict's
+    assert mpc_options(view, view["series"]["stl-mpc"])["recovery_steps"] == proto["recovery_steps"]
