@@ -214,8 +214,9 @@ class FailureWatch:
             return f"a foothold left the treadmill (phi_foot robustness {foot:.3f})"
         if push is not None and len(self.riem_kf) < self.recovery_steps:
             kf, self._pending = recovery_keyframes(time, signals, push, self._pending)
-            riem = np.asarray(self.doc.robustness("phi_step", _read_at(signals, kf), self.dt), dtype=float)
-            self.riem_kf += [float(riem[k]) for k in kf]
+            if kf:   # most pieces (one 0.25 s poll) hold no step of the push
+                riem = np.asarray(self.doc.robustness("phi_step", _read_at(signals, kf), self.dt), dtype=float)
+                self.riem_kf += [float(riem[k]) for k in kf]
             first = self.riem_kf[:self.recovery_steps]
             if len(first) == self.recovery_steps and max(first) < 0:
                 return f"keyframe not back in the region within {self.recovery_steps} steps"

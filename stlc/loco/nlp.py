@@ -305,7 +305,6 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
         raise ValueError(f"the MPC does not compute the spec signal(s) {', '.join(missing)} of signals.stl")
     signals = {n: ca.vertcat(*v) for n, v in sig.items()}
     rho = robustness(signals)
-    kf_idx = kf_index
 
     def softplus(r):
         """softplus(-k r) / k (k = softplus_k), written so that it never overflows"""
@@ -317,12 +316,12 @@ def build_nlp(gait: Gait, cfg, robustness: Callable, step_robustness: Callable |
     early = 0
     if step_robustness is not None and c.w_step > 0:
         rho_step = step_robustness(signals)
-        early = sum(softplus(rho_step[i]) for i in kf_idx)
+        early = sum(softplus(rho_step[i]) for i in kf_index)
     # the footholds (the samples right after a touchdown) on the treadmill, weighted by a parameter
     off_treadmill = 0
     if foot_robustness is not None:
         rho_foot = foot_robustness(signals)
-        off_treadmill = sum(softplus(rho_foot[i]) for i in kf_idx)
+        off_treadmill = sum(softplus(rho_foot[i]) for i in kf_index)
     rho_index = len(g_list)
     con(rho, c.rho_min, ca.inf, (-1, "rho", 0))
     # multiplier map for a touchdown: new constraint (j, kind, k) takes the old (j + 1, kind, k)

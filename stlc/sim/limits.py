@@ -59,7 +59,8 @@ def judge_run(r: RunResult, doc, push_duration: float) -> Recovery:
                          f"(it has {', '.join(sorted(tr))})")
     signals = {k: tr[k] for k in doc.signals}
     dt = r.config.trace_dt if r.config is not None else float(tr["time"][1] - tr["time"][0])
-    return judge_recovery(tr["time"], signals, dt, doc, (r.push_time, r.push_time + push_duration), failed=failed, reason=reason)
+    return judge_recovery(tr["time"], signals, dt, doc, (r.push_time, r.push_time + push_duration),
+                          failed=failed, reason=reason)
 
 
 def cassie_trial(force: float, direction_deg: float, phase: float = 0.25, speed: float = 0.3,

@@ -144,8 +144,12 @@ class StlMpcPlanner(LocoPlanner):
         # with stlc.sim.limits.find_push_limit at 0.6 m/s, phase 0.25, 5 bisection steps, under the
         # earlier Cassie criterion: no fall, no leg contact):
         # - push detection (see "Pushes" in stlc/loco/mpc.py): skip the touchdown transient, and a
-        #   threshold above the model mismatch (LIPM vs Cassie: < 1.8 m/s^2 40 ms after touchdown,
-        #   up to 8 m/s^2 before; 3 m/s^2 is 100 N);
+        #   threshold above the model mismatch (LIPM vs Cassie: up to 8 m/s^2 in the first 40 ms of a
+        #   stance; after them, unpushed at 0.6 m/s over 10 s, median 0.29, p95 0.91, max 1.12 m/s^2).
+        #   2 m/s^2 is 67 N. With 3 m/s^2 (100 N, sessions 12-18) a 75 N push went unseen, the plan
+        #   kept every keyframe of its horizon due and recovered at the push's third step, one after
+        #   the verdict's last (session 19, tuning cells: 39 of 48 recovered with 2 and 1.5, 37 with
+        #   3, 35 with 2.5; the gained trials are the 75 N outward ones at phase 0.6);
         # - no touchdown commitment: the touchdown is detected from the contact force and lands some
         #   ms off the plan's time, so a commitment to the previous plan's time can be to a time already
         #   past (210 deg push limit 100 N with the 0.05 s window, 300-350 N without);
@@ -161,7 +165,7 @@ class StlMpcPlanner(LocoPlanner):
         #   session 12, on the tuning cells of specs/loco/campaign.toml, phases 0.1 and 0.6, 48 trials
         #   at 75 / 100 / 150 N: 32 recovered against 18 with the orbital energy; ALIP 27): with the
         #   sign-blind energy the walk drifted sideways off the treadmill after 75 N pushes.
-        mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 3.0, "commit_window": 0.0, "w_T": 20.0,
+        mpc_options = {"disturbance_settle": 0.04, "disturbance_accel": 2.0, "commit_window": 0.0, "w_T": 20.0,
                        "tol": 1e-6, "lateral_ref": "velocity", **mpc_options}
         super().__init__(StlMpc(gait, MpcConfig(**mpc_options), control_dt=1.0 / rate_hz), gait, rate_hz,
                          follow_swing_path=follow_swing_path)
