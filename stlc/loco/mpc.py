@@ -26,9 +26,11 @@ touchdown to reach a farther foothold, and was behind again at the next tick; af
 (sweep cell 180 deg, phase 0.75) that chase ended in two 0.5 s steps and no recovery by the second
 keyframe, while a quick step (touchdown kept, then a short step) recovers 10 % larger pushes. After an
 outward push the longer step is the better one; comparing the two plans lets the spec decide instead of
-a rule. After a push the plan's ``eventually`` ranges only over the keyframes of the push's first
-``recovery_steps`` steps, those the verdict reads (:meth:`StlMpc._due`; "Keyframes due" in
-:mod:`stlc.loco.nlp`).
+a rule. While a push is observed, and unless it is inward, the current step lasts at least
+``push_min_t1`` more (no touchdown while the push is taken to act: a foothold placed then is placed
+for a CoM velocity the push has not finished making). After a push the plan's ``eventually`` ranges
+only over the keyframes of the push's first ``recovery_steps`` steps, those the verdict reads
+(:meth:`StlMpc._due`; "Keyframes due" in :mod:`stlc.loco.nlp`).
 
 The attempts of one tick, in order: FATROP with rho >= 0 ("solved"), IPOPT with rho >= 0
 ("solved_backup"; FATROP cannot warm-start multipliers and occasionally fails where IPOPT does not),
@@ -233,6 +235,11 @@ class StlMpc:
         pushed = push is not None
         P = self._params(state, push, self._due(state, pushed))
         lbx, ubx = self._bounds(state.t_step)
+        if pushed and c.push_min_t1 > 0 and not state.side * push[1] > 0.5 * float(np.hypot(*push)):
+            # no touchdown while the observed push is taken to act: a foothold placed then is placed
+            # for a CoM velocity the push has not finished making. Not for an inward push (more than
+            # 30 deg towards the stance side), whose crossed step has to come early
+            lbx[0] = min(max(lbx[0], c.push_min_t1), ubx[0])
         left = None   # time left to the previous plan's touchdown (same stance only)
         if self._last_plan is not None and self._z is not None and state.side == self._last_side:
             left = float(self._last_plan.durations[0]) - (state.t - self._last_t)

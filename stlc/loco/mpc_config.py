@@ -142,3 +142,14 @@ class MpcConfig:
     # against 33 with 0, and with relaxed_rho_w = 10 37 against 35; phase 0.85 and the reduced tuning
     # cells: the same verdicts (specs/loco/campaign.toml, [tuning])
     recovery_steps: int = 2
+    # while a push is observed (and it is not inward: more than 30 deg towards the stance side), the
+    # current step lasts at least this much longer [s]; 0: off. Without it the plan under a push often
+    # touched down at once (T_1 0.06 -> 0.01 s over three ticks on Cassie, 300 deg, phase 0.6, 150 N),
+    # with the foothold placed for the CoM velocity of that moment while the push went on: the CoM
+    # then passed over the new stance foot (apex offset 0). ALIP, at its nominal step time, landed
+    # 6 cm wider, after the push. Inward, the crossed step has to come early: with the bound for every
+    # direction the inward tuning trials were lost. Session 19, tuning cells (stlc.campaign.tuning):
+    # Cassie 0.1 / 0.6 43 of 48 recovered with 0.1 against 39 with 0 (0.08: 41; every direction,
+    # 0.08: 38), none lost; phase 0.85 11 of 24 either way; the reduced model's 72 trials 41 against
+    # 32, none lost
+    push_min_t1: float = 0.1

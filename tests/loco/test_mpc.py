@@ -231,9 +231,12 @@ def test_closed_loop_push_estimate_is_exact_through_the_touchdown(mpc, gait, doc
     """200 N towards 210 deg for 0.2 s from phase 0.75 of a left stance: the push (0.97-1.17 s)
     spans the touchdown (nominally at 1.06 s). The reduced plant is the model, so every tick whose
     interval since the previous tick lies inside the push window, the tick at the touchdown and the
-    first of the new stance included, must estimate exactly F / m towards 210 deg."""
+    first of the new stance included, must estimate exactly F / m towards 210 deg. (Without
+    ``push_min_t1``, which postpones the touchdown under this outward push until the push is over: the
+    estimate through a touchdown is what is tested here.)"""
     seen = []
     estimate = mpc._disturbance
+    monkeypatch.setattr(mpc, "cfg", replace(mpc.cfg, push_min_t1=0.0))
 
     def recorded(state):
         a = estimate(state)
