@@ -1,8 +1,9 @@
 """A crossed-leg recovery on Cassie, in the style of the paper's Fig. 2(a): the campaign's STL-MPC
 trial at its confirmed limit in the cell 60 deg, phase 0.5 (`docs/results/cassie_campaign.csv`; of the
-12 inward cells' limit trials of run L19 (session 19), 2 cross with the first step after the push:
-this one by 22.1 cm, 225 N, and 60 deg at phase 0 by 4.1 cm, 98 N, run J's figure. In runs H / I it
-was 60 deg, phase 0.75, 13.9 cm, which no longer crosses at its new limit), seen
+12 inward cells' limit trials of run M19 (session 19), 2 cross with the first step after the push:
+this one by 6.6 cm, 150 N, and 60 deg at phase 0 by 4.1 cm, 98 N, run J's figure. At 225 N, run
+L19's limit there, the same cell crossed by 22.1 cm. In runs H / I it was 60 deg, phase 0.75,
+13.9 cm, which no longer crosses at its new limit), seen
 from the front while the right swing leg moves around the left stance leg, lands across it, and the
 left leg then steps out around the right one. Writes docs/img/cassie_crossed_step.png (and, with a
 second path, an .mp4 of the same frames):

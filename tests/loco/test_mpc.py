@@ -463,3 +463,29 @@ def test_parameter_layout_covers_the_vector_and_round_trips(mpc):
         PARAMS.pack(**{**values, "foot": np.zeros(3)})
     with pytest.raises(ValueError):
         ParamLayout(("a", 2), ("a", 1))
+
+
+@pytest.mark.parametrize("direction, bound", [(270.0, True), (180.0, True), (90.0, False)])
+def test_no_touchdown_in_push_min_t1_under_a_push_that_is_not_inward(mpc, gait, monkeypatch, direction, bound):
+    """In a left stance a 250 N push is observed (two ticks, the reduced plant's exact flow). Outward
+    (270 deg) or backward, the plan's current step then lasts at least push_min_t1 more; inward (90 deg,
+    towards the stance foot) the bound is not applied, and the plan is the one without it."""
+    def plan(min_t1):
+        monkeypatch.setattr(mpc, "cfg", replace(mpc.cfg, push_min_t1=min_t1))
+        mpc.reset()
+        st0 = _nominal_state(gait, 0.2)
+        mpc.solve(st0)
+        th = math.radians(direction)
+        a = 250.0 / gait.mass * np.array([math.cos(th), math.sin(th)])
+        p1, v1 = _pushed_cop(st0.p, st0.v, gait.w, a, 0.02)
+        st1 = ReducedState(p=p1, v=v1, s=st0.s, side=1, t_step=0.22, foot=st0.foot, t=st0.t + 0.02)
+        out = mpc.solve(st1)
+        assert out is not None and mpc.stats["disturbed"] == 1
+        return float(out.durations[0])
+
+    # 0.2 s, longer than the plan's own remaining step (0.13-0.18 s here), so that the bound binds
+    free, bounded = plan(0.0), plan(0.2)
+    if bound:
+        assert free < 0.19 and bounded >= 0.2 - 1e-6
+    else:
+        assert bounded == pytest.approx(free, abs=1e-9)
