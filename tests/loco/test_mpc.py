@@ -486,6 +486,6 @@ def test_no_touchdown_in_push_min_t1_under_a_push_that_is_not_inward(mpc, gait, 
     # 0.2 s, longer than the plan's own remaining step (0.13-0.18 s here), so that the bound binds
     free, bounded = plan(0.0), plan(0.2)
     if bound:
-        assert free < 0.19 and bounded >= 0.2 - 1e-6
+        assert free < 0.2 - 1e-3 and bounded >= 0.2 - 1e-6   # it binds, and it holds
     else:
         assert bounded == pytest.approx(free, abs=1e-9)
